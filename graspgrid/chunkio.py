@@ -1,0 +1,256 @@
+"""Chunk files: one Parquet file per chunk, written atomically, at a path derived from
+(object id, grid-spec hash, chunk number).
+
+Layout (Hive-style, so ``pyarrow.dataset``, DuckDB and pandas read a whole results
+directory as one dataset with ``object_id`` and ``grid_hash`` partition columns)::
+
+    <root>/object_id=<object id>/grid_hash=<grid-spec hash>/chunk-<k, 8 digits>.parquet
+
+Schema (:data:`CHUNK_SCHEMA`; units and frames in each field's metadata):
+
+==========================================  =========  ===========================================
+column                                      type       meaning
+==========================================  =========  ===========================================
+grasp_id                                    int64      id in the object's grid (see graspgrid.grid)
+orientation_index                           int32      index into the SO(3) Hopf grid
+position_x, position_y, position_z          float64    hand origin in the object frame [m]
+quat_w, quat_x, quat_y, quat_z              float64    hand orientation in the object frame
+outcome                                     string     feasible / empty / collision
+sim_status                                  string     ok / unstable; null until simulated
+object_in_gripper                           bool       object still between the fingers at the end
+object_motion_during_closing_linear         float64    ∫|v| dt of the object rel. to the hand [m]
+object_motion_during_closing_angular        float64    ∫|ω| dt [rad]
+object_motion_during_shaking_linear         float64    [m]
+object_motion_during_shaking_angular        float64    [rad]
+final_opening                               float64    distance between the pads at the end [m]
+==========================================  =========  ===========================================
+
+Hand frame: ACRONYM convention (origin at the hand base, approach +z, fingers
+along ±x); quaternions (w, x, y, z). By default only ``feasible`` rows are
+written (0.1–5 % of a grid); the others are implied by the chunk's id range and
+counted in the file metadata. ``include_rejected=True`` writes every pose.
+
+Atomicity and idempotency: a chunk is written to a hidden temporary file in the
+target directory, fsynced, and renamed over the final path (``os.replace``), so a
+reader sees either no file, the old file, or the complete new file, never a
+partial one; and since the path is a function of the chunk, re-running a chunk
+replaces its file rather than adding rows. Dataset readers skip the hidden
+temporaries (pyarrow ignores names starting with ``.``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from .errors import ChunkFileError, StoreUnavailableError
+from .filters import OUTCOME_NAMES, Outcome, outcome_counts
+from .grid import Chunk, GridSpec
+
+CHUNK_SCHEMA_VERSION = 1
+META_PREFIX = b"graspgrid."
+HAND_FRAME = "ACRONYM hand frame: origin at the hand base, approach +z, fingers along +/-x; pose of hand in object frame"
+
+
+def _f(name: str, typ: pa.DataType, doc: str, unit: str | None = None, nullable: bool = False) -> pa.Field:
+    meta = {b"doc": doc.encode()}
+    if unit:
+        meta[b"unit"] = unit.encode()
+    return pa.field(name, typ, nullable=nullable, metadata=meta)
+
+
+SIM_COLUMNS = (
+    "sim_status",
+    "object_in_gripper",
+    "object_motion_during_closing_linear",
+    "object_motion_during_closing_angular",
+    "object_motion_during_shaking_linear",
+    "object_motion_during_shaking_angular",
+    "final_opening",
+)
+
+CHUNK_SCHEMA = pa.schema(
+    [
+        _f("grasp_id", pa.int64(), "grasp id in the object's grid"),
+        _f("orientation_index", pa.int32(), "index into the SO(3) Hopf grid of the spec's level"),
+        _f("position_x", pa.float64(), "hand origin x in the object frame", "m"),
+        _f("position_y", pa.float64(), "hand origin y in the object frame", "m"),
+        _f("position_z", pa.float64(), "hand origin z in the object frame", "m"),
+        _f("quat_w", pa.float64(), "hand orientation in the object frame, scalar part"),
+        _f("quat_x", pa.float64(), "hand orientation in the object frame, x"),
+        _f("quat_y", pa.float64(), "hand orientation in the object frame, y"),
+        _f("quat_z", pa.float64(), "hand orientation in the object frame, z"),
+        _f("outcome", pa.string(), "feasibility outcome: feasible / empty / collision"),
+        _f("sim_status", pa.string(), "simulation status ok / unstable; null if not simulated", nullable=True),
+        _f("object_in_gripper", pa.bool_(), "object still between the fingers after shaking", nullable=True),
+        _f("object_motion_during_closing_linear", pa.float64(), "integral of object linear speed rel. hand", "m", True),
+        _f("object_motion_during_closing_angular", pa.float64(), "integral of object angular speed rel. hand", "rad", True),
+        _f("object_motion_during_shaking_linear", pa.float64(), "integral of object linear speed rel. hand", "m", True),
+        _f("object_motion_during_shaking_angular", pa.float64(), "integral of object angular speed rel. hand", "rad", True),
+        _f("final_opening", pa.float64(), "distance between the pads at the end of the simulation", "m", True),
+    ]
+)
+
+
+@dataclass(frozen=True)
+class ChunkMeta:
+    """What a chunk file says about itself (its Parquet key-value metadata)."""
+
+    object_id: str
+    grid_spec: dict
+    grid_hash: str
+    chunk: int
+    id_start: int
+    id_stop: int
+    counts: dict[str, int]
+    include_rejected: bool
+    simulation_spec: dict | None = None
+
+    def to_kv(self) -> dict[bytes, bytes]:
+        d = {
+            "schema_version": CHUNK_SCHEMA_VERSION,
+            "object_id": self.object_id,
+            "grid_spec": self.grid_spec,
+            "grid_hash": self.grid_hash,
+            "chunk": self.chunk,
+            "id_start": self.id_start,
+            "id_stop": self.id_stop,
+            "counts": self.counts,
+            "include_rejected": self.include_rejected,
+            "simulation_spec": self.simulation_spec,
+            "hand_frame": HAND_FRAME,
+            "units": "m, rad; quaternions w,x,y,z",
+        }
+        return {META_PREFIX + k.encode(): json.dumps(v, sort_keys=True).encode() for k, v in d.items()}
+
+    @classmethod
+    def from_kv(cls, kv: dict[bytes, bytes] | None) -> "ChunkMeta":
+        kv = kv or {}
+        try:
+            d = {k[len(META_PREFIX) :].decode(): json.loads(v) for k, v in kv.items() if k.startswith(META_PREFIX)}
+            if d.get("schema_version") != CHUNK_SCHEMA_VERSION:
+                raise ChunkFileError(f"chunk schema version {d.get('schema_version')!r} != {CHUNK_SCHEMA_VERSION}")
+            return cls(
+                object_id=d["object_id"],
+                grid_spec=d["grid_spec"],
+                grid_hash=d["grid_hash"],
+                chunk=int(d["chunk"]),
+                id_start=int(d["id_start"]),
+                id_stop=int(d["id_stop"]),
+                counts={k: int(v) for k, v in d["counts"].items()},
+                include_rejected=bool(d["include_rejected"]),
+                simulation_spec=d.get("simulation_spec"),
+            )
+        except KeyError as e:
+            raise ChunkFileError(f"chunk file metadata lacks {e}") from None
+
+
+def chunk_relpath(object_id: str, grid_hash: str, chunk: int) -> str:
+    """Path of a chunk file relative to the results root (POSIX separators)."""
+    if not (isinstance(chunk, (int, np.integer)) and chunk >= 0):
+        raise ChunkFileError(f"chunk number must be a non-negative integer, got {chunk!r}")
+    for label, v in (("object id", object_id), ("grid hash", grid_hash)):
+        if not (v and v.isalnum()):
+            raise ChunkFileError(f"{label} must be alphanumeric, got {v!r}")
+    return f"object_id={object_id}/grid_hash={grid_hash}/chunk-{int(chunk):08d}.parquet"
+
+
+def chunk_table(chunk: Chunk, outcomes: np.ndarray, *, include_rejected: bool = False) -> pa.Table:
+    """The chunk's rows as an Arrow table in :data:`CHUNK_SCHEMA` (simulation columns null)."""
+    outcomes = np.asarray(outcomes, np.uint8)
+    if len(outcomes) != len(chunk):
+        raise ValueError(f"{len(outcomes)} outcomes for a chunk of {len(chunk)} poses")
+    keep = slice(None) if include_rejected else outcomes == Outcome.FEASIBLE
+    n = int(np.count_nonzero(keep)) if not include_rejected else len(chunk)
+    names = np.asarray(OUTCOME_NAMES, dtype=object)
+    cols = {
+        "grasp_id": chunk.ids[keep],
+        "orientation_index": chunk.orientation[keep].astype(np.int32),
+        "position_x": chunk.positions[keep, 0],
+        "position_y": chunk.positions[keep, 1],
+        "position_z": chunk.positions[keep, 2],
+        "quat_w": chunk.quats[keep, 0],
+        "quat_x": chunk.quats[keep, 1],
+        "quat_y": chunk.quats[keep, 2],
+        "quat_z": chunk.quats[keep, 3],
+        "outcome": names[outcomes[keep]],
+    }
+    arrays = [pa.array(cols[f.name], type=f.type) if f.name in cols else pa.nulls(n, f.type) for f in CHUNK_SCHEMA]
+    return pa.Table.from_arrays(arrays, schema=CHUNK_SCHEMA)
+
+
+def write_chunk(
+    root: str | os.PathLike,
+    object_id: str,
+    spec: GridSpec,
+    chunk: Chunk,
+    outcomes: np.ndarray,
+    *,
+    include_rejected: bool = False,
+) -> Path:
+    """Write a filtered chunk's file atomically under ``root``; returns its path."""
+    table = chunk_table(chunk, outcomes, include_rejected=include_rejected)
+    meta = ChunkMeta(
+        object_id=object_id,
+        grid_spec=spec.to_dict(),
+        grid_hash=spec.content_hash(),
+        chunk=chunk.index,
+        id_start=int(chunk.ids[0]) if len(chunk) else 0,
+        id_stop=int(chunk.ids[-1]) + 1 if len(chunk) else 0,
+        counts=outcome_counts(outcomes),
+        include_rejected=include_rejected,
+    )
+    path = Path(root) / chunk_relpath(object_id, meta.grid_hash, chunk.index)
+    write_table_atomic(table, meta, path)
+    return path
+
+
+def write_table_atomic(table: pa.Table, meta: ChunkMeta, path: Path) -> None:
+    """Write ``table`` with ``meta`` to ``path``: temp file in the same directory, fsync, rename."""
+    table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta.to_kv()})
+    path = Path(path)
+    tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex}"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:
+            pq.write_table(table, fh, compression="zstd", write_statistics=True)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+        _fsync_dir(path.parent)
+    except OSError as e:
+        raise StoreUnavailableError(f"cannot write chunk file {path}: {e}") from e
+    finally:
+        if tmp.exists():
+            tmp.unlink(missing_ok=True)
+
+
+def _fsync_dir(d: Path) -> None:
+    try:
+        fd = os.open(d, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def read_chunk(path: str | os.PathLike) -> tuple[pa.Table, ChunkMeta]:
+    """Read a chunk file and its metadata; raises :class:`ChunkFileError` if it is not one."""
+    try:
+        pf = pq.ParquetFile(path)
+        table = pf.read()
+    except (OSError, pa.ArrowInvalid) as e:
+        raise ChunkFileError(f"{path}: not a readable Parquet chunk file ({e})") from e
+    meta = ChunkMeta.from_kv(table.schema.metadata)
+    if not table.schema.remove_metadata().equals(CHUNK_SCHEMA.remove_metadata(), check_metadata=False):
+        raise ChunkFileError(f"{path}: columns do not match the chunk schema v{CHUNK_SCHEMA_VERSION}")
+    return table, meta

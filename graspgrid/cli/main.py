@@ -1,0 +1,46 @@
+"""``graspgrid`` command line. Each subcommand lives in its own module and registers here.
+
+Exit codes: 0 success, 2 bad usage or bad input (a :class:`DeterministicError`),
+3 a transient failure worth retrying (a :class:`RetryableError`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import DeterministicError, GraspGridError, RetryableError
+from . import cmd_filter, cmd_grid, cmd_run
+
+COMMANDS = [cmd_grid, cmd_filter, cmd_run]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="graspgrid",
+        description="Dense SE(3) grasp grids for the Franka Panda hand: enumerate, filter, simulate, evaluate.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for module in COMMANDS:
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except DeterministicError as e:
+        print(f"graspgrid {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except RetryableError as e:
+        print(f"graspgrid {args.command}: transient error (retry may succeed): {e}", file=sys.stderr)
+        return 3
+    except GraspGridError as e:  # pragma: no cover - every error is one of the two kinds
+        print(f"graspgrid {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,154 @@
+"""Feasibility filters: reject grasps that collide with the object or hold nothing.
+
+For each hand pose (hand frame in the object frame) the outcome is
+
+* ``collision`` — some part of the *open* gripper (palm or a finger) intersects the
+  object's solid;
+* ``empty`` — no collision, and no object volume lies in the closing region (the box
+  between the open pads);
+* ``feasible`` — neither: the grasp is worth simulating.
+
+"Intersects the solid" is decided exactly:
+
+1. FCL tests the part (a box) against the triangles of the object's BVH. This sees
+   surfaces only, so in addition
+2. a part wholly inside the object (its centre is contained in the solid), and
+3. an object wholly inside a part (an object vertex lies in the box)
+   also count as intersecting.
+
+A vectorised pre-pass avoids FCL where the answer is certain: the object surface is
+subdivided until no edge is longer than ``h``; every surface point is then within
+``h`` of a subdivision vertex, so a box whose bounding sphere (radius r, centre c)
+has no vertex within ``r + h`` of c cannot touch the surface, and containment of c
+alone decides it. Containment is only ever asked at points that far from the
+surface, where ray-parity tests are unambiguous.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import fcl
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+from .gripper import Box, GripperDescription
+from .objects import GraspObject
+from .transforms import quat_to_matrix
+
+
+class Outcome(IntEnum):
+    FEASIBLE = 0
+    EMPTY = 1
+    COLLISION = 2
+
+
+OUTCOME_NAMES = tuple(o.name.lower() for o in Outcome)  # ("feasible", "empty", "collision")
+
+SURFACE_SAMPLE_EDGE = 0.004  # m, max edge after subdivision (the h above)
+
+
+class FeasibilityFilter:
+    """Classifies hand poses against one object. Build once per object; not thread-safe."""
+
+    def __init__(self, obj: GraspObject, gripper: GripperDescription):
+        self.obj = obj
+        self.gripper = gripper
+        mesh = obj.mesh
+        self._mesh = mesh
+
+        bvh = fcl.BVHModel()
+        bvh.beginModel(len(mesh.vertices), len(mesh.faces))
+        bvh.addSubModel(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int32))
+        bvh.endModel()
+        self._obj_co = fcl.CollisionObject(bvh, fcl.Transform())
+        self._request = fcl.CollisionRequest()
+
+        v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=SURFACE_SAMPLE_EDGE)
+        edges = v[f[:, [1, 2, 0]]] - v[f]
+        self._h = float(np.sqrt((edges**2).sum(-1)).max())
+        self._tree = cKDTree(v)
+        self._probe_vertex = np.asarray(mesh.vertices[0], np.float64)  # for "object inside a box"
+
+        self._region = gripper.closing_region
+        self._parts = gripper.collision_parts
+        self._region_co = _box_object(self._region)
+        self._part_cos = [_box_object(b) for b in self._parts]
+
+    # ------------------------------------------------------------------ api
+
+    def classify(self, positions: np.ndarray, quats: np.ndarray) -> np.ndarray:
+        """Outcome per pose.
+
+        positions (N,3) [m] and quats (N,4) (w,x,y,z): hand frame in the object frame.
+        Returns (N,) uint8 :class:`Outcome` codes.
+        """
+        positions = np.asarray(positions, np.float64).reshape(-1, 3)
+        R = quat_to_matrix(np.asarray(quats, np.float64).reshape(-1, 4))
+        n = len(positions)
+        out = np.full(n, Outcome.EMPTY, dtype=np.uint8)
+        if n == 0:
+            return out
+        nonempty = self._intersects(self._region, self._region_co, positions, R, np.arange(n))
+        cand = np.flatnonzero(nonempty)
+        colliding = np.zeros(n, dtype=bool)
+        for part, co in zip(self._parts, self._part_cos):
+            todo = cand[~colliding[cand]]
+            if len(todo) == 0:
+                break
+            colliding[todo] = self._intersects(part, co, positions, R, todo)
+        out[cand] = np.where(colliding[cand], Outcome.COLLISION, Outcome.FEASIBLE)
+        return out
+
+    def classify_matrices(self, T: np.ndarray) -> np.ndarray:
+        """Like :meth:`classify` for (N,4,4) hand poses in the object frame."""
+        from .transforms import matrices_to_poses
+
+        p, q = matrices_to_poses(np.asarray(T))
+        return self.classify(p, q)
+
+    # ------------------------------------------------------------- internals
+
+    def _intersects(self, box: Box, co: fcl.CollisionObject, p: np.ndarray, R: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """(len(idx),) bool: does the box, at poses idx, intersect the object's solid?"""
+        c_local = np.asarray(box.center)
+        centers = p[idx] + (R[idx] @ c_local)
+        radius = float(np.linalg.norm(box.half_extents))
+        d, _ = self._tree.query(centers, distance_upper_bound=radius + self._h + 1e-9)
+        far = np.isinf(d)  # provably no surface point inside the box's bounding sphere
+        result = np.zeros(len(idx), dtype=bool)
+
+        near = np.flatnonzero(~far)
+        for j in near:
+            i = idx[j]
+            co.setTransform(fcl.Transform(R[i], centers[j]))
+            result[j] = fcl.collide(co, self._obj_co, self._request, fcl.CollisionResult()) > 0
+
+        # No surface contact: the box is wholly inside or wholly outside the solid
+        # (or the solid is wholly inside the box).
+        free = np.flatnonzero(~result)
+        if len(free):
+            inside = self._contains(centers[free])
+            v_local = np.einsum("nji,nj->ni", R[idx[free]], self._probe_vertex - p[idx[free]])
+            swallowed = box.contains(v_local)
+            result[free] = inside | swallowed
+        return result
+
+    def _contains(self, points: np.ndarray) -> np.ndarray:
+        lo, hi = self._mesh.bounds
+        maybe = np.all((points >= lo) & (points <= hi), axis=1)
+        res = np.zeros(len(points), dtype=bool)
+        if maybe.any():
+            res[maybe] = self._mesh.contains(points[maybe])
+        return res
+
+
+def _box_object(box: Box) -> fcl.CollisionObject:
+    return fcl.CollisionObject(fcl.Box(*box.size), fcl.Transform())
+
+
+def outcome_counts(outcomes: np.ndarray) -> dict[str, int]:
+    """{"feasible": n, "empty": n, "collision": n} for an array of outcome codes."""
+    c = np.bincount(np.asarray(outcomes, np.int64), minlength=len(Outcome))
+    return {name: int(c[o]) for o, name in zip(Outcome, OUTCOME_NAMES)}

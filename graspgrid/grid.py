@@ -1,0 +1,241 @@
+"""The dense SE(3) grasp grid of one object: lattice bounds, grasp ids and chunks.
+
+A grasp of the grid is (orientation ``o`` of the level-L Hopf grid, lattice point
+``p = step * (i, j, k)`` in the object frame, integers i, j, k). The lattice is
+anchored at the object-frame origin, so every orientation shares the same lattice
+points and grids of one object at the same step nest.
+
+Bound (per orientation)
+-----------------------
+A pose can only pass the filters if object volume lies in the gripper's closing
+region B (a box in the hand frame). With hand pose (R_o, p), B occupies
+``p + R_o B``, and that can only meet the object if it meets the object's
+axis-aligned bounding box [a, b]. Hence every admissible p lies in
+
+    [a - max_c (R_o c), b - min_c (R_o c)],   c over the 8 corners of B,
+
+per axis (an exact Minkowski difference of two axis-aligned boxes). Lattice points
+outside it are provably ``empty``. Widening by ``BOUND_MARGIN`` keeps the bound
+conservative under floating-point rounding.
+
+Ids
+---
+Orientation ``o`` owns the index box ``lo_o..hi_o`` (inclusive, 3 axes) with
+``n_o`` points. Grasp id = ``offset_o + ((i - lo_i) * ny + (j - lo_j)) * nz + (k - lo_k)``,
+``offset`` the exclusive prefix sum of ``n_o``: a bijection between
+[0, total) and (orientation, lattice point). Chunk k holds ids
+[k * chunk_size, min((k + 1) * chunk_size, total)).
+
+Everything here is a pure function of (object bounds, grid spec), computed with
+element-wise float64 arithmetic, so any process on any machine decodes chunk k of
+the same object and spec to the same poses. A :class:`GridPlan` is also small
+(36,864 x 6 int32 at L = 3) and can be shipped to workers as is.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ChunkRangeError, SpecError
+from .gripper import GripperDescription, get_gripper
+from .so3 import MAX_LEVEL, so3_grid
+from .transforms import quat_to_matrix
+
+GRID_SCHEMA_VERSION = 1
+BOUND_MARGIN = 1e-6  # m, added on each side of the analytic bound
+MIN_STEP, MAX_STEP = 0.001, 0.1  # m
+MIN_CHUNK, MAX_CHUNK = 1, 1 << 24
+DEFAULT_STEP = 0.005
+DEFAULT_LEVEL = 3
+DEFAULT_CHUNK_SIZE = 1 << 17  # 131,072 poses: a few seconds of filtering
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """What the grid is, independent of the object.
+
+    step : lattice spacing [m] (default 5 mm).
+    so3_level : Hopf grid level L (72 * 8^L orientations; L = 3 is 7.5°).
+    chunk_size : grasp ids per chunk.
+    gripper : name of the gripper description the bound and filters use.
+    """
+
+    step: float = DEFAULT_STEP
+    so3_level: int = DEFAULT_LEVEL
+    chunk_size: int = DEFAULT_CHUNK_SIZE
+    gripper: str = "franka_panda"
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.step, (int, float)) and math.isfinite(self.step)):
+            raise SpecError(f"step must be a number of metres, got {self.step!r}")
+        if not MIN_STEP <= self.step <= MAX_STEP:
+            raise SpecError(f"step must be in [{MIN_STEP}, {MAX_STEP}] m, got {self.step}")
+        if isinstance(self.so3_level, bool) or not isinstance(self.so3_level, int):
+            raise SpecError(f"so3_level must be an integer, got {self.so3_level!r}")
+        if not 0 <= self.so3_level <= MAX_LEVEL:
+            raise SpecError(f"so3_level must be in [0, {MAX_LEVEL}], got {self.so3_level}")
+        if isinstance(self.chunk_size, bool) or not isinstance(self.chunk_size, int):
+            raise SpecError(f"chunk_size must be an integer, got {self.chunk_size!r}")
+        if not MIN_CHUNK <= self.chunk_size <= MAX_CHUNK:
+            raise SpecError(f"chunk_size must be in [{MIN_CHUNK}, {MAX_CHUNK}], got {self.chunk_size}")
+        object.__setattr__(self, "step", float(self.step))
+        get_gripper(self.gripper)  # validates the name
+
+    def gripper_description(self) -> GripperDescription:
+        return get_gripper(self.gripper)
+
+    def to_dict(self) -> dict:
+        return {
+            "schema": GRID_SCHEMA_VERSION,
+            "step": self.step,
+            "so3_level": self.so3_level,
+            "chunk_size": self.chunk_size,
+            "gripper": self.gripper,
+            "gripper_hash": self.gripper_description().content_hash(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "GridSpec":
+        return cls(step=d["step"], so3_level=d["so3_level"], chunk_size=d["chunk_size"], gripper=d["gripper"])
+
+    def content_hash(self) -> str:
+        """Stable 16-hex-digit hash; changes when the grid, chunking or gripper geometry changes."""
+        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":")).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """A contiguous range of grasp ids with its decoded poses.
+
+    ids (N,) int64; orientation (N,) int32 index into the SO(3) grid;
+    positions (N,3) float64 [m], object frame; quats (N,4) float64 (w,x,y,z), hand in object frame.
+    """
+
+    index: int
+    ids: np.ndarray
+    orientation: np.ndarray
+    positions: np.ndarray
+    quats: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+@dataclass(frozen=True)
+class GridPlan:
+    """The grid of one object under one spec: per-orientation lattice boxes and id offsets."""
+
+    spec: GridSpec
+    object_bounds: np.ndarray  # (2,3) [m]
+    lo: np.ndarray = field(repr=False)  # (O,3) int64, inclusive lattice index bounds
+    hi: np.ndarray = field(repr=False)  # (O,3) int64
+    offsets: np.ndarray = field(repr=False)  # (O+1,) int64, offsets[o] = first id of orientation o
+
+    @classmethod
+    def build(cls, object_bounds: np.ndarray, spec: GridSpec) -> "GridPlan":
+        bounds = np.asarray(object_bounds, dtype=np.float64).reshape(2, 3)
+        quats = so3_grid(spec.so3_level)
+        lo_w, hi_w = position_bounds(bounds, quats, spec.gripper_description())
+        lo = np.ceil(lo_w / spec.step).astype(np.int64)
+        hi = np.floor(hi_w / spec.step).astype(np.int64)
+        counts = np.prod(np.maximum(hi - lo + 1, 0), axis=1)
+        offsets = np.zeros(len(quats) + 1, dtype=np.int64)
+        np.cumsum(counts, out=offsets[1:])
+        for a in (lo, hi, offsets):
+            a.setflags(write=False)
+        return cls(spec=spec, object_bounds=bounds, lo=lo, hi=hi, offsets=offsets)
+
+    # --------------------------------------------------------------- sizes
+
+    @property
+    def num_orientations(self) -> int:
+        return len(self.lo)
+
+    @property
+    def total(self) -> int:
+        """Number of grasps (poses) in the grid."""
+        return int(self.offsets[-1])
+
+    @property
+    def num_chunks(self) -> int:
+        return -(-self.total // self.spec.chunk_size)
+
+    def positions_per_orientation(self) -> np.ndarray:
+        return np.diff(self.offsets)
+
+    # --------------------------------------------------------------- ids
+
+    def decode(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Grasp ids (N,) -> (orientation index (N,) int32, lattice index (N,3) int64)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        if ids.size and (ids.min() < 0 or ids.max() >= self.total):
+            raise ChunkRangeError(f"grasp ids must be in [0, {self.total}), got [{ids.min()}, {ids.max()}]")
+        o = np.searchsorted(self.offsets, ids, side="right") - 1
+        local = ids - self.offsets[o]
+        n = self.hi[o] - self.lo[o] + 1
+        k = local % n[:, 2]
+        rest = local // n[:, 2]
+        j = rest % n[:, 1]
+        i = rest // n[:, 1]
+        ijk = np.stack([i, j, k], axis=1) + self.lo[o]
+        return o.astype(np.int32), ijk
+
+    def encode(self, orientation: np.ndarray, ijk: np.ndarray) -> np.ndarray:
+        """(orientation (N,), lattice index (N,3)) -> grasp ids (N,) int64; raises if outside the grid."""
+        o = np.asarray(orientation, dtype=np.int64)
+        ijk = np.asarray(ijk, dtype=np.int64).reshape(-1, 3)
+        if o.size and (o.min() < 0 or o.max() >= self.num_orientations):
+            raise ChunkRangeError(f"orientation index out of [0, {self.num_orientations})")
+        lo, hi = self.lo[o], self.hi[o]
+        if np.any((ijk < lo) | (ijk > hi)):
+            raise ChunkRangeError("lattice index outside the grid bound of its orientation")
+        n = hi - lo + 1
+        rel = ijk - lo
+        return self.offsets[o] + (rel[:, 0] * n[:, 1] + rel[:, 1]) * n[:, 2] + rel[:, 2]
+
+    def poses(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Grasp ids -> (orientation (N,), positions (N,3) [m], quats (N,4) w,x,y,z)."""
+        o, ijk = self.decode(ids)
+        return o, ijk * self.spec.step, so3_grid(self.spec.so3_level)[o]
+
+    # --------------------------------------------------------------- chunks
+
+    def chunk_range(self, k: int) -> tuple[int, int]:
+        """[start, stop) grasp ids of chunk k."""
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < self.num_chunks:
+            raise ChunkRangeError(f"chunk number must be an integer in [0, {self.num_chunks}), got {k!r}")
+        start = int(k) * self.spec.chunk_size
+        return start, min(start + self.spec.chunk_size, self.total)
+
+    def chunk(self, k: int) -> Chunk:
+        start, stop = self.chunk_range(k)
+        ids = np.arange(start, stop, dtype=np.int64)
+        o, pos, q = self.poses(ids)
+        return Chunk(index=int(k), ids=ids, orientation=o, positions=pos, quats=q)
+
+
+def position_bounds(
+    object_bounds: np.ndarray, quats: np.ndarray, gripper: GripperDescription
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-orientation box of hand positions whose closing region can meet the object's AABB.
+
+    object_bounds (2,3) [m]; quats (O,4) w,x,y,z -> (lo (O,3), hi (O,3)) [m], widened by BOUND_MARGIN.
+    """
+    R = quat_to_matrix(quats)  # (O,3,3)
+    corners = gripper.closing_region.corners()  # (8,3)
+    # R @ c for each corner, element-wise (no BLAS) so the bits are machine-independent
+    rc = (
+        R[:, None, :, 0] * corners[None, :, 0, None]
+        + R[:, None, :, 1] * corners[None, :, 1, None]
+        + R[:, None, :, 2] * corners[None, :, 2, None]
+    )  # (O,8,3)
+    a, b = object_bounds
+    lo = a - rc.max(axis=1) - BOUND_MARGIN
+    hi = b - rc.min(axis=1) + BOUND_MARGIN
+    return lo, hi
