@@ -1,0 +1,1 @@
+"""Job planning, dispatch to Ray, and the durable job ledger (see :mod:`scheduler.ledger`)."""

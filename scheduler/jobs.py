@@ -1,0 +1,84 @@
+"""Registering objects and planning jobs into chunks (no Ray here).
+
+A job spec (stored as JSON in the ledger) is::
+
+    {"object_id": str, "grid": GridSpec.to_dict() (step [m], so3_level, chunk_size, gripper),
+     "simulation": dict | None, "include_rejected": bool}
+
+Planning builds the object's :class:`graspgrid.grid.GridPlan` only to count poses
+and chunks (``total`` and ``num_chunks``); chunk k is the id range
+``[k * chunk_size, min((k + 1) * chunk_size, total))`` and each worker decodes its
+own poses, so nothing per chunk is materialised here.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+
+from graspgrid.errors import SpecError
+from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.objects import GraspObject
+from graspgrid.store import ResultsStore
+from workers.sim import build_sim_spec
+
+from .ledger import Ledger
+
+MAX_JOB_POSES = 10**12  # a billion-grasp job is fine; a trillion is a typo
+
+
+class UnknownObjectError(SpecError):
+    """The job names an object id that was never uploaded."""
+
+
+class IdempotencyConflictError(SpecError):
+    """An Idempotency-Key was reused with a different request body."""
+
+
+def register_object(ledger: Ledger, store: ResultsStore, obj: GraspObject) -> dict:
+    """Save ``obj``'s processed geometry in the store (workers load it by id) and record it; idempotent."""
+    store.put_object(obj.object_id, obj.to_ply_bytes())
+    return ledger.add_object(
+        obj.object_id, obj.name, obj.bounds.tolist(), float(obj.mass_properties.volume), bool(obj.repaired)
+    )
+
+
+def job_spec(object_id: str, grid: GridSpec, simulation: dict | None = None, include_rejected: bool = False) -> dict:
+    return {"object_id": object_id, "grid": grid.to_dict(), "simulation": simulation, "include_rejected": bool(include_rejected)}
+
+
+def submit_job(
+    ledger: Ledger,
+    object_id: str,
+    grid: GridSpec,
+    simulation: dict | None = None,
+    *,
+    include_rejected: bool = False,
+    idempotency_key: str | None = None,
+    max_poses: int = MAX_JOB_POSES,
+) -> tuple[dict, bool]:
+    """Plan and enqueue a job; returns (job row, created). Raises SpecError subclasses on bad input."""
+    meta = ledger.get_object(object_id)
+    if meta is None:
+        raise UnknownObjectError(f"unknown object id {object_id!r}: upload the mesh first (POST /v1/objects)")
+    build_sim_spec(simulation)  # validates (raises SpecError)
+    spec = job_spec(object_id, grid, simulation, include_rejected)
+    request_hash = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
+    if idempotency_key is not None:
+        # fast path without planning; create_job re-checks inside its transaction
+        for j in ledger.list_jobs_by_key(idempotency_key):
+            return _same_request(j, request_hash), False
+    plan = GridPlan.build(meta["bounds"], grid)
+    if plan.total > max_poses:
+        raise SpecError(f"the grid has {plan.total:,} poses, more than this service's limit of {max_poses:,}")
+    job, created = ledger.create_job(
+        object_id=object_id, spec=spec, grid_hash=grid.content_hash(), num_chunks=plan.num_chunks,
+        total_poses=plan.total, idempotency_key=idempotency_key, request_hash=request_hash,
+    )
+    return (job if created else _same_request(job, request_hash)), created
+
+
+def _same_request(job: dict, request_hash: str) -> dict:
+    if job["request_hash"] != request_hash:
+        raise IdempotencyConflictError("this Idempotency-Key was already used for a different job request")
+    return job

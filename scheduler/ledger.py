@@ -1,0 +1,297 @@
+"""The durable job ledger (SQLite): the source of truth for objects, jobs and chunks.
+
+Ray's own job and task status is never consulted to decide what is done: a chunk is
+done when, and only when, its row here says ``committed``. Schema:
+
+``objects``  object_id (content hash) · name · bounds (JSON, metres) · volume [m^3] · repaired
+``jobs``     job_id · idempotency_key (unique) · request_hash · object_id · spec (JSON job spec) ·
+             grid_hash · num_chunks · total_poses · next_chunk (dispatch cursor) · state ·
+             cancel_requested · chunks_done · chunks_failed · poses_done · feasible · empty ·
+             collision · simulated · sim_succeeded · rows · created/started/finished_at [unix s] · error ·
+             manifest_at (when the job's manifest was written to the store)
+``chunks``   (job_id, chunk) · state (running / pending / committed / failed) · submissions
+             (times the controller dispatched it) · attempts (executions started, incl. Ray's
+             own retries, as the worker counted them) · error · relpath · sha256 · bytes · rows ·
+             manifest (JSON) · updated_at
+
+Chunk rows are created lazily as the dispatch cursor ``next_chunk`` advances, so the
+ledger (and the controller's memory) grows only with the chunks dispatched so far,
+and in-memory state is bounded by the number in flight. Job counters are updated in
+the same transaction as a chunk's commit, and only when the chunk was not already
+committed: a chunk that runs twice (at-least-once delivery) is counted once, and
+progress never goes backwards.
+
+One controller process owns a ledger at a time. On start it calls :meth:`recover`,
+which turns chunks left ``running`` by a dead controller back into ``pending``.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import threading
+import time
+import uuid
+
+ACTIVE = ("queued", "running")
+TERMINAL = ("succeeded", "failed", "cancelled")
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS objects (
+  object_id TEXT PRIMARY KEY, name TEXT NOT NULL, bounds TEXT NOT NULL, volume REAL NOT NULL,
+  repaired INTEGER NOT NULL, created_at REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS jobs (
+  job_id TEXT PRIMARY KEY, idempotency_key TEXT UNIQUE, request_hash TEXT,
+  object_id TEXT NOT NULL, spec TEXT NOT NULL, grid_hash TEXT NOT NULL,
+  num_chunks INTEGER NOT NULL, total_poses INTEGER NOT NULL, next_chunk INTEGER NOT NULL DEFAULT 0,
+  state TEXT NOT NULL, cancel_requested INTEGER NOT NULL DEFAULT 0,
+  chunks_done INTEGER NOT NULL DEFAULT 0, chunks_failed INTEGER NOT NULL DEFAULT 0,
+  poses_done INTEGER NOT NULL DEFAULT 0, feasible INTEGER NOT NULL DEFAULT 0, empty INTEGER NOT NULL DEFAULT 0,
+  collision INTEGER NOT NULL DEFAULT 0, simulated INTEGER NOT NULL DEFAULT 0,
+  sim_succeeded INTEGER NOT NULL DEFAULT 0, rows INTEGER NOT NULL DEFAULT 0,
+  created_at REAL NOT NULL, started_at REAL, finished_at REAL, error TEXT, manifest_at REAL);
+CREATE TABLE IF NOT EXISTS chunks (
+  job_id TEXT NOT NULL, chunk INTEGER NOT NULL, state TEXT NOT NULL,
+  submissions INTEGER NOT NULL DEFAULT 0, attempts INTEGER NOT NULL DEFAULT 0, error TEXT,
+  relpath TEXT, sha256 TEXT, bytes INTEGER, rows INTEGER, manifest TEXT, updated_at REAL NOT NULL,
+  PRIMARY KEY (job_id, chunk)) WITHOUT ROWID;
+CREATE INDEX IF NOT EXISTS chunks_by_state ON chunks (job_id, state, chunk);
+CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs (state, created_at);
+"""
+
+
+class Ledger:
+    """Thread-safe access to one SQLite ledger file (``":memory:"`` for a throwaway one)."""
+
+    def __init__(self, path: str):
+        self.path = str(path)
+        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None, timeout=30)
+        self._db.row_factory = sqlite3.Row
+        self._lock = threading.RLock()
+        with self._lock:
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=FULL")
+            self._db.executescript(_SCHEMA)
+
+    def close(self) -> None:
+        with self._lock:
+            self._db.close()
+
+    def _tx(self):
+        return _Tx(self)
+
+    def ping(self) -> bool:
+        with self._lock:
+            return self._db.execute("SELECT 1").fetchone()[0] == 1
+
+    # ------------------------------------------------------------------ objects
+
+    def add_object(self, object_id: str, name: str, bounds: list, volume: float, repaired: bool) -> dict:
+        with self._tx() as db:
+            db.execute(
+                "INSERT OR IGNORE INTO objects VALUES (?,?,?,?,?,?)",
+                (object_id, name, json.dumps(bounds), volume, int(repaired), time.time()),
+            )
+        return self.get_object(object_id)
+
+    def get_object(self, object_id: str) -> dict | None:
+        with self._lock:
+            r = self._db.execute("SELECT * FROM objects WHERE object_id=?", (object_id,)).fetchone()
+        if r is None:
+            return None
+        d = dict(r)
+        d["bounds"] = json.loads(d["bounds"])
+        d["repaired"] = bool(d["repaired"])
+        return d
+
+    # ------------------------------------------------------------------ jobs
+
+    def create_job(self, *, object_id: str, spec: dict, grid_hash: str, num_chunks: int, total_poses: int,
+                   idempotency_key: str | None = None, request_hash: str | None = None) -> tuple[dict, bool]:
+        """Insert a queued job; with an idempotency key already used, return that job and False."""
+        with self._tx() as db:
+            if idempotency_key is not None:
+                r = db.execute("SELECT job_id FROM jobs WHERE idempotency_key=?", (idempotency_key,)).fetchone()
+                if r is not None:
+                    return self.get_job(r[0]), False
+            job_id = uuid.uuid4().hex
+            state = "queued" if num_chunks > 0 else "succeeded"
+            now = time.time()
+            db.execute(
+                "INSERT INTO jobs (job_id, idempotency_key, request_hash, object_id, spec, grid_hash, num_chunks,"
+                " total_poses, state, created_at, finished_at) VALUES (?,?,?,?,?,?,?,?,?,?,?)",
+                (job_id, idempotency_key, request_hash, object_id, json.dumps(spec, sort_keys=True), grid_hash,
+                 num_chunks, total_poses, state, now, None if num_chunks else now),
+            )
+        return self.get_job(job_id), True
+
+    def get_job(self, job_id: str) -> dict | None:
+        with self._lock:
+            r = self._db.execute("SELECT * FROM jobs WHERE job_id=?", (job_id,)).fetchone()
+        return _job(r) if r else None
+
+    def list_jobs_by_key(self, idempotency_key: str) -> list[dict]:
+        with self._lock:
+            return [_job(r) for r in self._db.execute("SELECT * FROM jobs WHERE idempotency_key=?", (idempotency_key,))]
+
+    def list_jobs(self, *, limit: int = 50, offset: int = 0, state: str | None = None) -> list[dict]:
+        q, args = "SELECT * FROM jobs", []
+        if state:
+            q, args = q + " WHERE state=?", [state]
+        q += " ORDER BY created_at DESC, job_id LIMIT ? OFFSET ?"
+        with self._lock:
+            return [_job(r) for r in self._db.execute(q, [*args, limit, offset])]
+
+    def job_errors(self, job_id: str, limit: int = 20) -> list[dict]:
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT chunk, state, attempts, error FROM chunks WHERE job_id=? AND error IS NOT NULL"
+                " ORDER BY state='failed' DESC, chunk LIMIT ?", (job_id, limit)).fetchall()
+        return [dict(r) for r in rows]
+
+    def attempt_stats(self, job_id: str) -> dict:
+        with self._lock:
+            r = self._db.execute(
+                "SELECT COALESCE(SUM(attempts),0), COALESCE(SUM(submissions),0), COALESCE(MAX(attempts),0),"
+                " COALESCE(SUM(attempts>1),0) FROM chunks WHERE job_id=?", (job_id,)).fetchone()
+        return {"attempts": r[0], "submissions": r[1], "max_attempts": r[2], "chunks_retried": r[3]}
+
+    def unpublished(self, limit: int = 100) -> list[str]:
+        """Ids of finished jobs whose manifest has not been written yet."""
+        with self._lock:
+            return [r[0] for r in self._db.execute(
+                f"SELECT job_id FROM jobs WHERE state IN {TERMINAL} AND manifest_at IS NULL LIMIT ?", (limit,))]
+
+    def mark_published(self, job_id: str) -> None:
+        with self._tx() as db:
+            db.execute("UPDATE jobs SET manifest_at=? WHERE job_id=?", (time.time(), job_id))
+
+    def request_cancel(self, job_id: str) -> dict | None:
+        with self._tx() as db:
+            db.execute("UPDATE jobs SET cancel_requested=1 WHERE job_id=?", (job_id,))
+            db.execute(
+                f"UPDATE jobs SET state='cancelled', finished_at=? WHERE job_id=? AND state IN {ACTIVE}",
+                (time.time(), job_id))
+        return self.get_job(job_id)
+
+    # ------------------------------------------------------------------ dispatch
+
+    def recover(self) -> int:
+        """After a controller restart: chunks it had in flight go back to pending. Returns how many."""
+        with self._tx() as db:
+            return db.execute(
+                "UPDATE chunks SET state='pending', updated_at=? WHERE state='running'", (time.time(),)).rowcount
+
+    def claim(self, n: int) -> list[tuple[str, int, dict]]:
+        """Mark up to ``n`` chunks running and return them as (job id, chunk, job spec), oldest job first."""
+        out: list[tuple[str, int, dict]] = []
+        if n <= 0:
+            return out
+        now = time.time()
+        with self._tx() as db:
+            jobs = db.execute(
+                f"SELECT job_id, spec, next_chunk, num_chunks, state FROM jobs WHERE state IN {ACTIVE}"
+                " AND cancel_requested=0 ORDER BY created_at, job_id").fetchall()
+            for j in jobs:
+                if len(out) >= n:
+                    break
+                spec = json.loads(j["spec"])
+                want = n - len(out)
+                ks = [r[0] for r in db.execute(
+                    "SELECT chunk FROM chunks WHERE job_id=? AND state='pending' ORDER BY chunk LIMIT ?",
+                    (j["job_id"], want))]
+                for k in ks:
+                    db.execute("UPDATE chunks SET state='running', submissions=submissions+1, updated_at=?"
+                               " WHERE job_id=? AND chunk=?", (now, j["job_id"], k))
+                start = j["next_chunk"]
+                stop = min(j["num_chunks"], start + want - len(ks))
+                db.executemany(
+                    "INSERT INTO chunks (job_id, chunk, state, submissions, updated_at) VALUES (?,?,'running',1,?)",
+                    [(j["job_id"], k, now) for k in range(start, stop)])
+                if stop > start:
+                    db.execute("UPDATE jobs SET next_chunk=? WHERE job_id=?", (stop, j["job_id"]))
+                ks += list(range(start, stop))
+                if ks and j["state"] == "queued":
+                    db.execute("UPDATE jobs SET state='running', started_at=COALESCE(started_at, ?) WHERE job_id=?",
+                               (now, j["job_id"]))
+                out += [(j["job_id"], k, spec) for k in ks]
+        return out
+
+    def commit_chunk(self, job_id: str, k: int, m: dict) -> bool:
+        """Record chunk ``k`` as committed with its manifest entry ``m``; False if it already was."""
+        counts = m.get("counts", {})
+        with self._tx() as db:
+            cur = db.execute(
+                "UPDATE chunks SET state='committed', attempts=MAX(attempts, ?), error=NULL, relpath=?, sha256=?,"
+                " bytes=?, rows=?, manifest=?, updated_at=? WHERE job_id=? AND chunk=? AND state!='committed'",
+                (int(m.get("attempt", 1)), m["relpath"], m["sha256"], m["bytes"], m["rows"],
+                 json.dumps(m, sort_keys=True), time.time(), job_id, k))
+            if cur.rowcount != 1:
+                return False
+            db.execute(
+                "UPDATE jobs SET chunks_done=chunks_done+1, poses_done=poses_done+?, feasible=feasible+?,"
+                " empty=empty+?, collision=collision+?, simulated=simulated+?, sim_succeeded=sim_succeeded+?,"
+                " rows=rows+? WHERE job_id=?",
+                (m["poses"], counts.get("feasible", 0), counts.get("empty", 0), counts.get("collision", 0),
+                 m.get("simulated", 0), m.get("sim_succeeded", 0), m["rows"], job_id))
+            self._maybe_finish(db, job_id)
+        return True
+
+    def fail_chunk(self, job_id: str, k: int, error: str, *, retry: bool, max_submissions: int, attempts: int = 0) -> str:
+        """A chunk's execution failed. Requeue it (``retry`` and submissions left) or fail it; returns the new state."""
+        with self._tx() as db:
+            r = db.execute("SELECT state, submissions FROM chunks WHERE job_id=? AND chunk=?", (job_id, k)).fetchone()
+            if r is None or r["state"] in ("committed", "failed"):
+                return r["state"] if r else "missing"
+            new = "pending" if retry and r["submissions"] < max_submissions else "failed"
+            db.execute("UPDATE chunks SET state=?, error=?, attempts=MAX(attempts, ?), updated_at=?"
+                       " WHERE job_id=? AND chunk=?", (new, error[:2000], attempts, time.time(), job_id, k))
+            if new == "failed":
+                db.execute("UPDATE jobs SET chunks_failed=chunks_failed+1 WHERE job_id=?", (job_id,))
+                self._maybe_finish(db, job_id)
+        return new
+
+    def _maybe_finish(self, db, job_id: str) -> None:
+        j = db.execute("SELECT num_chunks, chunks_done, chunks_failed, state FROM jobs WHERE job_id=?", (job_id,)).fetchone()
+        if j["state"] in ACTIVE and j["chunks_done"] + j["chunks_failed"] >= j["num_chunks"]:
+            state = "succeeded" if j["chunks_failed"] == 0 else "failed"
+            err = None if state == "succeeded" else f"{j['chunks_failed']} of {j['num_chunks']} chunks failed"
+            db.execute("UPDATE jobs SET state=?, finished_at=?, error=? WHERE job_id=?", (state, time.time(), err, job_id))
+
+    # ------------------------------------------------------------------ results
+
+    def chunk(self, job_id: str, k: int) -> dict | None:
+        with self._lock:
+            r = self._db.execute("SELECT * FROM chunks WHERE job_id=? AND chunk=?", (job_id, k)).fetchone()
+        return dict(r) if r else None
+
+    def committed(self, job_id: str, *, limit: int | None = None, offset: int = 0) -> list[dict]:
+        """Manifest entries of committed chunks, by chunk number."""
+        q = "SELECT manifest FROM chunks WHERE job_id=? AND state='committed' ORDER BY chunk LIMIT ? OFFSET ?"
+        with self._lock:
+            rows = self._db.execute(q, (job_id, -1 if limit is None else limit, offset)).fetchall()
+        return [json.loads(r[0]) for r in rows]
+
+
+class _Tx:
+    def __init__(self, ledger: Ledger):
+        self.ledger = ledger
+
+    def __enter__(self):
+        self.ledger._lock.acquire()
+        self.ledger._db.execute("BEGIN IMMEDIATE")
+        return self.ledger._db
+
+    def __exit__(self, exc_type, exc, tb):
+        try:
+            self.ledger._db.execute("COMMIT" if exc_type is None else "ROLLBACK")
+        finally:
+            self.ledger._lock.release()
+        return False
+
+
+def _job(r: sqlite3.Row) -> dict:
+    d = dict(r)
+    d["spec"] = json.loads(d["spec"])
+    d["cancel_requested"] = bool(d["cancel_requested"])
+    return d

@@ -1,0 +1,130 @@
+"""The Ray task that processes one chunk: filter (+ simulate) and store its Parquet file.
+
+Objects reach workers through the results store: the controller saves each
+object's processed geometry under ``objects/<id>.ply`` and workers load it by id.
+Each worker process keeps a small LRU cache of
+:class:`graspgrid.pipeline.ChunkProcessor` s keyed by (object id, grid hash,
+simulation hash, include_rejected), so the collision model (FCL BVH, KD-tree),
+the grid plan and, when simulating, the compiled MuJoCo model are built once per
+object per worker, not once per chunk. Ray reuses worker processes between
+tasks, so the cache pays across the chunks of a job.
+
+The task returns only a small manifest (counts, timings, path, checksum) — never
+pose data. It is idempotent: the chunk's file path is a function of the job and
+chunk, and a rerun replaces it.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import threading
+import time
+from collections import OrderedDict
+from pathlib import Path
+
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import ray
+
+from graspgrid.grid import GridSpec
+from graspgrid.objects import load_object
+from graspgrid.pipeline import ChunkProcessor
+from graspgrid.errors import ChunkFileError
+from graspgrid.store import ResultsStore
+
+from .sim import build_sim_spec, processor_kwargs, sim_spec_hash
+
+CACHE_SIZE = 4  # processors per worker process (each holds one object's BVH + grid plan)
+
+_lock = threading.Lock()
+_processors: "OrderedDict[tuple, ChunkProcessor]" = OrderedDict()
+_stores: dict[str, ResultsStore] = {}
+_scratch: str | None = None
+STATS = {"processor_builds": 0}
+
+
+def _store(uri: str) -> ResultsStore:
+    if uri not in _stores:
+        _stores[uri] = ResultsStore(uri)
+    return _stores[uri]
+
+
+def get_processor(store: ResultsStore, object_id: str, grid: dict, simulation: dict | None, include_rejected: bool):
+    """The cached processor for (object, grid, simulation), built on first use in this process."""
+    spec = GridSpec.from_dict(grid)
+    key = (object_id, spec.content_hash(), sim_spec_hash(simulation), bool(include_rejected))
+    with _lock:
+        proc = _processors.get(key)
+        if proc is not None:
+            _processors.move_to_end(key)
+            return proc
+    obj = load_object(store.get_object(object_id), file_type="ply", name=object_id)
+    if obj.object_id != object_id:
+        raise ChunkFileError(f"stored object {object_id} reloads as {obj.object_id}: the store copy is not that object")
+    proc = ChunkProcessor(obj, spec, include_rejected=include_rejected, **processor_kwargs(ChunkProcessor, build_sim_spec(simulation)))
+    with _lock:
+        _processors[key] = proc
+        STATS["processor_builds"] += 1
+        while len(_processors) > CACHE_SIZE:
+            _processors.popitem(last=False)
+    return proc
+
+
+def run_chunk(store_uri: str, job_id: str, object_id: str, grid: dict, simulation: dict | None, include_rejected: bool, k: int) -> dict:
+    """Process chunk ``k`` of a job and store its file; returns the chunk's manifest entry.
+
+    Plain function (also used in-process by the benchmark); :data:`process_chunk` is its Ray task.
+    """
+    global _scratch
+    t0 = time.perf_counter()
+    store = _store(store_uri)
+    attempt = store.mark_attempt(job_id, k)
+    proc = get_processor(store, object_id, grid, simulation, include_rejected)
+    if _scratch is None or not os.path.isdir(_scratch):
+        _scratch = tempfile.mkdtemp(prefix="graspgrid-worker-")
+    t1 = time.perf_counter()
+    summary = proc.process(k, _scratch)
+    local = Path(summary.path)
+    try:
+        data = local.read_bytes()
+        table = pq.read_table(local)
+    finally:
+        local.unlink(missing_ok=True)
+    relpath = local.relative_to(_scratch).as_posix()
+    t2 = time.perf_counter()
+    stored = store.write_chunk_bytes(job_id, relpath, data, k)
+    t3 = time.perf_counter()
+    simulated = int(table.column("sim_status").null_count) if "sim_status" in table.column_names else 0
+    simulated = table.num_rows - simulated
+    succeeded = 0
+    if simulated and "object_in_gripper" in table.column_names:
+        ok = pc.and_(pc.equal(table.column("sim_status"), "ok"), pc.fill_null(table.column("object_in_gripper"), False))
+        succeeded = int(pc.sum(pc.cast(ok, "int64")).as_py() or 0)
+    return {
+        "chunk": int(k),
+        "relpath": stored.relpath,
+        "sha256": stored.sha256,
+        "bytes": stored.bytes,
+        "rows": int(summary.rows),
+        "poses": int(summary.poses),
+        "counts": {key: int(v) for key, v in summary.counts.items()},
+        "simulated": simulated,
+        "sim_succeeded": succeeded,
+        "attempt": attempt,
+        "pid": os.getpid(),
+        "seconds": round(t3 - t0, 6),
+        "setup_seconds": round(t1 - t0, 6),
+        "compute_seconds": round(t2 - t1, 6),
+        "store_seconds": round(t3 - t2, 6),
+    }
+
+
+def cleanup_scratch() -> None:
+    if _scratch:
+        shutil.rmtree(_scratch, ignore_errors=True)
+
+
+process_chunk = ray.remote(num_cpus=1)(run_chunk)
+"""``run_chunk`` as a Ray task (one CPU). The scheduler sets ``max_retries`` and ``retry_exceptions``."""
