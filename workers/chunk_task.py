@@ -96,12 +96,7 @@ def run_chunk(store_uri: str, job_id: str, object_id: str, grid: dict, simulatio
     t2 = time.perf_counter()
     stored = store.write_chunk_bytes(job_id, relpath, data, k)
     t3 = time.perf_counter()
-    simulated = int(table.column("sim_status").null_count) if "sim_status" in table.column_names else 0
-    simulated = table.num_rows - simulated
-    succeeded = 0
-    if simulated and "object_in_gripper" in table.column_names:
-        ok = pc.and_(pc.equal(table.column("sim_status"), "ok"), pc.fill_null(table.column("object_in_gripper"), False))
-        succeeded = int(pc.sum(pc.cast(ok, "int64")).as_py() or 0)
+    simulated, succeeded = _sim_counts(summary, table)
     return {
         "chunk": int(k),
         "relpath": stored.relpath,
@@ -119,6 +114,17 @@ def run_chunk(store_uri: str, job_id: str, object_id: str, grid: dict, simulatio
         "compute_seconds": round(t2 - t1, 6),
         "store_seconds": round(t3 - t2, 6),
     }
+
+
+def _sim_counts(summary, table) -> tuple[int, int]:
+    """(simulated, succeeded = object still in the gripper) from the summary, or from the table's columns."""
+    if hasattr(summary, "simulated"):
+        return int(summary.simulated), int(getattr(summary, "succeeded", 0))
+    if "sim_status" not in table.column_names:
+        return 0, 0
+    simulated = table.num_rows - int(table.column("sim_status").null_count)
+    held = pc.fill_null(table.column("object_in_gripper"), False)
+    return simulated, int(pc.sum(pc.cast(held, "int64")).as_py() or 0)
 
 
 def cleanup_scratch() -> None:

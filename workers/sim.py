@@ -30,10 +30,12 @@ def build_sim_spec(d: dict | None):
         return None
     if not simulation_available():
         raise SpecError("this build has no simulation module (graspgrid.simulation); submit the job without 'simulation'")
-    mod = importlib.import_module("graspgrid.simulation")
-    cls = getattr(mod, "SimulationSpec", None)
+    cls = getattr(importlib.import_module("graspgrid.simulation"), "SimulationSpec", None)
     if cls is None:
-        raise SpecError("graspgrid.simulation has no SimulationSpec")
+        try:
+            cls = importlib.import_module("graspgrid.simulation.spec").SimulationSpec
+        except (ImportError, AttributeError):
+            raise SpecError("graspgrid.simulation has no SimulationSpec") from None
     try:
         return cls.from_dict(d) if hasattr(cls, "from_dict") else cls(**d)
     except SpecError:

@@ -1,10 +1,12 @@
 """``graspgrid run``: the built-in default job, and ``graspgrid fetch-ycb``.
 
 The default job grids the built-in 5 x 5 x 10 cm box at 1 cm / L = 1 (576
-orientations), filters every chunk and writes the chunk files under ``--out``,
-then prints a summary. It runs in-process until the distributed service
-exists; the same :class:`~graspgrid.pipeline.ChunkProcessor` is what the Ray
-workers call.
+orientations) and runs it through the distributed scheduler (``scheduler/``) on an
+embedded local Ray of two workers — the same ledger, dispatch loop, worker task
+and results store the REST controller uses — showing progress, then prints a
+summary and where the results are: ``<out>/jobs/<job id>/dataset`` (a Parquet
+dataset) and ``<out>/jobs/<job id>/manifest.json``. ``--in-process`` runs the same
+chunks in this process with no Ray (for comparison and debugging).
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from ..catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
-from ..pipeline import ChunkProcessor
 from .common import add_grid_args, add_object_args, object_from_args, print_json, spec_from_args
 
 DEFAULT_OUT = Path("results")
@@ -28,7 +29,10 @@ def register(sub) -> None:
     add_object_args(p, required=False)
     p.set_defaults(object="builtin:box")
     add_grid_args(p, step=0.01, level=1, chunk_size=16384)
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results directory (default ./results)")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results store directory (default ./results)")
+    p.add_argument("--workers", type=int, default=2, help="Ray workers (CPUs) of the embedded local Ray (default 2)")
+    p.add_argument("--ray-address", default=None, help="run on this Ray cluster instead of an embedded one")
+    p.add_argument("--in-process", action="store_true", help="no Ray: process the chunks in this process")
     p.set_defaults(func=run)
 
     p = sub.add_parser("fetch-ycb", help="download YCB object meshes into the local YCB directory")
@@ -38,46 +42,84 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..store import ResultsStore
+
     console = Console(stderr=True)
     obj = object_from_args(args)
     spec = spec_from_args(args)
+    store = ResultsStore(args.out)
+    if args.in_process:
+        return _run_in_process(console, obj, spec, args.out)
+
+    import ray
+
+    from scheduler.dispatch import Scheduler
+    from scheduler.jobs import register_object, submit_job
+    from scheduler.ledger import Ledger
+    from scheduler.raycluster import connect_ray
+
+    t0 = time.perf_counter()
+    ledger = Ledger(str(Path(args.out) / "ledger.sqlite"))
+    register_object(ledger, store, obj)
+    job, _ = submit_job(ledger, obj.object_id, spec)
+    info = connect_ray(args.ray_address, num_workers=args.workers)
+    console.print(
+        f"[bold]graspgrid run[/]: {obj.name} ({obj.object_id}), {job['total_poses']:,} poses in "
+        f"{job['num_chunks']} chunks on Ray ({info['mode']}, {info['cpus']} CPUs), job {job['job_id']}"
+    )
+    sched = Scheduler(ledger, store).start()
+    try:
+        with Progress(TextColumn("chunks"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                      console=console) as progress:
+            bar = progress.add_task("chunks", total=job["num_chunks"])
+            while True:
+                j = ledger.get_job(job["job_id"])
+                progress.update(bar, completed=j["chunks_done"] + j["chunks_failed"])
+                if j["state"] not in ("queued", "running") and j["manifest_at"] is not None:
+                    break
+                time.sleep(0.2)
+    finally:
+        sched.stop()
+        if info["mode"] == "embedded":
+            ray.shutdown()
+    wall = time.perf_counter() - t0
+    totals = {k: j[k] for k in ("feasible", "collision", "empty")}
+    dataset = Path(store.dataset_dir(j["job_id"]))
+    console.print(
+        f"{j['state']} in {wall:.1f} s: {j['chunks_done']}/{j['num_chunks']} chunks, {j['feasible']:,} feasible "
+        f"({100 * j['feasible'] / max(1, j['poses_done']):.2f} %), {j['collision']:,} collision, {j['empty']:,} empty"
+        + (f", {j['chunks_failed']} chunks FAILED: {j['error']}" if j["chunks_failed"] else "")
+        + f"\nresults: {dataset}\nmanifest: {dataset.parent / 'manifest.json'}"
+    )
+    print_json({
+        "job_id": j["job_id"], "state": j["state"], "object": obj.name, "object_id": obj.object_id,
+        "grid_hash": spec.content_hash(), "grid": spec.to_dict(), "poses": j["poses_done"], "chunks": j["num_chunks"],
+        "chunks_failed": j["chunks_failed"], "counts": totals, "rows": j["rows"], "seconds": round(wall, 3),
+        "workers": info["cpus"], "results": str(dataset), "manifest": str(dataset.parent / "manifest.json"),
+    })
+    return 0 if j["state"] == "succeeded" else 1
+
+
+def _run_in_process(console: Console, obj, spec, out: Path) -> int:
+    from ..pipeline import ChunkProcessor
+
     proc = ChunkProcessor(obj, spec)
     n = proc.plan.num_chunks
-    console.print(
-        f"[bold]graspgrid run[/]: {obj.name} ({obj.object_id}), {proc.plan.total:,} poses "
-        f"({proc.plan.num_orientations} orientations x {spec.step * 1000:g} mm lattice) in {n} chunks"
-    )
     totals = {"feasible": 0, "empty": 0, "collision": 0}
     t0 = time.perf_counter()
-    with Progress(
-        TextColumn("filtering"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(), console=console
-    ) as progress:
+    with Progress(TextColumn("filtering"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                  console=console) as progress:
         task = progress.add_task("chunks", total=n)
         for k in range(n):
-            s = proc.process(k, args.out)
-            for key, v in s.counts.items():
+            for key, v in proc.process(k, out).counts.items():
                 totals[key] += v
             progress.advance(task)
     wall = time.perf_counter() - t0
-    poses = sum(totals.values())
-    where = (args.out / f"object_id={obj.object_id}" / f"grid_hash={spec.content_hash()}").resolve()
-    console.print(
-        f"done in {wall:.1f} s: {totals['feasible']:,} feasible ({100 * totals['feasible'] / poses:.2f} %), "
-        f"{totals['collision']:,} collision, {totals['empty']:,} empty\nresults: {where}"
-    )
-    print_json(
-        {
-            "object": obj.name,
-            "object_id": obj.object_id,
-            "grid_hash": spec.content_hash(),
-            "grid": spec.to_dict(),
-            "poses": poses,
-            "chunks": n,
-            "counts": totals,
-            "seconds": round(wall, 3),
-            "results": str(where),
-        }
-    )
+    where = (out / f"object_id={obj.object_id}" / f"grid_hash={spec.content_hash()}").resolve()
+    console.print(f"done in {wall:.1f} s: {totals['feasible']:,} feasible\nresults: {where}")
+    print_json({"object": obj.name, "object_id": obj.object_id, "grid_hash": spec.content_hash(), "grid": spec.to_dict(),
+                "poses": sum(totals.values()), "chunks": n, "counts": totals, "seconds": round(wall, 3),
+                "results": str(where)})
     return 0
 
 

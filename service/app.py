@@ -1,0 +1,104 @@
+"""The FastAPI application: ``create_app(settings)``; ``serve(settings)`` runs it with uvicorn.
+
+Routes (OpenAPI at ``/openapi.json``, docs at ``/docs``): ``GET /healthz`` (liveness),
+``GET /readyz`` (ledger, store, Ray and dispatch loop ready), and under ``/v1`` (bearer
+token required) objects and jobs (:mod:`service.routes_objects`, :mod:`service.routes_jobs`).
+Error mapping: a core :class:`~graspgrid.errors.DeterministicError` (bad mesh, spec out of
+bounds) is 422 with its message; an unknown object or job 404; a reused Idempotency-Key
+with another body 409; a :class:`~graspgrid.errors.RetryableError` 503; a body over the
+limit 413.
+"""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+
+import ray
+from fastapi import FastAPI, Request
+from fastapi.responses import JSONResponse
+
+from graspgrid.errors import DeterministicError, RetryableError
+from scheduler.jobs import IdempotencyConflictError, UnknownObjectError
+
+from . import routes_jobs, routes_objects
+from .deps import ControllerDep
+from .middleware import BodySizeLimit
+from .models import Health
+from .runtime import Controller
+from .settings import Settings
+
+log = logging.getLogger("graspgrid.service")
+
+
+def create_app(settings: Settings | None = None, controller: Controller | None = None) -> FastAPI:
+    settings = settings or Settings()
+    controller = controller or Controller(settings)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        if controller.scheduler is None:
+            controller.start()
+        yield
+        controller.stop()
+
+    app = FastAPI(
+        title="graspgrid controller",
+        version="1",
+        summary="Dense SE(3) grasp grids (A Billion Ways to Grasp) as a distributed job service",
+        description="Upload a mesh, submit a grid job, poll it, read its Parquet results. Lengths in metres, "
+        "angles in radians, quaternions (w, x, y, z). Every /v1 route needs `Authorization: Bearer <token>`.",
+        lifespan=lifespan,
+    )
+    app.state.controller = controller
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.include_router(routes_objects.router)
+    app.include_router(routes_jobs.router)
+
+    @app.get("/healthz", response_model=Health, tags=["health"])
+    def healthz() -> Health:
+        """Liveness: the process answers."""
+        return Health(status="ok")
+
+    @app.get("/readyz", response_model=Health, tags=["health"], responses={503: {"model": Health}})
+    def readyz(c: ControllerDep):
+        """Readiness: ledger, results store, Ray and the dispatch loop all usable."""
+        checks = {"ledger": False, "store": False, "ray": False, "dispatch": False}
+        try:
+            checks["ledger"] = bool(c.ledger and c.ledger.ping())
+            checks["store"] = bool(c.store and c.store.fs.get_file_info(c.store.root) is not None)
+            checks["ray"] = ray.is_initialized()
+            checks["dispatch"] = bool(c.scheduler and c.scheduler.alive)
+        except Exception as e:  # readiness must answer, never raise
+            log.warning("readiness check failed: %s", e)
+        ok = all(checks.values())
+        body = Health(status="ready" if ok else "not ready", checks=checks)
+        return JSONResponse(body.model_dump(), status_code=200 if ok else 503)
+
+    @app.exception_handler(UnknownObjectError)
+    async def _unknown(request: Request, exc: UnknownObjectError):
+        return JSONResponse({"detail": str(exc)}, status_code=404)
+
+    @app.exception_handler(IdempotencyConflictError)
+    async def _conflict(request: Request, exc: IdempotencyConflictError):
+        return JSONResponse({"detail": str(exc)}, status_code=409)
+
+    @app.exception_handler(DeterministicError)
+    async def _bad_input(request: Request, exc: DeterministicError):
+        return JSONResponse({"detail": f"{type(exc).__name__}: {exc}"}, status_code=422)
+
+    @app.exception_handler(RetryableError)
+    async def _transient(request: Request, exc: RetryableError):
+        return JSONResponse({"detail": f"{type(exc).__name__}: {exc}"}, status_code=503, headers={"Retry-After": "5"})
+
+    return app
+
+
+def serve(settings: Settings | None = None) -> None:
+    """Run the controller with uvicorn until interrupted."""
+    import uvicorn
+
+    settings = settings or Settings()
+    app = create_app(settings)
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info", access_log=False,
+                timeout_graceful_shutdown=10)

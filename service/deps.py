@@ -1,0 +1,59 @@
+"""FastAPI dependencies, as ``Annotated`` aliases: the controller's parts and bearer-token auth."""
+
+from __future__ import annotations
+
+import hmac
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from graspgrid.store import ResultsStore
+from scheduler.dispatch import Scheduler
+from scheduler.ledger import Ledger
+
+from .runtime import Controller
+from .settings import Settings
+
+_bearer = HTTPBearer(auto_error=False, description="the controller's token (GRASPGRID_TOKEN)")
+
+
+def get_controller(request: Request) -> Controller:
+    return request.app.state.controller
+
+
+def get_settings(request: Request) -> Settings:
+    return request.app.state.controller.settings
+
+
+def get_ledger(c: Annotated[Controller, Depends(get_controller)]) -> Ledger:
+    return c.ledger
+
+
+def get_store(c: Annotated[Controller, Depends(get_controller)]) -> ResultsStore:
+    return c.store
+
+
+def get_scheduler(c: Annotated[Controller, Depends(get_controller)]) -> Scheduler:
+    return c.scheduler
+
+
+def require_token(
+    settings: Annotated[Settings, Depends(get_settings)],
+    creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+) -> None:
+    """401 unless the request carries ``Authorization: Bearer <token>`` (compared in constant time)."""
+    if settings.token is None:  # dev mode
+        return
+    expected = settings.token.get_secret_value().encode()
+    given = creds.credentials.encode() if creds is not None and creds.scheme.lower() == "bearer" else b""
+    if not hmac.compare_digest(given, expected):
+        raise HTTPException(401, "missing or wrong bearer token", headers={"WWW-Authenticate": "Bearer"})
+
+
+ControllerDep = Annotated[Controller, Depends(get_controller)]
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+LedgerDep = Annotated[Ledger, Depends(get_ledger)]
+StoreDep = Annotated[ResultsStore, Depends(get_store)]
+SchedulerDep = Annotated[Scheduler, Depends(get_scheduler)]
+Authorized = Depends(require_token)

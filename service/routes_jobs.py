@@ -1,0 +1,124 @@
+"""``/v1/jobs``: submit, list, inspect, cancel, results manifest, chunk download."""
+
+from __future__ import annotations
+
+import time
+from typing import Annotated
+
+from fastapi import APIRouter, Header, HTTPException, Path, Query, Response
+from fastapi.concurrency import run_in_threadpool
+
+from graspgrid.grid import GridSpec
+from scheduler.dispatch import manifest
+from scheduler.jobs import submit_job
+from scheduler.ledger import Ledger
+
+from .deps import Authorized, LedgerDep, SchedulerDep, SettingsDep, StoreDep
+from .models import JobList, JobRequest, JobState, JobStatus, Manifest
+
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Authorized])
+JobId = Annotated[str, Path(max_length=64, description="job id (32 hex digits)")]
+NOT_FOUND = {404: {"description": "unknown job"}}
+
+
+def job_status(ledger: Ledger, job: dict) -> JobStatus:
+    now = time.time()
+    elapsed = ((job["finished_at"] or now) - job["started_at"]) if job["started_at"] else 0.0
+    rate = job["poses_done"] / elapsed if elapsed > 0 else 0.0
+    remaining = job["total_poses"] - job["poses_done"]
+    eta = None if job["state"] not in ("queued", "running") else (remaining / rate if rate > 0 else None)
+    return JobStatus(
+        job_id=job["job_id"], state=job["state"], object_id=job["object_id"], grid_hash=job["grid_hash"],
+        spec=job["spec"], cancel_requested=job["cancel_requested"], created_at=job["created_at"],
+        started_at=job["started_at"], finished_at=job["finished_at"],
+        chunks={"total": job["num_chunks"], "done": job["chunks_done"], "failed": job["chunks_failed"]},
+        poses={"total": job["total_poses"], "enumerated": job["poses_done"], "feasible": job["feasible"],
+               "empty": job["empty"], "collision": job["collision"], "simulated": job["simulated"],
+               "succeeded": job["sim_succeeded"]},
+        rows=job["rows"], throughput=round(rate, 3), eta_s=None if eta is None else round(eta, 3),
+        attempts=ledger.attempt_stats(job["job_id"]), error=job["error"], errors=ledger.job_errors(job["job_id"]),
+    )
+
+
+def _job_or_404(ledger: Ledger, job_id: str) -> dict:
+    job = ledger.get_job(job_id)
+    if job is None:
+        raise HTTPException(404, f"unknown job {job_id!r}")
+    return job
+
+
+@router.post("", response_model=JobStatus, status_code=201,
+             responses={200: {"description": "an earlier submission with this Idempotency-Key"},
+                        404: {"description": "unknown object"}, 409: {"description": "Idempotency-Key reused"},
+                        422: {"description": "spec out of bounds (reason given)"}})
+def create_job(
+    req: JobRequest,
+    response: Response,
+    ledger: LedgerDep,
+    scheduler: SchedulerDep,
+    settings: SettingsDep,
+    idempotency_key: Annotated[str | None, Header(min_length=1, max_length=128, pattern=r"^[!-~]+$")] = None,
+) -> JobStatus:
+    """Plan a job (object, grid spec, chunk size, optional simulation) into chunks and queue it."""
+    grid = GridSpec(step=req.grid.step, so3_level=req.grid.so3_level, chunk_size=req.chunk_size, gripper=req.grid.gripper)
+    job, created = submit_job(ledger, req.object_id, grid, req.simulation, include_rejected=req.include_rejected,
+                              idempotency_key=idempotency_key, max_poses=settings.max_job_poses)
+    if created:
+        scheduler.wake()
+    else:
+        response.status_code = 200
+    return job_status(ledger, job)
+
+
+@router.get("", response_model=JobList)
+def list_jobs(
+    ledger: LedgerDep,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+    state: JobState | None = None,
+) -> JobList:
+    jobs = ledger.list_jobs(limit=limit, offset=offset, state=state)
+    return JobList(jobs=[job_status(ledger, j) for j in jobs], limit=limit, offset=offset)
+
+
+@router.get("/{job_id}", response_model=JobStatus, responses=NOT_FOUND)
+def get_job(job_id: JobId, ledger: LedgerDep) -> JobStatus:
+    return job_status(ledger, _job_or_404(ledger, job_id))
+
+
+@router.post("/{job_id}/cancel", response_model=JobStatus, responses=NOT_FOUND)
+def cancel_job(job_id: JobId, ledger: LedgerDep, scheduler: SchedulerDep) -> JobStatus:
+    """Stop dispatching the job's chunks and cancel those in flight (a finished job is left as it is)."""
+    _job_or_404(ledger, job_id)
+    job = ledger.request_cancel(job_id)
+    scheduler.wake()
+    return job_status(ledger, job)
+
+
+@router.get("/{job_id}/results", response_model=Manifest, responses=NOT_FOUND)
+def job_results(
+    job_id: JobId, ledger: LedgerDep, store: StoreDep,
+    limit: Annotated[int, Query(ge=1, le=100_000)] = 10_000,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+) -> Manifest:
+    """The job's manifest so far: committed chunks with rows and sha256 (a page of them), and the dataset's place."""
+    _job_or_404(ledger, job_id)
+    m = manifest(ledger, store, job_id)
+    m["chunks"] = m["chunks"][offset : offset + limit]
+    return Manifest(**m, limit=limit, offset=offset)
+
+
+@router.get("/{job_id}/chunks/{chunk}", response_class=Response, responses={
+    200: {"content": {"application/vnd.apache.parquet": {}}, "description": "the chunk's Parquet file"}, **NOT_FOUND})
+async def download_chunk(
+    job_id: JobId, ledger: LedgerDep, store: StoreDep,
+    chunk: Annotated[int, Path(ge=0, le=1 << 40, description="chunk number")],
+) -> Response:
+    """Download one committed chunk's Parquet file by its number."""
+    _job_or_404(ledger, job_id)
+    row = ledger.chunk(job_id, chunk)
+    if row is None or row["state"] != "committed":
+        raise HTTPException(404, f"chunk {chunk} of job {job_id} is not committed")
+    data = await run_in_threadpool(store.read_chunk_bytes, job_id, row["relpath"])
+    return Response(data, media_type="application/vnd.apache.parquet", headers={
+        "ETag": f'"{row["sha256"]}"', "Content-Disposition": f'attachment; filename="chunk-{chunk:08d}.parquet"'})

@@ -1,0 +1,55 @@
+"""``/v1/objects``: upload a mesh (raw body), get an object's metadata."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Path, Query, Request
+from fastapi.concurrency import run_in_threadpool
+
+from graspgrid.errors import EmptyMeshError
+from graspgrid.objects import load_object
+from scheduler.jobs import register_object
+
+from .deps import Authorized, LedgerDep, StoreDep
+from .models import OBJECT_ID, MeshFormat, ObjectInfo
+
+router = APIRouter(prefix="/v1/objects", tags=["objects"], dependencies=[Authorized])
+
+_MESH_BODY = {
+    "requestBody": {
+        "required": True,
+        "description": "the mesh file's bytes (coordinates in metres unless `scale` is given)",
+        "content": {"application/octet-stream": {"schema": {"type": "string", "format": "binary"}}},
+    }
+}
+
+
+@router.post("", status_code=201, response_model=ObjectInfo, openapi_extra=_MESH_BODY,
+             responses={413: {"description": "body too large"}, 422: {"description": "not a usable mesh (reason given)"}})
+async def upload_object(
+    request: Request,
+    ledger: LedgerDep,
+    store: StoreDep,
+    format: Annotated[MeshFormat, Query(description="mesh file format")],
+    scale: Annotated[float | None, Query(gt=0, le=1000, description="multiply coordinates by this to get metres")] = None,
+    name: Annotated[str | None, Query(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")] = None,
+) -> ObjectInfo:
+    """Upload a mesh; it is repaired/validated into a closed solid and stored. Returns its content-hash id."""
+    body = await request.body()
+    if not body:
+        raise EmptyMeshError("the request body is empty: send the mesh file's bytes")
+    obj = await run_in_threadpool(load_object, body, file_type=format, scale=scale, name=name or "object")
+    meta = await run_in_threadpool(register_object, ledger, store, obj)
+    return ObjectInfo(**{k: meta[k] for k in ObjectInfo.model_fields})
+
+
+@router.get("/{object_id}", response_model=ObjectInfo, responses={404: {"description": "unknown object"}})
+def get_object(object_id: Annotated[str, Path(max_length=64)], ledger: LedgerDep) -> ObjectInfo:
+    meta = ledger.get_object(object_id)
+    if meta is None:
+        raise HTTPException(404, f"unknown object {object_id!r}")
+    return ObjectInfo(**{k: meta[k] for k in ObjectInfo.model_fields})
+
+
+__all__ = ["router", "OBJECT_ID"]

@@ -1,0 +1,52 @@
+"""The controller's long-lived parts: Ray connection, ledger, store and dispatch loop."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+
+from graspgrid.store import ResultsStore
+from scheduler.dispatch import Scheduler
+from scheduler.ledger import Ledger
+from scheduler.raycluster import connect_ray
+
+from .settings import Settings
+
+log = logging.getLogger("graspgrid.service")
+
+
+class Controller:
+    """Owns one ledger + store and runs the scheduler on the connected Ray cluster."""
+
+    def __init__(self, settings: Settings):
+        self.settings = settings
+        self.ray_info: dict = {}
+        self.ledger: Ledger | None = None
+        self.store: ResultsStore | None = None
+        self.scheduler: Scheduler | None = None
+
+    def start(self) -> "Controller":
+        s = self.settings
+        self.store = ResultsStore(s.store)
+        d = os.path.dirname(os.path.abspath(s.ledger))
+        os.makedirs(d, exist_ok=True)
+        self.ledger = Ledger(s.ledger)
+        # ray.init installs its own SIGTERM handler (exit at once); keep the server's graceful one.
+        prev = signal.getsignal(signal.SIGTERM) if threading.current_thread() is threading.main_thread() else None
+        self.ray_info = connect_ray(s.ray_address, num_workers=s.local_workers, node_ip=s.node_ip)
+        if prev is not None:
+            signal.signal(signal.SIGTERM, prev)
+        self.scheduler = Scheduler(
+            self.ledger, self.store, max_in_flight=s.max_in_flight or None,
+            max_retries=s.max_retries, max_submissions=s.max_submissions,
+        ).start()
+        log.info("controller up: store %s, ledger %s, ray %s", self.store.display_uri, s.ledger, self.ray_info)
+        return self
+
+    def stop(self) -> None:
+        if self.scheduler:
+            self.scheduler.stop()
+        if self.ledger:
+            self.ledger.close()

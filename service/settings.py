@@ -1,0 +1,47 @@
+"""Controller settings, from ``GRASPGRID_*`` environment variables (pydantic-settings).
+
+Fails fast: without ``GRASPGRID_TOKEN`` the controller refuses to start unless
+``GRASPGRID_DEV_MODE=1`` (then every route is open: use it on loopback only).
+"""
+
+from __future__ import annotations
+
+from pydantic import AliasChoices, Field, SecretStr, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+MiB = 1 << 20
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="GRASPGRID_", extra="ignore")
+
+    token: SecretStr | None = Field(None, description="bearer token clients must send (>= 16 characters)")
+    dev_mode: bool = Field(False, description="allow starting without a token (local development only)")
+    store: str = Field("results", description="results store: a directory or a pyarrow.fs URI such as s3://bucket/prefix")
+    ledger: str = Field("graspgrid-ledger.sqlite", description="path of the SQLite job ledger")
+    ray_address: str | None = Field(
+        None, validation_alias=AliasChoices("GRASPGRID_RAY_ADDRESS", "RAY_ADDRESS"),
+        description="join this Ray cluster; unset: start an embedded local Ray",
+    )
+    local_workers: int = Field(2, ge=1, le=256, description="CPUs (= concurrent chunk tasks) of the embedded Ray")
+    node_ip: str = Field("127.0.0.2", description="node IP of the embedded Ray (a loopback address)")
+    max_in_flight: int = Field(0, ge=0, le=100_000, description="chunk tasks in flight at most (0: 2 x cluster CPUs)")
+    max_retries: int = Field(4, ge=0, le=100, description="Ray retries per chunk task (worker death, RetryableError)")
+    max_submissions: int = Field(3, ge=1, le=100, description="controller resubmissions of a chunk after Ray gave up")
+    max_body_bytes: int = Field(64 * MiB, ge=1024, le=4096 * MiB, description="largest request body [bytes]; larger: 413")
+    max_job_poses: int = Field(10**12, ge=1, description="largest grid a job may have [poses]")
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+
+    @model_validator(mode="after")
+    def _token_required(self) -> "Settings":
+        if self.token is None or not self.token.get_secret_value():
+            if not self.dev_mode:
+                raise ValueError(
+                    "GRASPGRID_TOKEN is not set: refusing to start without authentication "
+                    "(set GRASPGRID_TOKEN, or GRASPGRID_DEV_MODE=1 for local development)"
+                )
+            self.token = None
+        elif len(self.token.get_secret_value()) < 16:
+            raise ValueError("GRASPGRID_TOKEN must be at least 16 characters")
+        return self
