@@ -1,0 +1,304 @@
+"""Fast exact feasibility filter: bulk certificates per orientation, the exact filter on the band.
+
+:class:`FastFeasibilityFilter` returns, for every pose, exactly what
+:class:`graspgrid.filters.FeasibilityFilter` (the *reference*) returns. Equality holds by
+construction: a pose is decided here only when a certificate proves what the reference
+will answer; every other pose ("the band") is handed to the reference's own per-box
+routine, on the same arrays, so it gets the reference's answer bit for bit.
+
+Definitions (the reference's semantics)
+---------------------------------------
+For one gripper box ``B`` (closing region, palm, finger: axis-aligned in the hand frame)
+at a pose, the reference's ``intersects(B)`` is
+
+    FCL(B vs the surface triangles) OR contains(centre of B) OR (mesh vertex 0 in B),
+
+and the outcome is ``collision`` if intersects(part) for some part (collision takes
+precedence), else ``feasible`` if intersects(region), else ``empty``. FCL has its own tolerance for
+grazing contacts (~1e-6 m); this filter never decides a box whose distance to the
+surface is within ``DELTA`` (20 µm) of zero, so that tolerance cannot matter.
+
+Certificates (per orientation, in the hand frame)
+-------------------------------------------------
+The surface is sampled by the vertices ``V`` of a midpoint subdivision of the mesh
+(every edge <= ``h``): each sample is a point of the surface, and every surface point
+is within ``h`` of a sample. For one orientation ``R`` the samples are rotated once,
+``W = R^T V``, and binned into cubic cells of edge ``a`` with a 3-D summed-area table
+(integral image); a pose at position ``p`` puts the object's surface at ``W - R^T p``,
+so "samples inside B" is an axis-aligned box count, 8 table look-ups.
+
+* **hit**: a sample lies in a cell wholly inside ``B`` shrunk by ``DELTA``. That
+  surface point is at depth >= DELTA inside B, so FCL reports contact: intersects.
+* **clear**: no sample lies in any cell meeting ``B`` grown by ``h + DELTA``. Then no
+  surface point is within DELTA of B (FCL: no contact; vertex 0 is a surface point, so
+  not in B) and B is wholly inside or wholly outside the solid; intersects =
+  contains(centre of B). That is read from an object-frame label grid: connected
+  components of surface-free cells, one ``mesh.contains`` call per component (or the
+  reference's own containment test where the centre's cell is not certified).
+* otherwise: the band, decided by the reference.
+
+Units: metres; quaternions (w, x, y, z); poses are the hand frame (ACRONYM
+convention, approach +z, fingers along ±x) in the object frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+from scipy import ndimage
+
+from .filters import FeasibilityFilter, Outcome
+from .gripper import Box, GripperDescription
+from .objects import GraspObject
+from .transforms import quat_to_matrix
+
+DELTA = 2e-5  # m, margin kept from every grazing contact (>> FCL's ~1e-6 m tolerance)
+DEFAULT_CELL = 0.0015  # m, summed-area-table cell edge a
+DEFAULT_SAMPLE_EDGE = 0.0015  # m, subdivision edge h of the surface samples
+LABEL_CELL = 0.002  # m, cell edge of the object-frame inside/outside label grid
+MIN_GROUP = 48  # orientations with fewer poses go straight to the reference
+
+
+@dataclass
+class FilterStats:
+    """Counters of how poses were decided (box tests, summed over calls)."""
+
+    poses: int = 0
+    reference_poses: int = 0  # poses of small orientation groups sent wholly to the reference
+    box_tests: int = 0  # (pose, box) pairs examined in bulk
+    band: dict[str, int] = field(default_factory=dict)  # per box name: (pose, box) pairs sent to the reference
+
+    def band_total(self) -> int:
+        return int(sum(self.band.values()))
+
+
+class FastFeasibilityFilter:
+    """Same API and outcomes as :class:`FeasibilityFilter`, much faster on grid chunks.
+
+    obj, gripper : as for the reference.
+    cell : summed-area-table cell edge [m]; sample_edge : surface sample spacing [m].
+    reference : an existing reference filter of the same object/gripper to reuse.
+    Not thread-safe (like the reference).
+    """
+
+    def __init__(
+        self,
+        obj: GraspObject,
+        gripper: GripperDescription,
+        *,
+        cell: float = DEFAULT_CELL,
+        sample_edge: float = DEFAULT_SAMPLE_EDGE,
+        reference: FeasibilityFilter | None = None,
+    ):
+        self.obj = obj
+        self.gripper = gripper
+        self.ref = reference if reference is not None else FeasibilityFilter(obj, gripper)
+        self.cell = float(cell)
+        mesh = obj.mesh
+        v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=sample_edge)
+        edges = v[f[:, [1, 2, 0]]] - v[f]
+        self.h = float(np.sqrt((edges**2).sum(-1)).max())  # covering radius bound of the samples
+        self._samples = np.ascontiguousarray(v, np.float64)
+        self._labels = _LabelGrid(mesh, self._samples, self.h, self.ref)
+        self._region = gripper.closing_region
+        self._parts = gripper.collision_parts
+        self.stats = FilterStats()
+
+    # ------------------------------------------------------------------ api
+
+    def classify(self, positions: np.ndarray, quats: np.ndarray) -> np.ndarray:
+        """Outcome per pose, identical to :meth:`FeasibilityFilter.classify`.
+
+        positions (N,3) [m] and quats (N,4) (w,x,y,z): hand frame in the object frame.
+        Returns (N,) uint8 :class:`~graspgrid.filters.Outcome` codes.
+        """
+        positions = np.asarray(positions, np.float64).reshape(-1, 3)
+        quats = np.asarray(quats, np.float64).reshape(-1, 4)
+        n = len(positions)
+        out = np.full(n, Outcome.EMPTY, dtype=np.uint8)
+        if n == 0:
+            return out
+        self.stats.poses += n
+        # Grid chunks are orientation-major: split into runs of one (bitwise equal) quaternion.
+        change = np.flatnonzero(np.any(quats[1:] != quats[:-1], axis=1)) + 1
+        starts = np.concatenate(([0], change, [n]))
+        small = []
+        for s0, s1 in zip(starts[:-1], starts[1:]):
+            if s1 - s0 < MIN_GROUP:
+                small.append(np.arange(s0, s1))
+            else:
+                out[s0:s1] = self._classify_orientation(positions[s0:s1], quats[s0:s1])
+        if small:
+            idx = np.concatenate(small)
+            self.stats.reference_poses += len(idx)
+            out[idx] = self.ref.classify(positions[idx], quats[idx])
+        return out
+
+    def classify_matrices(self, T: np.ndarray) -> np.ndarray:
+        """Like :meth:`classify` for (N,4,4) hand poses in the object frame."""
+        from .transforms import matrices_to_poses
+
+        p, q = matrices_to_poses(np.asarray(T))
+        return self.classify(p, q)
+
+    # ------------------------------------------------------------- internals
+
+    def _classify_orientation(self, P: np.ndarray, quats: np.ndarray) -> np.ndarray:
+        """Outcomes of poses P (n,3) [m] that all share one orientation (quats (n,4), equal rows)."""
+        n = len(P)
+        R = quat_to_matrix(quats[:1])[0]  # the reference's rotation, bit for bit
+        table = _SummedAreaTable(self._samples @ R, self.cell)  # samples in the hand frame
+        Q = P @ R  # (n,3): R^T p, how far the pose shifts the object in the hand frame
+        out = np.full(n, Outcome.EMPTY, dtype=np.uint8)
+        ref = self.ref
+
+        # Parts first (collision takes precedence): bulk certificates, then the
+        # reference on each part's band, in the reference's part order.
+        colliding = np.zeros(n, bool)
+        band = []
+        for k, part in enumerate(self._parts):
+            todo = np.flatnonzero(~colliding)
+            if len(todo) == 0:
+                break
+            hit, clear = self._certify(part, table, Q[todo])
+            colliding[todo[hit]] = True
+            cl = todo[clear]
+            if len(cl):
+                colliding[cl] = self._centre_inside(part, P[cl], R)
+            band.append((k, part, todo[~hit & ~clear]))
+        for k, part, idx in band:
+            idx = idx[~colliding[idx]]
+            if len(idx):
+                colliding[idx] = self._reference(part, ref._part_cos[k], P[idx], R)
+        out[colliding] = Outcome.COLLISION
+
+        # The closing region of the collision-free poses.
+        free = np.flatnonzero(~colliding)
+        if len(free):
+            hit, clear = self._certify(self._region, table, Q[free])
+            holds = hit
+            cl = np.flatnonzero(clear)
+            if len(cl):
+                holds[cl] = self._centre_inside(self._region, P[free[cl]], R)
+            amb = np.flatnonzero(~hit & ~clear)
+            if len(amb):
+                holds[amb] = self._reference(self._region, ref._region_co, P[free[amb]], R)
+            out[free[holds]] = Outcome.FEASIBLE
+        return out
+
+    def _reference(self, box: Box, co, P: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """The reference's own intersects(box) at poses P (m,3) of rotation R (3,3): the band."""
+        self.stats.band[box.name] = self.stats.band.get(box.name, 0) + len(P)
+        Rs = np.broadcast_to(R, (len(P), 3, 3))
+        return self.ref._intersects(box, co, P, Rs, np.arange(len(P)))
+
+    def _certify(self, box: Box, table: "_SummedAreaTable", Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(hit, clear) bool arrays for the box at hand-frame shifts Q (m,3); see the module docstring."""
+        self.stats.box_tests += len(Q)
+        lo = Q + box.lo
+        hi = Q + box.hi
+        hit = table.any_inner(lo + DELTA, hi - DELTA)
+        grow = self.h + DELTA
+        clear = ~hit
+        if clear.any():
+            clear[clear] = ~table.any_outer(lo[clear] - grow, hi[clear] + grow)
+        return hit, clear
+
+    def _centre_inside(self, box: Box, P: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """contains(centre of box) at poses P (m,3), rotation R (3,3), where the box keeps DELTA off the surface."""
+        return self._labels.contains(P + R @ np.asarray(box.center))
+
+
+class _SummedAreaTable:
+    """Counts of points (m,3) [m] in axis-aligned boxes, via cells of edge ``a`` [m]."""
+
+    def __init__(self, pts: np.ndarray, a: float):
+        self.a = a
+        self.origin = pts.min(axis=0) - a
+        ijk = ((pts - self.origin) * (1.0 / a)).astype(np.int64)  # >= 1 (origin is one cell out)
+        n = ijk.max(axis=0) + 2
+        self.n = n
+        flat = (ijk[:, 0] * n[1] + ijk[:, 1]) * n[2] + ijk[:, 2]
+        counts = np.bincount(flat, minlength=int(np.prod(n))).astype(np.int32).reshape(n)
+        S = np.zeros(n + 1, np.int32)  # S[i,j,k] = points in cells [0,i) x [0,j) x [0,k)
+        np.cumsum(counts, axis=0, out=S[1:, 1:, 1:])
+        np.cumsum(S[1:, 1:, 1:], axis=1, out=S[1:, 1:, 1:])
+        np.cumsum(S[1:, 1:, 1:], axis=2, out=S[1:, 1:, 1:])
+        self.S = S.ravel()
+        self.dims = n + 1
+
+    def _count(self, i0: np.ndarray, i1: np.ndarray) -> np.ndarray:
+        """Points in cells [i0, i1) (int (m,3) each, clipped here)."""
+        n = self.n
+        i0 = np.clip(i0, 0, n)
+        i1 = np.clip(i1, 0, n)
+        np.maximum(i1, i0, out=i1)
+        _, d1, d2 = self.dims
+        S = self.S
+        x0, y0, z0 = i0[:, 0] * (d1 * d2), i0[:, 1] * d2, i0[:, 2]
+        x1, y1, z1 = i1[:, 0] * (d1 * d2), i1[:, 1] * d2, i1[:, 2]
+        return (
+            S[x1 + y1 + z1] - S[x0 + y1 + z1] - S[x1 + y0 + z1] - S[x1 + y1 + z0]
+            + S[x0 + y0 + z1] + S[x0 + y1 + z0] + S[x1 + y0 + z0] - S[x0 + y0 + z0]
+        )  # fmt: skip
+
+    def any_inner(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(m,) bool: some point lies in a cell wholly inside [lo, hi] (m,3 each)."""
+        inv = 1.0 / self.a
+        i0 = np.ceil((lo - self.origin) * inv).astype(np.int64)
+        i1 = np.floor((hi - self.origin) * inv).astype(np.int64)
+        return self._count(i0, i1) > 0
+
+    def any_outer(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(m,) bool: some point lies in a cell that meets [lo, hi] (m,3 each)."""
+        inv = 1.0 / self.a
+        i0 = np.floor((lo - self.origin) * inv).astype(np.int64)
+        i1 = np.floor((hi - self.origin) * inv).astype(np.int64) + 1
+        return self._count(i0, i1) > 0
+
+
+class _LabelGrid:
+    """Inside/outside of points that keep away from the surface, in the object frame.
+
+    Cells (edge LABEL_CELL) holding a sample, and their 26 neighbours, may meet the
+    surface (every surface point is within h <= the cell edge of a sample). The other
+    cells form connected sets the surface does not cross: each is wholly inside or
+    wholly outside the solid, decided by one containment test at a cell centre.
+    Points in a possibly-surface cell go to the reference's containment test.
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh, samples: np.ndarray, h: float, ref: FeasibilityFilter):
+        a = max(LABEL_CELL, h)
+        self.a = a
+        self.ref = ref
+        lo, hi = np.asarray(mesh.bounds, np.float64)
+        self.origin = lo - 2 * a
+        n = np.floor((hi + 2 * a - self.origin) / a).astype(np.int64) + 1
+        self.n = n
+        occ = np.zeros(n, bool)
+        ijk = np.floor((samples - self.origin) / a).astype(np.int64)
+        occ[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
+        surf = ndimage.binary_dilation(occ, structure=np.ones((3, 3, 3), bool))
+        comp, ncomp = ndimage.label(~surf)  # 6-connected components of surface-free cells
+        label = np.zeros(ncomp + 1, np.int8)  # 0: possibly surface -> ask the reference
+        if ncomp:
+            first = ndimage.minimum_position(comp, comp, index=np.arange(1, ncomp + 1))
+            centres = self.origin + (np.asarray(first, np.float64).reshape(-1, 3) + 0.5) * a
+            inside = ref._contains(centres)
+            label[1:] = np.where(inside, 1, -1)
+        self.cell_label = label[comp]  # (n) int8: 1 inside, -1 outside, 0 unknown
+
+    def contains(self, pts: np.ndarray) -> np.ndarray:
+        """(m,) bool for points (m,3) [m] that are farther than the cell diagonal from the surface."""
+        ijk = np.floor((pts - self.origin) / self.a).astype(np.int64)
+        outside_grid = np.any((ijk < 0) | (ijk >= self.n), axis=1)
+        res = np.zeros(len(pts), bool)
+        ok = np.flatnonzero(~outside_grid)  # the grid covers the object's bounds: beyond it is outside
+        lab = self.cell_label[ijk[ok, 0], ijk[ok, 1], ijk[ok, 2]]
+        res[ok] = lab == 1
+        unk = ok[lab == 0]
+        if len(unk):
+            res[unk] = self.ref._contains(pts[unk])
+        return res
