@@ -16,13 +16,14 @@ from contextlib import asynccontextmanager
 
 import ray
 from fastapi import FastAPI, Request
+from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import JSONResponse
 
 from graspgrid.errors import DeterministicError, RetryableError
 from scheduler.jobs import IdempotencyConflictError, UnknownObjectError
 
 from . import routes_jobs, routes_objects
-from .deps import ControllerDep
+from .deps import Authorized, ControllerDep
 from .middleware import BodySizeLimit
 from .models import Health
 from .runtime import Controller
@@ -49,11 +50,21 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
         description="Upload a mesh, submit a grid job, poll it, read its Parquet results. Lengths in metres, "
         "angles in radians, quaternions (w, x, y, z). Every /v1 route needs `Authorization: Bearer <token>`.",
         lifespan=lifespan,
+        **({} if settings.public_docs else {"openapi_url": None, "docs_url": None, "redoc_url": None}),
     )
     app.state.controller = controller
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.include_router(routes_objects.router)
     app.include_router(routes_jobs.router)
+
+    if not settings.public_docs:  # the schema and docs need the token too
+        @app.get("/openapi.json", include_in_schema=False, dependencies=[Authorized])
+        def openapi_json():
+            return JSONResponse(app.openapi())
+
+        @app.get("/docs", include_in_schema=False, dependencies=[Authorized])
+        def docs():
+            return get_swagger_ui_html(openapi_url="/openapi.json", title="graspgrid controller")
 
     @app.get("/healthz", response_model=Health, tags=["health"])
     def healthz() -> Health:
