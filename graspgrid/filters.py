@@ -3,7 +3,7 @@
 For each hand pose (hand frame in the object frame) the outcome is
 
 * ``collision`` — some part of the *open* gripper (palm or a finger) intersects the
-  object's solid;
+  object's solid (whatever the closing region holds: collision takes precedence);
 * ``empty`` — no collision, and no object volume lies in the closing region (the box
   between the open pads);
 * ``feasible`` — neither: the grasp is worth simulating.
@@ -90,15 +90,19 @@ class FeasibilityFilter:
         out = np.full(n, Outcome.EMPTY, dtype=np.uint8)
         if n == 0:
             return out
-        nonempty = self._intersects(self._region, self._region_co, positions, R, np.arange(n))
-        cand = np.flatnonzero(nonempty)
+        # Collision takes precedence: a pose that hits the object is `collision` whether
+        # or not its closing region holds anything.
         colliding = np.zeros(n, dtype=bool)
         for part, co in zip(self._parts, self._part_cos):
-            todo = cand[~colliding[cand]]
+            todo = np.flatnonzero(~colliding)
             if len(todo) == 0:
                 break
             colliding[todo] = self._intersects(part, co, positions, R, todo)
-        out[cand] = np.where(colliding[cand], Outcome.COLLISION, Outcome.FEASIBLE)
+        out[colliding] = Outcome.COLLISION
+        free = np.flatnonzero(~colliding)
+        if len(free):
+            holds = self._intersects(self._region, self._region_co, positions, R, free)
+            out[free[holds]] = Outcome.FEASIBLE
         return out
 
     def classify_matrices(self, T: np.ndarray) -> np.ndarray:

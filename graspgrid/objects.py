@@ -180,7 +180,9 @@ def _parse(data: bytes, file_type: str) -> trimesh.Trimesh:
     mesh.update_faces(_drop_fins(mesh.faces))
     mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:
-        raise DegenerateMeshError("every triangle of the mesh is degenerate (zero area)")
+        raise DegenerateMeshError(
+            "the mesh encloses no volume: every triangle is degenerate (zero area) or a duplicated zero-volume fin"
+        )
     return mesh
 
 
