@@ -162,8 +162,21 @@ def chunk_relpath(object_id: str, grid_hash: str, chunk: int) -> str:
     return f"object_id={object_id}/grid_hash={grid_hash}/chunk-{int(chunk):08d}.parquet"
 
 
-def chunk_table(chunk: Chunk, outcomes: np.ndarray, *, include_rejected: bool = False) -> pa.Table:
-    """The chunk's rows as an Arrow table in :data:`CHUNK_SCHEMA` (simulation columns null)."""
+def chunk_table(
+    chunk: Chunk,
+    outcomes: np.ndarray,
+    *,
+    include_rejected: bool = False,
+    sim_columns: dict[str, list] | None = None,
+) -> pa.Table:
+    """The chunk's rows as an Arrow table in :data:`CHUNK_SCHEMA`.
+
+    ``sim_columns`` (optional) maps each of :data:`SIM_COLUMNS` to one value per
+    *feasible* pose of the chunk, in id order (what
+    ``graspgrid.simulation.SimulationResult.columns()`` returns); rows not simulated
+    (rejected poses written with ``include_rejected``) stay null. Without it every
+    simulation column is null.
+    """
     outcomes = np.asarray(outcomes, np.uint8)
     if len(outcomes) != len(chunk):
         raise ValueError(f"{len(outcomes)} outcomes for a chunk of {len(chunk)} poses")
@@ -182,8 +195,39 @@ def chunk_table(chunk: Chunk, outcomes: np.ndarray, *, include_rejected: bool = 
         "quat_z": chunk.quats[keep, 3],
         "outcome": names[outcomes[keep]],
     }
+    if sim_columns is not None:
+        feasible_rows = np.flatnonzero(outcomes[keep] == Outcome.FEASIBLE)
+        for name in SIM_COLUMNS:
+            values = sim_columns[name]
+            if len(values) != len(feasible_rows):
+                raise ValueError(f"{len(values)} values of {name} for {len(feasible_rows)} feasible poses")
+            full: list = [None] * n
+            for r, v in zip(feasible_rows.tolist(), values):
+                full[r] = v
+            cols[name] = full
     arrays = [pa.array(cols[f.name], type=f.type) if f.name in cols else pa.nulls(n, f.type) for f in CHUNK_SCHEMA]
     return pa.Table.from_arrays(arrays, schema=CHUNK_SCHEMA)
+
+
+def with_sim_columns(table: pa.Table, sim_columns: dict[str, list]) -> pa.Table:
+    """``table`` (a chunk table) with its simulation columns set for its ``feasible`` rows, in row order.
+
+    Other rows get nulls. Used to fill the simulation columns of a chunk file written by
+    ``graspgrid filter``.
+    """
+    outcome = np.asarray(table.column("outcome").to_pylist(), dtype=object)
+    rows = np.flatnonzero(outcome == OUTCOME_NAMES[Outcome.FEASIBLE])
+    n = table.num_rows
+    for name in SIM_COLUMNS:
+        values = sim_columns[name]
+        if len(values) != len(rows):
+            raise ValueError(f"{len(values)} values of {name} for {len(rows)} feasible rows")
+        full: list = [None] * n
+        for r, v in zip(rows.tolist(), values):
+            full[r] = v
+        i = table.schema.get_field_index(name)
+        table = table.set_column(i, CHUNK_SCHEMA.field(name), pa.array(full, type=CHUNK_SCHEMA.field(name).type))
+    return table
 
 
 def write_chunk(
@@ -194,9 +238,17 @@ def write_chunk(
     outcomes: np.ndarray,
     *,
     include_rejected: bool = False,
+    sim_columns: dict[str, list] | None = None,
+    simulation_spec: dict | None = None,
 ) -> Path:
-    """Write a filtered chunk's file atomically under ``root``; returns its path."""
-    table = chunk_table(chunk, outcomes, include_rejected=include_rejected)
+    """Write a filtered (and optionally simulated) chunk's file atomically under ``root``; returns its path.
+
+    ``sim_columns``: see :func:`chunk_table`; ``simulation_spec``: the spec's ``to_dict()``,
+    stored in the file metadata (required with ``sim_columns``).
+    """
+    if (sim_columns is None) != (simulation_spec is None):
+        raise ValueError("sim_columns and simulation_spec go together")
+    table = chunk_table(chunk, outcomes, include_rejected=include_rejected, sim_columns=sim_columns)
     meta = ChunkMeta(
         object_id=object_id,
         grid_spec=spec.to_dict(),
@@ -206,6 +258,7 @@ def write_chunk(
         id_stop=int(chunk.ids[-1]) + 1 if len(chunk) else 0,
         counts=outcome_counts(outcomes),
         include_rejected=include_rejected,
+        simulation_spec=simulation_spec,
     )
     path = Path(root) / chunk_relpath(object_id, meta.grid_hash, chunk.index)
     write_table_atomic(table, meta, path)

@@ -73,3 +73,14 @@ class ChunkFileError(DeterministicError):
 
 class StoreUnavailableError(RetryableError):
     """The results store could not be reached or written (I/O error, timeout)."""
+
+
+# --- simulation -------------------------------------------------------------------
+
+
+class SimulationDivergedError(DeterministicError):
+    """A grasp simulation diverged (NaN, runaway velocity, a MuJoCo warning).
+
+    Deterministic: the same grasp and spec diverge again. The simulator records the
+    grasp as ``unstable`` instead of failing its chunk.
+    """

@@ -1,0 +1,169 @@
+"""``graspgrid simulate``: label grasps in MuJoCo.
+
+Two forms:
+
+* ``graspgrid simulate --object REF --poses FILE.npy --out FILE.parquet`` — arbitrary
+  grasps: (N,4,4) hand poses in the object frame (metres, the ACRONYM hand frame). The
+  output has one row per pose (``pose_index``, position, quaternion w,x,y,z, and the
+  simulation columns of the chunk schema); its metadata carries the simulation spec.
+* ``graspgrid simulate --object REF --chunks PATH [PATH ...]`` — fill the simulation
+  columns of chunk files written by ``graspgrid filter`` (files, or directories searched
+  for ``chunk-*.parquet``), in place and atomically.
+
+The simulation spec is the default :class:`~graspgrid.simulation.SimulationSpec`, with
+``--density`` and ``--timestep`` applied, or the JSON file given with ``--spec``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ChunkFileError, SpecError, StoreUnavailableError
+from .common import add_object_args, object_from_args, print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate grasps in MuJoCo (poses file, or fill chunk files)")
+    add_object_args(p)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--poses", type=Path, help="(N,4,4) .npy hand poses in the object frame [m]")
+    src.add_argument("--chunks", type=Path, nargs="+", metavar="PATH", help="chunk files or result directories to fill")
+    p.add_argument("--out", type=Path, help="output Parquet file (with --poses)")
+    p.add_argument("--spec", type=Path, help="simulation spec JSON (SimulationSpec.to_dict()); overrides the defaults")
+    p.add_argument("--timestep", type=float, default=None, help="integration step [s] (default 0.002)")
+    p.add_argument("--threads", type=int, default=1, help="rollout threads (results do not depend on it)")
+    p.add_argument("--batch-size", type=int, default=64, help="grasps per rollout call")
+    p.add_argument("--cache-dir", type=Path, default=None, help="convex decomposition cache (default ~/.cache/graspgrid/coacd)")
+    p.set_defaults(func=run)
+
+
+def sim_spec_from_args(args):
+    from ..simulation.spec import SimulationSpec
+
+    if args.spec is not None:
+        try:
+            d = json.loads(Path(args.spec).read_text())
+        except (OSError, ValueError) as e:
+            raise SpecError(f"{args.spec}: not a readable JSON simulation spec ({e})") from None
+        spec = SimulationSpec.from_dict(d)
+    else:
+        spec = SimulationSpec(density=float(args.density))
+    if args.timestep is not None:
+        spec = spec.with_timestep(args.timestep)
+    return spec
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..simulation.rollout import GraspSimulator
+
+    if args.poses is not None and args.out is None:
+        raise SpecError("--poses needs --out FILE.parquet")
+    if args.threads < 1 or args.batch_size < 1:
+        raise SpecError("--threads and --batch-size must be >= 1")
+    spec = sim_spec_from_args(args)
+    obj = object_from_args(args)
+    poses = _load_poses(args.poses) if args.poses is not None else None
+    files = _chunk_files(args.chunks) if args.chunks is not None else None
+    with GraspSimulator(obj, spec, nthread=args.threads, batch_size=args.batch_size, cache_dir=args.cache_dir) as sim:
+        if poses is not None:
+            res = sim.simulate(poses)
+            _write_poses_result(args.out, obj, spec, poses, res)
+            summary = {"poses": len(res), "succeeded": res.succeeded, "unstable": res.unstable, "out": str(args.out)}
+            seconds = res.seconds
+        else:
+            from ..pipeline import simulate_chunk_file
+
+            n = ok = bad = 0
+            seconds = 0.0
+            for f in files:
+                s = simulate_chunk_file(f, obj, sim)
+                n, ok, bad, seconds = n + s.simulated, ok + s.succeeded, bad + s.unstable, seconds + s.sim_seconds
+                print(f"{f}: {s.simulated} simulated, {s.succeeded} held, {s.unstable} unstable")
+            summary = {"files": len(files), "poses": n, "succeeded": ok, "unstable": bad}
+    summary.update(
+        {
+            "object": obj.name,
+            "object_id": obj.object_id,
+            "sim_hash": spec.content_hash(),
+            "success_rate": summary["succeeded"] / summary["poses"] if summary["poses"] else None,
+            "grasps_per_second": summary["poses"] / seconds if seconds else None,
+        }
+    )
+    print_json(summary)
+    return 0
+
+
+def _load_poses(path: Path) -> np.ndarray:
+    try:
+        T = np.load(path, allow_pickle=False)
+    except (OSError, ValueError) as e:
+        raise SpecError(f"{path}: not a readable .npy array ({e})") from None
+    if T.ndim != 3 or T.shape[1:] != (4, 4) or not np.issubdtype(T.dtype, np.number):
+        raise SpecError(f"{path}: poses must be a numeric (N,4,4) array, got {T.dtype} {T.shape}")
+    T = T.astype(np.float64)
+    if not np.all(np.isfinite(T)):
+        raise SpecError(f"{path}: poses contain NaN/inf")
+    R = T[:, :3, :3]
+    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max() if len(T) else 0.0
+    if err > 1e-6 or (len(T) and np.abs(np.linalg.det(R) - 1).max() > 1e-6):
+        raise SpecError(f"{path}: the rotation parts are not rotations (max |RᵀR - I| = {err:.2g})")
+    return T
+
+
+def _chunk_files(paths: list[Path]) -> list[Path]:
+    out: list[Path] = []
+    for p in paths:
+        if p.is_dir():
+            out.extend(sorted(p.rglob("chunk-*.parquet")))
+        elif p.is_file():
+            out.append(p)
+        else:
+            raise ChunkFileError(f"{p}: no such file or directory")
+    if not out:
+        raise ChunkFileError("no chunk files found")
+    return out
+
+
+def _write_poses_result(out: Path, obj, spec, T: np.ndarray, res) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from ..chunkio import CHUNK_SCHEMA, SIM_COLUMNS
+    from ..transforms import matrices_to_poses
+
+    pos, quat = matrices_to_poses(T) if len(T) else (np.zeros((0, 3)), np.zeros((0, 4)))
+    cols = res.columns()
+    fields = [pa.field("pose_index", pa.int64(), nullable=False)]
+    arrays = [pa.array(np.arange(len(T)), pa.int64())]
+    for i, c in enumerate(("position_x", "position_y", "position_z")):
+        fields.append(CHUNK_SCHEMA.field(c))
+        arrays.append(pa.array(pos[:, i], pa.float64()))
+    for i, c in enumerate(("quat_w", "quat_x", "quat_y", "quat_z")):
+        fields.append(CHUNK_SCHEMA.field(c))
+        arrays.append(pa.array(quat[:, i], pa.float64()))
+    for c in SIM_COLUMNS:
+        fields.append(CHUNK_SCHEMA.field(c))
+        arrays.append(pa.array(cols[c], CHUNK_SCHEMA.field(c).type))
+    meta = {
+        b"graspgrid.object_id": json.dumps(obj.object_id).encode(),
+        b"graspgrid.simulation_spec": json.dumps(spec.to_dict(), sort_keys=True).encode(),
+        b"graspgrid.units": b'"m, rad; quaternions w,x,y,z; hand pose in the object frame"',
+    }
+    table = pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
+    out = Path(out)
+    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex}"
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(table, tmp, compression="zstd")
+        os.replace(tmp, out)
+    except OSError as e:
+        raise StoreUnavailableError(f"cannot write {out}: {e}") from e
+    finally:
+        if tmp.exists():
+            tmp.unlink(missing_ok=True)

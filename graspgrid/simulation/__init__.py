@@ -1,0 +1,25 @@
+"""Grasp simulation in MuJoCo (issue 3): label feasible grasps the way the paper did with FleX.
+
+* :mod:`.spec` — :class:`SimulationSpec`, every number that decides a label (stored with results).
+* :mod:`.decomposition` — CoACD convex decomposition, cached by mesh hash and settings.
+* :mod:`.model` — the gripper-and-object MuJoCo model, built from the core's GripperDescription.
+* :mod:`.rollout` — batched multi-threaded rollouts, the divergence choke point, labels.
+"""
+
+from .decomposition import Decomposition, decompose
+from .model import GraspModel, build_model
+from .rollout import GraspSimulator, SimulationResult, check_trajectory, simulate_grasps
+from .spec import DecompositionSpec, SimulationSpec
+
+__all__ = [
+    "Decomposition",
+    "DecompositionSpec",
+    "GraspModel",
+    "GraspSimulator",
+    "SimulationResult",
+    "SimulationSpec",
+    "build_model",
+    "check_trajectory",
+    "decompose",
+    "simulate_grasps",
+]

@@ -1,0 +1,272 @@
+"""The MuJoCo model of one object in the gripper, built from the core's gripper description.
+
+One compiled model per (object, simulation spec); the grasp pose enters only as the
+initial state, so a whole batch of grasps of one object shares the model.
+
+World frame = hand frame
+------------------------
+The model is written in the ACRONYM hand frame (origin at the hand base, approach +z,
+fingers along ±x). The hand sits at the world origin on two driven joints, and the
+object is a free body whose initial pose is the object's pose *in the hand frame*,
+``inv(T_grasp)``. With no gravity this is physically the same as placing the hand at
+``T_grasp`` in the object frame, and it makes the grasp pure state.
+
+Bodies, joints and actuators
+----------------------------
+* ``hand`` — the palm boxes of :class:`~graspgrid.gripper.GripperDescription`, mass
+  ``hand_mass``; joints ``hand_z`` (slide along the approach axis) and ``hand_rx``
+  (hinge about the closing axis through the TCP, z = ``tcp_z``). Each is driven by a
+  critically damped position servo (natural frequency ``hand_servo_frequency``) on a
+  joint with armature ``hand_armature_*`` standing in for the robot arm. The servo
+  targets are the prescribed shaking trajectory (open-loop controls).
+* ``left_finger`` / ``right_finger`` — the finger boxes, on slide joints ``left`` /
+  ``right`` (0 = open ... ``finger_travel`` = closed, range-limited), coupled by an
+  equality ``right = left``. Each is pushed closed by a motor of ``grasp_force`` [N]
+  (control 0 or 1) against a joint damper ``grasp_force / closing_speed``. The finger
+  box's inner face over the description's pad_y / pad_z range is the pad; the whole
+  box collides (as in the collision filter).
+* ``object`` — free joint; one mesh geom per convex piece of the decomposition;
+  explicit inertia of the watertight mesh at ``spec.density``.
+
+Hand geoms never collide with each other (contype 1 / conaffinity 2; object 2 / 1).
+Contacts, finger limits and the finger coupling use ``solref = (solref_timeconst,
+solref_dampratio)``. Integrator implicitfast (the dampers and servos are implicit);
+pyramidal friction cones; MuJoCo's auto-reset on bad accelerations is disabled, so a
+diverging simulation shows up as NaN / runaway values in the sensors (see rollout.py).
+
+Sensors (one row per step; :data:`SENSOR_LAYOUT`)
+-------------------------------------------------
+clock [s] · object COM position in the hand frame (3) [m] · object inertial-frame
+orientation in the hand frame (4, w x y z) · finger joint positions (2) [m] · whether
+the object touches the left / right finger (2, contact counts).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ..errors import MeshError
+from ..gripper import Box, GripperDescription, get_gripper
+from ..objects import GraspObject
+from ..transforms import matrix_to_quat
+from .decomposition import Decomposition, decompose
+from .spec import SimulationSpec
+
+STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+SENSOR_LAYOUT = {"clock": (0, 1), "pos": (1, 4), "quat": (4, 8), "fingers": (8, 10), "touch": (10, 12)}
+NSENSOR = 12
+
+
+@dataclass
+class GraspModel:
+    """A compiled model plus what is needed to turn grasp poses into initial states.
+
+    model : the MjModel. spec : the simulation spec. gripper : the gripper description.
+    decomposition : the object's convex pieces. xml : the MJCF it was compiled from.
+    """
+
+    model: mujoco.MjModel
+    spec: SimulationSpec
+    gripper: GripperDescription
+    decomposition: Decomposition
+    xml: str
+
+    def __post_init__(self) -> None:
+        m = self.model
+        self.nstate = mujoco.mj_stateSize(m, STATE_SPEC)
+        d = mujoco.MjData(m)
+        self.base_state = np.empty(self.nstate)
+        mujoco.mj_getState(m, d, self.base_state, STATE_SPEC)
+        # FULLPHYSICS begins with time (1), then qpos: the object's 7 free-joint numbers.
+        jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object")
+        self.object_state_slice = slice(1 + int(m.jnt_qposadr[jid]), 1 + int(m.jnt_qposadr[jid]) + 7)
+        self._controls = _controls(self.spec, m)
+
+    def initial_states(self, hand_poses: np.ndarray) -> np.ndarray:
+        """(N, nstate) initial states for (N,4,4) hand poses in the object frame [m]."""
+        T = np.asarray(hand_poses, np.float64)
+        if T.ndim != 3 or T.shape[1:] != (4, 4):
+            raise ValueError(f"hand poses must be (N,4,4), got {T.shape}")
+        R, t = T[:, :3, :3], T[:, :3, 3]
+        Rinv = np.transpose(R, (0, 2, 1))
+        p = -np.einsum("nij,nj->ni", Rinv, t)
+        q = matrix_to_quat(Rinv) if len(T) else np.zeros((0, 4))
+        states = np.repeat(self.base_state[None, :], len(T), axis=0)
+        states[:, self.object_state_slice] = np.concatenate([p, q], axis=1)
+        return states
+
+    @property
+    def controls(self) -> np.ndarray:
+        """(nstep, nu) open-loop controls: finger motors, hand_z and hand_rx servo targets."""
+        return self._controls
+
+    @property
+    def nstep(self) -> int:
+        return self.spec.total_steps
+
+
+def build_model(
+    obj: GraspObject,
+    spec: SimulationSpec | None = None,
+    *,
+    decomposition: Decomposition | None = None,
+    cache_dir=None,
+) -> GraspModel:
+    """Compile the gripper-and-object model of ``obj`` (decomposing it if needed)."""
+    spec = spec or SimulationSpec()
+    gripper = get_gripper(spec.gripper)
+    dec = decomposition or decompose(obj.mesh, spec.decomposition, cache_dir=cache_dir)
+    xml = model_xml(obj, spec, gripper, dec)
+    try:
+        model = mujoco.MjModel.from_xml_string(xml)
+    except ValueError as e:
+        raise MeshError(f"MuJoCo cannot compile the object model: {e}") from e
+    return GraspModel(model=model, spec=spec, gripper=gripper, decomposition=dec, xml=xml)
+
+
+# --------------------------------------------------------------------------- MJCF
+
+
+def _f(*vals) -> str:
+    return " ".join(repr(float(v)) for v in vals)
+
+
+def _box_geom(box: Box, name: str, body_offset=(0.0, 0.0, 0.0)) -> str:
+    c = np.asarray(box.center) - np.asarray(body_offset)
+    return f'<geom name="{name}" type="box" pos="{_f(*c)}" size="{_f(*box.half_extents)}" class="hand"/>'
+
+
+def _box_inertia(mass: float, half: np.ndarray) -> np.ndarray:
+    a, b, c = 2 * np.asarray(half)
+    return mass / 12.0 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
+
+
+def _object_inertial(obj: GraspObject, density: float) -> str:
+    mp = obj.mass_properties
+    s = density / mp.density
+    mass = mp.mass * s
+    I = np.asarray(mp.inertia) * s
+    # keep the tensor positive definite after rounding (thin objects)
+    I = 0.5 * (I + I.T)
+    return (
+        f'<inertial pos="{_f(*mp.center_of_mass)}" mass="{_f(mass)}" '
+        f'fullinertia="{_f(I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])}"/>'
+    )
+
+
+def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescription, dec: Decomposition) -> str:
+    """The MJCF text of the model (see the module docstring)."""
+    tc, dr = spec.solref_timeconst, spec.solref_dampratio
+    solref = _f(tc, dr)
+    solimp = _f(spec.solimp_dmin, spec.solimp_dmax, spec.solimp_width, 0.5, 2)
+    damping = spec.grasp_force / spec.closing_speed
+    palm_lo = np.min([b.lo for b in gripper.palm], axis=0)
+    palm_hi = np.max([b.hi for b in gripper.palm], axis=0)
+    palm_c = (palm_lo + palm_hi) / 2
+    hand_I = _box_inertia(gripper.hand_mass, (palm_hi - palm_lo) / 2)
+    # Effective inertias of the hand drives, for the servo gains.
+    fing_half = np.asarray(gripper.left_finger.half_extents)
+    m_lin = spec.hand_armature_linear + gripper.hand_mass + 2 * gripper.finger_mass
+    tcp = gripper.tcp_z
+    r_palm = palm_c[1] ** 2 + (palm_c[2] - tcp) ** 2
+    r_fing = gripper.left_finger.center[1] ** 2 + (gripper.left_finger.center[2] - tcp) ** 2
+    I_ang = spec.hand_armature_angular + hand_I[0] + gripper.hand_mass * r_palm + 2 * gripper.finger_mass * r_fing
+    w = 2 * math.pi * spec.hand_servo_frequency
+    kp_lin, kv_lin = m_lin * w * w, 2 * m_lin * w
+    kp_ang, kv_ang = I_ang * w * w, 2 * I_ang * w
+    travel = gripper.finger_travel
+
+    meshes, geoms = [], []
+    for i, (v, f) in enumerate(dec.hulls):
+        meshes.append(
+            f'<mesh name="hull{i}" inertia="convex" vertex="{_f(*v.ravel())}" '
+            f'face="{" ".join(str(int(x)) for x in f.ravel())}"/>'
+        )
+        geoms.append(f'<geom name="object_hull{i}" type="mesh" mesh="hull{i}" class="object"/>')
+
+    fingers = []
+    for side, box, axis in (("left", gripper.left_finger, -1.0), ("right", gripper.right_finger, 1.0)):
+        fI = _box_inertia(gripper.finger_mass, fing_half)
+        fingers.append(
+            f"""
+      <body name="{side}_finger">
+        <inertial pos="{_f(*box.center)}" mass="{gripper.finger_mass!r}" diaginertia="{_f(*fI)}"/>
+        <joint name="{side}" type="slide" axis="{_f(axis, 0, 0)}" range="0 {travel!r}" limited="true"
+               damping="{damping!r}" armature="{spec.finger_armature!r}"
+               solreflimit="{solref}" solimplimit="{solimp}"/>
+        {_box_geom(box, side + "_finger_geom")}
+      </body>"""
+        )
+
+    palm_geoms = "\n      ".join(_box_geom(b, f"palm{i}") for i, b in enumerate(gripper.palm))
+    fr = spec.friction
+    return f"""<mujoco model="graspgrid_{gripper.name}_{obj.object_id}">
+  <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
+  <option timestep="{spec.timestep!r}" gravity="0 0 0" integrator="implicitfast" cone="pyramidal">
+    <flag autoreset="disable"/>
+  </option>
+  <size memory="8M"/>
+  <default>
+    <geom friction="{fr!r} 0.005 0.0001" condim="3" solref="{solref}" solimp="{solimp}"/>
+    <default class="hand"><geom contype="1" conaffinity="2"/></default>
+    <default class="object"><geom contype="2" conaffinity="1"/></default>
+  </default>
+  <asset>
+    {chr(10).join("    " + m for m in meshes).strip()}
+  </asset>
+  <worldbody>
+    <body name="hand">
+      <inertial pos="{_f(*palm_c)}" mass="{gripper.hand_mass!r}" diaginertia="{_f(*hand_I)}"/>
+      <joint name="hand_z" type="slide" axis="0 0 1" armature="{spec.hand_armature_linear!r}"/>
+      <joint name="hand_rx" type="hinge" axis="1 0 0" pos="0 0 {tcp!r}" armature="{spec.hand_armature_angular!r}"/>
+      {palm_geoms}
+      {"".join(fingers)}
+    </body>
+    <body name="object">
+      <freejoint name="object"/>
+      {_object_inertial(obj, spec.density)}
+      {chr(10).join("      " + g for g in geoms).strip()}
+    </body>
+  </worldbody>
+  <equality>
+    <joint joint1="right" joint2="left" polycoef="0 1 0 0 0" solref="{solref}" solimp="{solimp}"/>
+  </equality>
+  <actuator>
+    <motor name="left_motor" joint="left" gear="{spec.grasp_force!r}" ctrlrange="0 1"/>
+    <motor name="right_motor" joint="right" gear="{spec.grasp_force!r}" ctrlrange="0 1"/>
+    <general name="hand_z_servo" joint="hand_z" gainprm="{_f(kp_lin)}" biastype="affine" biasprm="{_f(0, -kp_lin, -kv_lin)}"/>
+    <general name="hand_rx_servo" joint="hand_rx" gainprm="{_f(kp_ang)}" biastype="affine" biasprm="{_f(0, -kp_ang, -kv_ang)}"/>
+  </actuator>
+  <sensor>
+    <clock name="clock"/>
+    <framepos name="object_pos" objtype="body" objname="object" reftype="xbody" refname="hand"/>
+    <framequat name="object_quat" objtype="body" objname="object" reftype="xbody" refname="hand"/>
+    <jointpos name="left_q" joint="left"/>
+    <jointpos name="right_q" joint="right"/>
+    <contact name="touch_left" body1="object" body2="left_finger" data="found" num="1"/>
+    <contact name="touch_right" body1="object" body2="right_finger" data="found" num="1"/>
+  </sensor>
+</mujoco>
+"""
+
+
+def _controls(spec: SimulationSpec, m: mujoco.MjModel) -> np.ndarray:
+    """(nstep, 4) controls [finger, finger, hand_z target m, hand_rx target rad] per step."""
+    n_close, n_lin, n_ang = spec.phase_steps
+    n = n_close + n_lin + n_ang
+    u = np.zeros((n, m.nu))
+    u[:, 0] = u[:, 1] = 1.0  # fingers squeeze from the first step to the end
+    dt = spec.timestep
+    t_lin = np.arange(n_lin) * dt
+    u[n_close : n_close + n_lin, 2] = 0.5 * spec.linear_shake_amplitude * (
+        1 - np.cos(2 * math.pi * spec.linear_shake_frequency * t_lin)
+    )
+    t_ang = np.arange(n_ang) * dt
+    u[n_close + n_lin :, 3] = 0.5 * spec.angular_shake_amplitude * (
+        1 - np.cos(2 * math.pi * spec.angular_shake_frequency * t_ang)
+    )
+    return u

@@ -1,0 +1,272 @@
+"""The simulation spec: every number that decides a simulated grasp label, in one place.
+
+A :class:`SimulationSpec` is stored with every result (``ChunkMeta.simulation_spec``),
+and its :meth:`~SimulationSpec.content_hash` names the physics: two results with the
+same hash came from the same model, protocol and decomposition settings.
+
+Protocol (times in seconds from the start of the episode; the hand frame is the
+ACRONYM one: approach +z, fingers closing along ±x):
+
+1. **open** — the hand is placed at the grasp pose with the fingers open (joint 0);
+   the object is at rest. This is the initial state; it takes no time.
+2. **close** (``close_duration``) — each finger is pushed closed by a constant force
+   ``grasp_force`` [N] (the Panda's continuous grasp force, 70 N). A joint damper
+   limits the free closing speed to ``closing_speed`` [m/s] per finger, like the
+   Panda's speed-controlled closing; once the pads touch the object the damper is
+   idle and the full force squeezes. The fingers are coupled (``q_left = q_right``,
+   the Panda's single-motor mimic joint), so the first finger to touch a light object
+   cannot push it out of the hand before the other finger arrives.
+3. **linear shake** (``linear_shake_*``) — the hand translates along its approach
+   axis: ``d(t) = A (1 - cos 2πft) / 2`` for ``cycles`` periods (peak displacement A,
+   zero velocity at both ends, peak acceleration ``A/2 (2πf)^2``).
+4. **angular shake** (``angular_shake_*``) — the hand rotates about its closing axis
+   (the x axis through the pad centre, the TCP) with the same profile, A in radians.
+
+The fingers keep squeezing through both shakes. Labels at the end: the object is in
+the gripper when it touches both fingers. No gravity (the shakes are the test).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import asdict, dataclass, field, fields
+
+from ..errors import SpecError
+
+SIM_SPEC_VERSION = 1
+
+
+@dataclass(frozen=True)
+class DecompositionSpec:
+    """CoACD convex decomposition settings (part of the physics: they shape the object).
+
+    MuJoCo collides each mesh geom as its convex hull, so a concave object is carried
+    as a set of convex hulls. A mesh whose volume is within ``convex_tolerance`` of
+    its convex hull's volume is used as its hull directly (no CoACD run).
+
+    threshold : CoACD concavity threshold (smaller = more hulls, slower; CoACD default 0.05).
+    max_convex_hull : cap on the number of hulls after merging (-1 = no cap).
+    preprocess_mode : "auto" / "on" / "off" (manifold remeshing before cutting).
+    preprocess_resolution : voxel resolution of that remeshing.
+    resolution : sampling resolution of the concavity metric.
+    mcts_nodes, mcts_iterations, mcts_max_depth : cutting-plane tree search effort.
+    max_ch_vertex : maximum vertices per hull.
+    seed : CoACD's random seed (its result is deterministic given the seed).
+    convex_tolerance : relative volume gap under which the mesh counts as convex.
+    """
+
+    threshold: float = 0.08
+    max_convex_hull: int = 16
+    preprocess_mode: str = "auto"
+    preprocess_resolution: int = 40
+    resolution: int = 1000
+    mcts_nodes: int = 20
+    mcts_iterations: int = 60
+    mcts_max_depth: int = 2
+    max_ch_vertex: int = 64
+    seed: int = 0
+    convex_tolerance: float = 0.01
+
+    def __post_init__(self) -> None:
+        _check_range("threshold", self.threshold, 0.01, 1.0)
+        if not (self.max_convex_hull == -1 or 1 <= self.max_convex_hull <= 256):
+            raise SpecError(f"max_convex_hull must be -1 or in [1, 256], got {self.max_convex_hull}")
+        if self.preprocess_mode not in ("auto", "on", "off"):
+            raise SpecError(f"preprocess_mode must be auto/on/off, got {self.preprocess_mode!r}")
+        _check_int("preprocess_resolution", self.preprocess_resolution, 10, 200)
+        _check_int("resolution", self.resolution, 100, 10000)
+        _check_int("mcts_nodes", self.mcts_nodes, 1, 100)
+        _check_int("mcts_iterations", self.mcts_iterations, 10, 1000)
+        _check_int("mcts_max_depth", self.mcts_max_depth, 1, 10)
+        _check_int("max_ch_vertex", self.max_ch_vertex, 8, 1000)
+        _check_int("seed", self.seed, 0, 2**31 - 1)
+        _check_range("convex_tolerance", self.convex_tolerance, 0.0, 0.5)
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """Model and protocol of the grasp simulation (units: s, m, rad, N, kg, Hz).
+
+    Physics
+    -------
+    timestep : integration step [s] (implicitfast integrator).
+    density : object density [kg/m^3] (ACRONYM: 150).
+    friction : sliding friction coefficient of every contact (pads and object).
+    grasp_force : closing force of each finger [N].
+    closing_speed : free closing speed of each finger [m/s] (force / joint damping).
+    solref_timeconst : time constant [s] of contacts, finger joint limits and the finger
+        coupling; MuJoCo's default (0.02 s) lets force-closed fingers push through a
+        5 mm wall, about twice the timestep does not. Must be >= 2 * timestep.
+    solref_dampratio : damping ratio of the same constraints.
+    solimp_dmin, solimp_dmax, solimp_width : their impedance (MuJoCo solimp). MuJoCo's
+        constraint stiffness scales with the constrained bodies' mass, so a 70 N squeeze on
+        a 20 g object sinks millimetres into it at the default (0.9, 0.95); 0.99-0.995
+        keeps penetration well under a millimetre.
+    finger_armature : reflected inertia of each finger drive [kg] (the Panda's fingers are
+        geared); it also stiffens the finger joint limits in MuJoCo's mass-scaled softness.
+    hand_armature_linear, hand_armature_angular : reflected inertia [kg], [kg m^2] of the
+        hand's drive (it stands in for the robot arm), so the object barely loads it.
+    hand_servo_frequency : natural frequency [Hz] of the hand's position servos
+        (critically damped).
+    gripper : name of the gripper description (graspgrid.gripper).
+
+    Protocol (see the module docstring)
+    -----------------------------------
+    close_duration [s]; linear_shake_amplitude [m], linear_shake_frequency [Hz],
+    linear_shake_cycles; angular_shake_amplitude [rad], angular_shake_frequency [Hz],
+    angular_shake_cycles.
+
+    Divergence (a grasp exceeding these is ``unstable``)
+    ----------------------------------------------------
+    max_linear_speed [m/s], max_angular_speed [rad/s] of the object relative to the hand.
+    """
+
+    timestep: float = 0.002
+    density: float = 150.0
+    friction: float = 1.0
+    grasp_force: float = 70.0
+    closing_speed: float = 0.2
+    solref_timeconst: float = 0.004
+    solref_dampratio: float = 1.0
+    solimp_dmin: float = 0.99
+    solimp_dmax: float = 0.995
+    solimp_width: float = 0.001
+    finger_armature: float = 0.5
+    hand_armature_linear: float = 5.0
+    hand_armature_angular: float = 0.5
+    hand_servo_frequency: float = 40.0
+    gripper: str = "franka_panda"
+    close_duration: float = 0.3
+    linear_shake_amplitude: float = 0.02
+    linear_shake_frequency: float = 4.0
+    linear_shake_cycles: int = 2
+    angular_shake_amplitude: float = 0.4
+    angular_shake_frequency: float = 4.0
+    angular_shake_cycles: int = 2
+    max_linear_speed: float = 50.0
+    max_angular_speed: float = 1000.0
+    decomposition: DecompositionSpec = field(default_factory=DecompositionSpec)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.decomposition, dict):  # from_dict convenience
+            object.__setattr__(self, "decomposition", DecompositionSpec(**self.decomposition))
+        _check_range("timestep", self.timestep, 1e-4, 0.01)
+        _check_range("density", self.density, 1.0, 20000.0)
+        _check_range("friction", self.friction, 0.05, 3.0)
+        _check_range("grasp_force", self.grasp_force, 0.5, 1000.0)
+        _check_range("closing_speed", self.closing_speed, 0.005, 2.0)
+        _check_range("solref_timeconst", self.solref_timeconst, 2e-4, 0.1)
+        if self.solref_timeconst < 2 * self.timestep - 1e-12:
+            raise SpecError(
+                f"solref_timeconst ({self.solref_timeconst} s) must be >= 2 * timestep ({2 * self.timestep} s)"
+            )
+        _check_range("solref_dampratio", self.solref_dampratio, 0.1, 10.0)
+        _check_range("solimp_dmin", self.solimp_dmin, 0.5, 0.9999)
+        _check_range("solimp_dmax", self.solimp_dmax, self.solimp_dmin, 0.9999)
+        _check_range("solimp_width", self.solimp_width, 1e-5, 0.05)
+        _check_range("finger_armature", self.finger_armature, 0.0, 100.0)
+        _check_range("hand_armature_linear", self.hand_armature_linear, 0.01, 1000.0)
+        _check_range("hand_armature_angular", self.hand_armature_angular, 1e-4, 100.0)
+        _check_range("hand_servo_frequency", self.hand_servo_frequency, 1.0, 500.0)
+        if 2 * math.pi * self.hand_servo_frequency * self.timestep > 1.0:
+            raise SpecError("hand_servo_frequency too high for the timestep (2π f dt must be <= 1)")
+        _check_range("close_duration", self.close_duration, 0.01, 5.0)
+        _check_range("linear_shake_amplitude", self.linear_shake_amplitude, 0.0, 0.2)
+        _check_range("linear_shake_frequency", self.linear_shake_frequency, 0.1, 50.0)
+        _check_int("linear_shake_cycles", self.linear_shake_cycles, 0, 50)
+        _check_range("angular_shake_amplitude", self.angular_shake_amplitude, 0.0, math.pi / 2)
+        _check_range("angular_shake_frequency", self.angular_shake_frequency, 0.1, 50.0)
+        _check_int("angular_shake_cycles", self.angular_shake_cycles, 0, 50)
+        _check_range("max_linear_speed", self.max_linear_speed, 0.1, 1e4)
+        _check_range("max_angular_speed", self.max_angular_speed, 1.0, 1e5)
+        if not isinstance(self.gripper, str):
+            raise SpecError(f"gripper must be a name, got {self.gripper!r}")
+        if self.total_steps > 20000:
+            raise SpecError(f"the episode has {self.total_steps} steps; at most 20000 are allowed")
+
+    # ------------------------------------------------------------------ derived
+
+    @property
+    def linear_shake_duration(self) -> float:
+        return self.linear_shake_cycles / self.linear_shake_frequency
+
+    @property
+    def angular_shake_duration(self) -> float:
+        return self.angular_shake_cycles / self.angular_shake_frequency
+
+    @property
+    def phase_steps(self) -> tuple[int, int, int]:
+        """Steps of (close, linear shake, angular shake), each rounded to whole steps."""
+        dt = self.timestep
+        return (
+            int(round(self.close_duration / dt)),
+            int(round(self.linear_shake_duration / dt)),
+            int(round(self.angular_shake_duration / dt)),
+        )
+
+    @property
+    def total_steps(self) -> int:
+        return sum(self.phase_steps)
+
+    @property
+    def duration(self) -> float:
+        """Simulated seconds per grasp."""
+        return self.total_steps * self.timestep
+
+    def with_timestep(self, timestep: float) -> "SimulationSpec":
+        """The same spec at another timestep (e.g. half, for a convergence check).
+
+        The constraint time constant is kept (same physics) unless the new step needs a
+        larger one (``solref_timeconst >= 2 * timestep``).
+        """
+        d = self.to_dict()
+        d["timestep"] = timestep
+        if isinstance(timestep, (int, float)) and math.isfinite(timestep):
+            d["solref_timeconst"] = max(self.solref_timeconst, 2 * timestep)
+        return SimulationSpec.from_dict(d)
+
+    # --------------------------------------------------------------- identity
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["version"] = SIM_SPEC_VERSION
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SimulationSpec":
+        d = dict(d)
+        version = d.pop("version", SIM_SPEC_VERSION)
+        if version != SIM_SPEC_VERSION:
+            raise SpecError(f"simulation spec version {version!r} != {SIM_SPEC_VERSION}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise SpecError(f"unknown simulation spec fields: {unknown}")
+        dec = d.pop("decomposition", None)
+        if dec is not None:
+            d["decomposition"] = dec if isinstance(dec, DecompositionSpec) else DecompositionSpec(**dec)
+        try:
+            return cls(**d)
+        except TypeError as e:
+            raise SpecError(f"bad simulation spec: {e}") from None
+
+    def content_hash(self) -> str:
+        """Stable 16-hex-digit hash of every field."""
+        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":")).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def _check_range(name: str, v, lo: float, hi: float) -> None:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise SpecError(f"{name} must be a finite number, got {v!r}")
+    if not lo <= v <= hi:
+        raise SpecError(f"{name} must be in [{lo}, {hi}], got {v}")
+
+
+def _check_int(name: str, v, lo: int, hi: int) -> None:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise SpecError(f"{name} must be an integer, got {v!r}")
+    if not lo <= v <= hi:
+        raise SpecError(f"{name} must be in [{lo}, {hi}], got {v}")
