@@ -35,6 +35,9 @@ def get_cluster():
         import ray
         from ray.cluster_utils import Cluster
 
+        # The machine is shared: keep Ray's memory monitor from killing test workers when
+        # *other* processes use the memory (the chaos tests count every attempt).
+        os.environ.setdefault("RAY_memory_monitor_refresh_ms", "0")
         c = Cluster(
             initialize_head=True,
             head_node_args=dict(num_cpus=1, node_ip_address="127.0.0.2", include_dashboard=False),
