@@ -8,6 +8,7 @@ matches the manifest; plus idempotent submission and cancel.
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import time
 
 import duckdb
@@ -126,3 +127,19 @@ def test_cancel(api, object_id):
     time.sleep(1.0)
     b = api.get(f"/v1/jobs/{job_id}").json()
     assert a["chunks"]["done"] == b["chunks"]["done"] < b["chunks"]["total"]
+
+
+@pytest.mark.skipif(importlib.util.find_spec("graspgrid.simulation") is None, reason="graspgrid.simulation not built yet")
+def test_simulation_job(api, controller, object_id):
+    from graspgrid.simulation.spec import SimulationSpec
+
+    body = _job_body(object_id, chunk_size=4096, simulation=SimulationSpec().to_dict())
+    r = api.post("/v1/jobs", json=body)
+    assert r.status_code == 201, r.text
+    j, _ = _poll(api, r.json()["job_id"], timeout=300)
+    assert j["state"] == "succeeded", j
+    assert j["poses"]["simulated"] == j["poses"]["feasible"] == j["rows"] > 0
+    assert 0 <= j["poses"]["succeeded"] <= j["poses"]["simulated"]
+    root = controller.tmp / "store" / "jobs" / j["job_id"] / "dataset"
+    t = ds.dataset(root, format="parquet", partitioning="hive").to_table()
+    assert t.column("sim_status").null_count == 0

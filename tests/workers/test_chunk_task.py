@@ -1,0 +1,94 @@
+"""The chunk worker: per-process processor cache, manifest, errors, and the Ray task on the cluster."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+
+import pyarrow.parquet as pq
+import pytest
+import ray
+
+from graspgrid.catalog import resolve_object
+from graspgrid.errors import ChunkFileError, DeterministicError
+from graspgrid.grid import GridSpec
+from graspgrid.store import ResultsStore
+from scheduler.jobs import register_object
+from scheduler.ledger import Ledger
+from tests.ray_helpers import TINY
+from workers import chunk_task
+from workers.chunk_task import process_chunk, run_chunk
+
+JOB = "feedfacefeedfacefeedfacefeedface"
+
+
+@pytest.fixture
+def store(tmp_path):
+    st = ResultsStore(tmp_path / "store")
+    register_object(Ledger(":memory:"), st, resolve_object("builtin:box"))
+    return st
+
+
+@pytest.fixture(scope="module")
+def box():
+    return resolve_object("builtin:box")
+
+
+def test_run_chunk_writes_and_caches(store, box):
+    grid = GridSpec(**TINY).to_dict()
+    builds = chunk_task.STATS["processor_builds"]
+    a = run_chunk(store.uri, JOB, box.object_id, grid, None, False, 0)
+    b = run_chunk(store.uri, JOB, box.object_id, grid, None, False, 1)
+    assert chunk_task.STATS["processor_builds"] == builds + 1  # one processor for both chunks
+    for m in (a, b):
+        data = store.read_chunk_bytes(JOB, m["relpath"])
+        assert hashlib.sha256(data).hexdigest() == m["sha256"] and len(data) == m["bytes"]
+        assert m["rows"] == m["counts"]["feasible"] and m["poses"] == 256 and m["attempt"] == 1
+        assert m["simulated"] == 0
+    t = pq.read_table(store.dataset_dir(JOB) + "/" + a["relpath"])
+    assert t.num_rows == a["rows"]
+    assert set(a) >= {"chunk", "relpath", "sha256", "bytes", "rows", "poses", "counts", "attempt", "seconds"}
+    again = run_chunk(store.uri, JOB, box.object_id, grid, None, False, 0)
+    assert again["attempt"] == 2 and again["sha256"] == a["sha256"]  # deterministic bytes, replaced in place
+    assert len(store.list_chunk_files(JOB)) == 2
+
+
+def test_unknown_object_is_deterministic(store):
+    with pytest.raises(ChunkFileError):
+        run_chunk(store.uri, JOB, "0123456789abcdef", GridSpec(**TINY).to_dict(), None, False, 0)
+
+
+def test_simulation_without_module_or_bad_spec_is_a_spec_error(store, box):
+    with pytest.raises(DeterministicError):
+        run_chunk(store.uri, JOB, box.object_id, GridSpec(**TINY).to_dict(), {"no_such_field": 1}, False, 0)
+
+
+@pytest.mark.cluster
+def test_ray_task_on_both_nodes(ray_cluster, store, box):
+    grid = GridSpec(**TINY).to_dict()
+    refs = [process_chunk.options(max_retries=1).remote(store.uri, JOB, box.object_id, grid, None, False, k)
+            for k in range(8)]
+    ms = ray.get(refs, timeout=120)
+    assert [m["chunk"] for m in ms] == list(range(8))
+    assert len(store.list_chunk_files(JOB)) == 8
+    assert all(len(repr(m)) < 2000 for m in ms)  # a small manifest, not pose data
+
+
+@pytest.mark.cluster
+def test_deterministic_error_reaches_the_driver_typed(ray_cluster, store):
+    ref = process_chunk.options(max_retries=2, retry_exceptions=[]).remote(
+        store.uri, JOB, "0123456789abcdef", GridSpec(**TINY).to_dict(), None, False, 0)
+    with pytest.raises(ray.exceptions.RayTaskError) as e:
+        ray.get(ref, timeout=120)
+    assert isinstance(e.value.cause, ChunkFileError)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("graspgrid.simulation") is None, reason="graspgrid.simulation not built yet")
+def test_simulation_spec_passes_through(store, box):
+    from graspgrid.simulation.spec import SimulationSpec
+
+    grid = GridSpec(step=0.02, so3_level=0, chunk_size=2048).to_dict()
+    m = run_chunk(store.uri, JOB, box.object_id, grid, SimulationSpec().to_dict(), False, 3)
+    assert m["rows"] > 0 and m["simulated"] == m["rows"]
+    t = pq.read_table(store.dataset_dir(JOB) + "/" + m["relpath"])
+    assert t.column("sim_status").null_count == 0
