@@ -105,6 +105,12 @@ class FeasibilityFilter:
             out[free[holds]] = Outcome.FEASIBLE
         return out
 
+    def closing_region_nonempty(self, positions: np.ndarray, quats: np.ndarray) -> np.ndarray:
+        """(N,) bool: does object volume lie in the closing region (ignoring collisions)?"""
+        positions = np.asarray(positions, np.float64).reshape(-1, 3)
+        R = quat_to_matrix(np.asarray(quats, np.float64).reshape(-1, 4))
+        return self._intersects(self._region, self._region_co, positions, R, np.arange(len(positions)))
+
     def classify_matrices(self, T: np.ndarray) -> np.ndarray:
         """Like :meth:`classify` for (N,4,4) hand poses in the object frame."""
         from .transforms import matrices_to_poses

@@ -62,6 +62,16 @@ def test_builtin_box_agrees_with_independent_check():
 
 
 @pytest.mark.parametrize("name", ["025_mug", "037_scissors"])
+def test_ycb_agrees_with_independent_check(ycb_object, name):
+    obj = ycb_object(name)
+    p, q = _poses_near_surface(obj.mesh, 1500, seed=2)
+    fast, _ = _compare(obj, p, q)
+    counts = outcome_counts(fast)
+    assert counts["feasible"] > 10 and counts["collision"] > 100 and counts["empty"] > 10, counts
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["025_mug", "037_scissors"])
 def test_ycb_agrees_with_independent_check_on_10k_poses(ycb_object, name):
     obj = ycb_object(name)
     p, q = _poses_near_surface(obj.mesh, 10_000, seed=2)

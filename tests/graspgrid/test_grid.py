@@ -155,7 +155,8 @@ def test_bound_is_the_minkowski_difference(plan):
 
 
 def test_no_feasible_pose_lies_just_outside_the_bound(box_obj):
-    """Random orientations, lattice points one step outside the bound on one axis: always 'empty'."""
+    """Random orientations, lattice points one step outside the bound on one axis: the closing region
+    never holds object volume there, so no such pose is feasible (some are collisions: the palm can still hit)."""
     spec = GridSpec(step=0.005, so3_level=3, chunk_size=1 << 20)
     plan = GridPlan.build(box_obj.bounds, spec)
     f = FeasibilityFilter(box_obj, franka_panda())
@@ -167,17 +168,18 @@ def test_no_feasible_pose_lies_just_outside_the_bound(box_obj):
     side = rng.integers(0, 2, len(o)).astype(bool)
     ijk[np.arange(len(o)), axis] = np.where(side, hi[np.arange(len(o)), axis] + 1, lo[np.arange(len(o)), axis] - 1)
     q = so3_grid(3)[o]
+    assert not f.closing_region_nonempty(ijk * spec.step, q).any()
     outside = f.classify(ijk * spec.step, q)
-    assert np.all(outside == Outcome.EMPTY)
+    assert not np.any(outside == Outcome.FEASIBLE)
+    assert np.any(outside == Outcome.EMPTY) and np.any(outside == Outcome.COLLISION)
     # ... while the boundary layer just inside does hold non-empty poses: the bound is not loose
     ijk_in = ijk.copy()
     ijk_in[np.arange(len(o)), axis] = np.where(side, hi[np.arange(len(o)), axis], lo[np.arange(len(o)), axis])
-    inside = f.classify(ijk_in * spec.step, q)
-    assert np.mean(inside != Outcome.EMPTY) > 0.001
+    assert np.mean(f.closing_region_nonempty(ijk_in * spec.step, q)) > 0.001
 
 
 def test_continuous_poses_outside_the_bound_are_empty(box_obj):
-    """Off-lattice positions just beyond the analytic bound (by 0.1 mm) are empty too."""
+    """Off-lattice positions just beyond the analytic bound (by 0.1 mm) hold nothing either."""
     g = franka_panda()
     rng = np.random.default_rng(5)
     q = so3_grid(2)[rng.integers(0, 4608, 3000)]
@@ -187,4 +189,6 @@ def test_continuous_poses_outside_the_bound_are_empty(box_obj):
     side = rng.integers(0, 2, len(q)).astype(bool)
     n = np.arange(len(q))
     p[n, axis] = np.where(side, hi[n, axis] + 1e-4, lo[n, axis] - 1e-4)
-    assert np.all(FeasibilityFilter(box_obj, g).classify(p, q) == Outcome.EMPTY)
+    f = FeasibilityFilter(box_obj, g)
+    assert not f.closing_region_nonempty(p, q).any()
+    assert not np.any(f.classify(p, q) == Outcome.FEASIBLE)
