@@ -31,7 +31,7 @@ Bodies, joints and actuators
 Hand geoms never collide with each other (contype 1 / conaffinity 2; object 2 / 1).
 Contacts, finger limits and the finger coupling use ``solref = (solref_timeconst,
 solref_dampratio)``. Integrator implicitfast (the dampers and servos are implicit);
-pyramidal friction cones; MuJoCo's auto-reset on bad accelerations is disabled, so a
+friction cones per ``spec.cone`` (elliptic by default); MuJoCo's auto-reset on bad accelerations is disabled, so a
 diverging simulation shows up as NaN / runaway values in the sensors (see rollout.py).
 
 Sensors (one row per step; :data:`SENSOR_LAYOUT`)
@@ -206,7 +206,7 @@ def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescriptio
     fr = spec.friction
     return f"""<mujoco model="graspgrid_{gripper.name}_{obj.object_id}">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="{spec.timestep!r}" gravity="0 0 0" integrator="implicitfast" cone="pyramidal">
+  <option timestep="{spec.timestep!r}" gravity="0 0 0" integrator="implicitfast" cone="{spec.cone}">
     <flag autoreset="disable"/>
   </option>
   <size memory="8M"/>

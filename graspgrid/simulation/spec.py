@@ -94,11 +94,14 @@ class SimulationSpec:
     timestep : integration step [s] (implicitfast integrator).
     density : object density [kg/m^3] (ACRONYM: 150).
     friction : sliding friction coefficient of every contact (pads and object).
+    cone : MuJoCo friction cone, "elliptic" (exact Coulomb cone; faster and closer to the
+        half-timestep labels here than "pyramidal").
     grasp_force : closing force of each finger [N].
     closing_speed : free closing speed of each finger [m/s] (force / joint damping).
     solref_timeconst : time constant [s] of contacts, finger joint limits and the finger
         coupling; MuJoCo's default (0.02 s) lets force-closed fingers push through a
-        5 mm wall, about twice the timestep does not. Must be >= 2 * timestep.
+        5 mm wall, 2-3 timesteps does not. Must be >= 2 * timestep. The default 6 ms (3 steps)
+        agreed better with half-timestep runs than 4 ms (98.5 vs 97.5 % of mug labels).
     solref_dampratio : damping ratio of the same constraints.
     solimp_dmin, solimp_dmax, solimp_width : their impedance (MuJoCo solimp). MuJoCo's
         constraint stiffness scales with the constrained bodies' mass, so a 70 N squeeze on
@@ -126,9 +129,10 @@ class SimulationSpec:
     timestep: float = 0.002
     density: float = 150.0
     friction: float = 1.0
+    cone: str = "elliptic"
     grasp_force: float = 70.0
     closing_speed: float = 0.2
-    solref_timeconst: float = 0.004
+    solref_timeconst: float = 0.006
     solref_dampratio: float = 1.0
     solimp_dmin: float = 0.99
     solimp_dmax: float = 0.995
@@ -181,6 +185,8 @@ class SimulationSpec:
         _check_int("angular_shake_cycles", self.angular_shake_cycles, 0, 50)
         _check_range("max_linear_speed", self.max_linear_speed, 0.1, 1e4)
         _check_range("max_angular_speed", self.max_angular_speed, 1.0, 1e5)
+        if self.cone not in ("elliptic", "pyramidal"):
+            raise SpecError(f"cone must be 'elliptic' or 'pyramidal', got {self.cone!r}")
         if not isinstance(self.gripper, str):
             raise SpecError(f"gripper must be a name, got {self.gripper!r}")
         if self.total_steps > 20000:

@@ -1,0 +1,142 @@
+"""Benchmark of the grasp simulation on YCB objects (issue 3).
+
+For each object: draw random grasp ids of its default grid (5 mm, SO(3) level 3), keep
+the first ``--n`` feasible ones (the collision filter), simulate them with the default
+:class:`~graspgrid.simulation.SimulationSpec` at 1 and 2 rollout threads, and again at
+half the timestep. Reports grasps/s/core (simulated grasps / wall second / threads),
+the success rate, and the label agreement (equal ``object_in_gripper``) with the
+half-timestep run. The decomposition is cached (first run per mesh: tens of seconds).
+
+The last line of the output is one JSON object::
+
+    {"objects": {"025_mug": {"grasps": 500, "success_rate": ..., "grasps_per_s_per_core": {"1": ..., "2": ...},
+                 "agreement_half_timestep": ..., ...}, ...}, "spec_hash": ..., ...}
+
+Usage: ``python bench/sim.py [--n 500] [--objects 025_mug 004_sugar_box ...]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from graspgrid.catalog import resolve_object  # noqa: E402
+from graspgrid.filters import FeasibilityFilter, Outcome  # noqa: E402
+from graspgrid.grid import GridPlan, GridSpec  # noqa: E402
+from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model  # noqa: E402
+from graspgrid.transforms import poses_to_matrices  # noqa: E402
+
+DEFAULT_OBJECTS = ("025_mug", "004_sugar_box", "037_scissors", "011_banana")
+
+
+def feasible_grid_grasps(obj, grid: GridSpec, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(ids, (n,4,4) poses) of the first n feasible grasps among random grid ids."""
+    plan = GridPlan.build(obj.bounds, grid)
+    filt = FeasibilityFilter(obj, grid.gripper_description())
+    rng = np.random.default_rng(seed)
+    ids_out, T_out, got = [], [], 0
+    while got < n:
+        ids = np.unique(rng.integers(0, plan.total, size=50_000))
+        _, pos, quat = plan.poses(ids)
+        keep = filt.classify(pos, quat) == Outcome.FEASIBLE
+        ids_out.append(ids[keep])
+        T_out.append(poses_to_matrices(pos[keep], quat[keep]))
+        got += int(keep.sum())
+    return np.concatenate(ids_out)[:n], np.concatenate(T_out)[:n]
+
+
+def run_object(name: str, args) -> dict:
+    obj = resolve_object(f"ycb:{name}")
+    spec = SimulationSpec()
+    t0 = time.perf_counter()
+    ids, T = feasible_grid_grasps(obj, GridSpec(step=args.step, so3_level=args.level), args.n, args.seed)
+    t_filter = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    gm = build_model(obj, spec)
+    t_model = time.perf_counter() - t0
+    out = {
+        "grasps": len(T),
+        "hulls": len(gm.decomposition),
+        "decomposition_seconds": round(gm.decomposition.seconds, 2),
+        "decomposition_cached": gm.decomposition.cached,
+        "model_seconds": round(t_model, 3),
+        "filter_seconds": round(t_filter, 2),
+        "grasps_per_s_per_core": {},
+    }
+    ref = None
+    for nt in args.threads:
+        with GraspSimulator(obj, spec, nthread=nt, batch_size=args.batch_size, model=gm) as sim:
+            t0 = time.perf_counter()
+            res = sim.simulate(T)
+            wall = time.perf_counter() - t0
+        out["grasps_per_s_per_core"][str(nt)] = round(len(T) / wall / nt, 2)
+        if ref is None:
+            ref = res
+        else:
+            same = np.array_equal(ref.object_in_gripper, res.object_in_gripper) and np.array_equal(
+                np.nan_to_num(ref.shaking_linear), np.nan_to_num(res.shaking_linear)
+            )
+            out.setdefault("identical_across_threads", True)
+            out["identical_across_threads"] &= bool(same)
+    half = spec.with_timestep(spec.timestep / 2)
+    with GraspSimulator(obj, half, nthread=max(args.threads), batch_size=args.batch_size) as sim:
+        t0 = time.perf_counter()
+        res_h = sim.simulate(T)
+        wall_h = time.perf_counter() - t0
+    ok = (ref.status == "ok") & (res_h.status == "ok")
+    out.update(
+        {
+            "success_rate": round(ref.succeeded / len(T), 4),
+            "unstable": ref.unstable,
+            "success_rate_half_timestep": round(res_h.succeeded / len(T), 4),
+            "agreement_half_timestep": round(float(np.mean(ref.object_in_gripper == res_h.object_in_gripper)), 4),
+            "half_timestep_grasps_per_s_per_core": round(len(T) / wall_h / max(args.threads), 2),
+            "both_ok": int(ok.sum()),
+        }
+    )
+    print(f"{name}: {json.dumps(out, sort_keys=True)}", flush=True)
+    return out
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--objects", nargs="+", default=list(DEFAULT_OBJECTS))
+    p.add_argument("--n", type=int, default=500, help="feasible grid grasps per object")
+    p.add_argument("--step", type=float, default=0.005)
+    p.add_argument("--level", type=int, default=3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    p.add_argument("--batch-size", type=int, default=64)
+    args = p.parse_args()
+    t0 = time.perf_counter()
+    results = {name: run_object(name, args) for name in args.objects}
+    spec = SimulationSpec()
+    print(
+        json.dumps(
+            {
+                "bench": "sim",
+                "objects": results,
+                "spec_hash": spec.content_hash(),
+                "timestep": spec.timestep,
+                "steps_per_grasp": spec.total_steps,
+                "simulated_seconds_per_grasp": spec.duration,
+                "cpu_count": os.cpu_count(),
+                "load_average_1min": round(os.getloadavg()[0], 2),
+                "wall_seconds": round(time.perf_counter() - t0, 1),
+            },
+            sort_keys=True,
+        )
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,38 @@
+"""Simulation of real YCB objects (slow: CoACD on a 16k-face mesh takes tens of seconds uncached)."""
+
+import numpy as np
+import pytest
+
+from graspgrid.filters import FeasibilityFilter, Outcome
+from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.simulation import GraspSimulator, SimulationSpec
+from graspgrid.transforms import poses_to_matrices
+
+pytestmark = [pytest.mark.slow, pytest.mark.ycb]
+
+
+def _feasible(obj, n, seed=0):
+    grid = GridSpec()
+    plan = GridPlan.build(obj.bounds, grid)
+    filt = FeasibilityFilter(obj, grid.gripper_description())
+    rng = np.random.default_rng(seed)
+    ids = np.unique(rng.integers(0, plan.total, size=60_000))
+    _, pos, quat = plan.poses(ids)
+    keep = filt.classify(pos, quat) == Outcome.FEASIBLE
+    return poses_to_matrices(pos[keep], quat[keep])[:n]
+
+
+@pytest.mark.parametrize("name", ["025_mug", "004_sugar_box", "037_scissors", "011_banana"])
+def test_ycb_grid_grasps_simulate_stably(ycb_object, name):
+    obj = ycb_object(name)
+    T = _feasible(obj, 120)
+    assert len(T) >= 100
+    with GraspSimulator(obj, SimulationSpec(), nthread=2) as sim:
+        r = sim.simulate(T)
+        assert len(sim.gm.decomposition) >= 1
+    assert r.unstable <= 0.02 * len(T)
+    # some grid grasps hold, most feasible ones do not (they nick the object)
+    assert 0.01 <= r.succeeded / len(T) <= 0.8
+    held = r.object_in_gripper
+    assert np.all(r.final_opening[held] > 0.001)
+    assert np.median(r.shaking_linear[held]) < 0.05
