@@ -58,7 +58,9 @@ DELTA = 2e-5  # m, margin kept from every grazing contact (>> FCL's ~1e-6 m tole
 DEFAULT_CELL = 0.0015  # m, summed-area-table cell edge a
 DEFAULT_SAMPLE_EDGE = 0.0015  # m, subdivision edge h of the surface samples
 LABEL_CELL = 0.002  # m, cell edge of the object-frame inside/outside label grid
-MIN_GROUP = 48  # orientations with fewer poses go straight to the reference
+COVER_FACTOR = 0.6  # >= 1/sqrt(3): covering radius of a triangle by its vertices / its longest edge
+MIN_GROUP = 48
+MAX_CELLS_PER_AXIS = 160  # cell >= object diagonal / this  # orientations with fewer poses go straight to the reference
 
 
 @dataclass
@@ -95,11 +97,16 @@ class FastFeasibilityFilter:
         self.obj = obj
         self.gripper = gripper
         self.ref = reference if reference is not None else FeasibilityFilter(obj, gripper)
-        self.cell = float(cell)
         mesh = obj.mesh
+        # Large objects get coarser cells so tables stay ~MAX_CELLS_PER_AXIS^3 (YCB objects keep the defaults).
+        diag = float(np.linalg.norm(obj.extents))
+        self.cell = max(float(cell), diag / MAX_CELLS_PER_AXIS)
+        sample_edge = max(float(sample_edge), self.cell)
         v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=sample_edge)
         edges = v[f[:, [1, 2, 0]]] - v[f]
-        self.h = float(np.sqrt((edges**2).sum(-1)).max())  # covering radius bound of the samples
+        self.h = float(np.sqrt((edges**2).sum(-1)).max())  # longest edge of the subdivision
+        # every point of a triangle is within (longest edge)/sqrt(3) of one of its vertices
+        self.cover = COVER_FACTOR * self.h
         self._samples = np.ascontiguousarray(v, np.float64)
         self._labels = _LabelGrid(mesh, self._samples, self.h, self.ref)
         self._region = gripper.closing_region
@@ -200,7 +207,7 @@ class FastFeasibilityFilter:
         lo = Q + box.lo
         hi = Q + box.hi
         hit = table.any_inner(lo + DELTA, hi - DELTA)
-        grow = self.h + DELTA
+        grow = self.cover + DELTA
         clear = ~hit
         if clear.any():
             clear[clear] = ~table.any_outer(lo[clear] - grow, hi[clear] + grow)
@@ -212,7 +219,7 @@ class FastFeasibilityFilter:
 
 
 class _SummedAreaTable:
-    """Counts of points (m,3) [m] in axis-aligned boxes, via cells of edge ``a`` [m]."""
+    """Occupied cells (edge ``a`` [m]) of points (m,3) [m] in axis-aligned boxes: a 3-D integral image."""
 
     def __init__(self, pts: np.ndarray, a: float):
         self.a = a
@@ -221,20 +228,23 @@ class _SummedAreaTable:
         n = ijk.max(axis=0) + 2
         self.n = n
         flat = (ijk[:, 0] * n[1] + ijk[:, 1]) * n[2] + ijk[:, 2]
-        counts = np.bincount(flat, minlength=int(np.prod(n))).astype(np.int32).reshape(n)
+        counts = np.zeros(int(np.prod(n)), np.int32)  # occupancy (0/1): only "any point" is ever asked
+        counts[flat] = 1
+        counts = counts.reshape(n)
         S = np.zeros(n + 1, np.int32)  # S[i,j,k] = points in cells [0,i) x [0,j) x [0,k)
-        np.cumsum(counts, axis=0, out=S[1:, 1:, 1:])
-        np.cumsum(S[1:, 1:, 1:], axis=1, out=S[1:, 1:, 1:])
-        np.cumsum(S[1:, 1:, 1:], axis=2, out=S[1:, 1:, 1:])
+        np.cumsum(counts, axis=2, dtype=np.int32, out=S[1:, 1:, 1:])  # int32 throughout: no int64 promotion
+        for j in range(2, n[1] + 1):  # slice-wise running sums: faster than cumsum on outer axes
+            S[:, j] += S[:, j - 1]
+        for i in range(2, n[0] + 1):
+            S[i] += S[i - 1]
         self.S = S.ravel()
         self.dims = n + 1
 
     def _count(self, i0: np.ndarray, i1: np.ndarray) -> np.ndarray:
         """Points in cells [i0, i1) (int (m,3) each, clipped here)."""
         n = self.n
-        i0 = np.clip(i0, 0, n)
-        i1 = np.clip(i1, 0, n)
-        np.maximum(i1, i0, out=i1)
+        np.minimum(np.maximum(i0, 0, out=i0), n, out=i0)
+        np.minimum(np.maximum(i1, i0, out=i1), n, out=i1)
         _, d1, d2 = self.dims
         S = self.S
         x0, y0, z0 = i0[:, 0] * (d1 * d2), i0[:, 1] * d2, i0[:, 2]
@@ -270,10 +280,10 @@ class _LabelGrid:
     """
 
     def __init__(self, mesh: trimesh.Trimesh, samples: np.ndarray, h: float, ref: FeasibilityFilter):
-        a = max(LABEL_CELL, h)
+        lo, hi = np.asarray(mesh.bounds, np.float64)
+        a = max(LABEL_CELL, h, float(np.max(hi - lo)) / MAX_CELLS_PER_AXIS)
         self.a = a
         self.ref = ref
-        lo, hi = np.asarray(mesh.bounds, np.float64)
         self.origin = lo - 2 * a
         n = np.floor((hi + 2 * a - self.origin) / a).astype(np.int64) + 1
         self.n = n

@@ -64,6 +64,8 @@ class ChunkProcessor:
     sim_threads : MuJoCo rollout threads. sim_batch_size : grasps per rollout call.
     sim_cache_dir : convex-decomposition cache directory (default: see
         graspgrid.simulation.decomposition). Results do not depend on the last three.
+    filter_kind : "fast" (default, :class:`graspgrid.fastfilter.FastFeasibilityFilter`) or
+        "exact" (:class:`FeasibilityFilter`); both give identical outcomes.
     """
 
     def __init__(
@@ -76,11 +78,12 @@ class ChunkProcessor:
         sim_threads: int = 1,
         sim_batch_size: int = 64,
         sim_cache_dir: str | Path | None = None,
+        filter_kind: str = "fast",
     ):
         self.obj = obj
         self.spec = spec
         self.plan = GridPlan.build(obj.bounds, spec)
-        self.filter = FeasibilityFilter(obj, spec.gripper_description())
+        self.filter = make_filter(obj, spec, filter_kind)
         self.include_rejected = include_rejected
         self.sim_spec = sim_spec
         self.simulator = None
@@ -187,6 +190,22 @@ def simulate_chunk_file(path: str | Path, obj: GraspObject, simulator) -> FillSu
         sim_seconds=res.seconds,
         sha256=file_sha256(path),
     )
+
+
+FILTER_KINDS = ("fast", "exact")
+
+
+def make_filter(obj: GraspObject, spec: GridSpec, kind: str = "fast"):
+    """The feasibility filter of ``kind`` ("fast" or "exact") for obj under spec; same outcomes either way."""
+    if kind == "exact":
+        return FeasibilityFilter(obj, spec.gripper_description())
+    if kind == "fast":
+        from .fastfilter import FastFeasibilityFilter
+
+        return FastFeasibilityFilter(obj, spec.gripper_description())
+    from .errors import SpecError
+
+    raise SpecError(f"filter_kind must be one of {FILTER_KINDS}, got {kind!r}")
 
 
 def file_sha256(path: str | Path) -> str:

@@ -1,0 +1,164 @@
+"""Benchmark: the fast exact filter against the exact (reference) filter, side by side.
+
+For each object (default: YCB mug and power drill) it draws ``--orientations`` orientations of
+the 5 mm / L = 3 grid (fixed seed) and classifies *all* lattice positions of each with
+
+* the exact path, ``FeasibilityFilter`` (KD-tree pre-pass + per-pose FCL + containment),
+* the fast path, ``FastFeasibilityFilter``,
+
+alternating per orientation so both see the same machine load, and counts disagreements.
+Rates are poses per CPU-second of this process (``time.process_time``, BLAS pinned to one
+thread), so they are per-core rates that other load on the machine disturbs little;
+wall-clock rates are reported beside them.
+On every ``--pure-every``-th orientation it also times the exact filter with its pre-pass
+disabled (every box goes to FCL): "pure per-pose FCL".
+
+The projection: grid sizes of all 21 YCB objects (``GridPlan.build(bounds, GridSpec()).total``)
+divided by the measured fast-path rate (mean over the benchmarked poses) = core-hours.
+
+The last line printed is one JSON object. Usage::
+
+    .venv/bin/python bench/filter.py [--orientations 50] [--objects 025_mug 035_power_drill]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # one core per filter, as in the workers
+    os.environ.setdefault(_v, "1")
+
+from graspgrid.catalog import YCB_VIDEO_OBJECTS, resolve_object  # noqa: E402
+from graspgrid.fastfilter import FastFeasibilityFilter  # noqa: E402
+from graspgrid.filters import FeasibilityFilter  # noqa: E402
+from graspgrid.grid import GridPlan, GridSpec  # noqa: E402
+
+
+class _NoPrepassTree:
+    """Stands in for the reference's KD-tree: "every box is near the surface", so every box goes to FCL."""
+
+    def query(self, x, distance_upper_bound=None):
+        return np.zeros(len(x)), None
+
+
+def bench_object(name: str, n_orient: int, pure_every: int, seed: int) -> dict:
+    obj = resolve_object(f"ycb:{name}")
+    spec = GridSpec()
+    gripper = spec.gripper_description()
+    plan = GridPlan.build(obj.bounds, spec)
+    t = time.perf_counter()
+    exact = FeasibilityFilter(obj, gripper)
+    t_exact_build = time.perf_counter() - t
+    t = time.perf_counter()
+    fast = FastFeasibilityFilter(obj, gripper)
+    t_fast_build = time.perf_counter() - t
+    pure = FeasibilityFilter(obj, gripper)
+    pure._tree = _NoPrepassTree()
+
+    rng = np.random.default_rng(seed)
+    orients = np.sort(rng.choice(plan.num_orientations, n_orient, replace=False))
+    poses = dis = 0
+    te = tf = tp = we = wf = 0.0
+    clock = time.process_time
+    pure_poses = 0
+    counts = np.zeros(3, np.int64)
+    for j, o in enumerate(orients):
+        _, P, q = plan.poses(np.arange(plan.offsets[o], plan.offsets[o + 1]))
+        w0, t0 = time.perf_counter(), clock()
+        r = exact.classify(P, q)
+        w1, t1 = time.perf_counter(), clock()
+        x = fast.classify(P, q)
+        w2, t2 = time.perf_counter(), clock()
+        te += t1 - t0
+        tf += t2 - t1
+        we += w1 - w0
+        wf += w2 - w1
+        poses += len(P)
+        dis += int(np.count_nonzero(r != x))
+        counts += np.bincount(r, minlength=3)
+        if pure_every and j % pure_every == 0:
+            t0 = clock()
+            rp = pure.classify(P, q)
+            tp += clock() - t0
+            pure_poses += len(P)
+            dis += int(np.count_nonzero(rp != r))  # the pre-pass must not change anything either
+    st = fast.stats
+    return {
+        "object": name,
+        "triangles": len(obj.mesh.faces),
+        "orientations": int(n_orient),
+        "poses": int(poses),
+        "exact_poses_per_s": poses / te,
+        "fast_poses_per_s": poses / tf,
+        "pure_fcl_poses_per_s": pure_poses / tp if tp else None,
+        "pure_fcl_poses": int(pure_poses),
+        "speedup": te / tf,
+        "disagreements": dis,
+        "outcomes": dict(zip(("feasible", "empty", "collision"), map(int, counts))),
+        "band_fraction": {k: v / poses for k, v in st.band.items()},
+        "build_seconds": {"exact": t_exact_build, "fast": t_fast_build},
+        "wall_exact_poses_per_s": poses / we,
+        "wall_fast_poses_per_s": poses / wf,
+        "exact_seconds": te,
+        "fast_seconds": tf,
+        "grid_total": plan.total,
+    }
+
+
+def grid_totals() -> dict[str, int]:
+    spec = GridSpec()
+    return {n: GridPlan.build(resolve_object(f"ycb:{n}").bounds, spec).total for n in YCB_VIDEO_OBJECTS}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--objects", nargs="+", default=["025_mug", "035_power_drill"])
+    ap.add_argument("--orientations", type=int, default=50)
+    ap.add_argument("--pure-every", type=int, default=5, help="time pure per-pose FCL on every k-th orientation (0: never)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-projection", action="store_true")
+    a = ap.parse_args(argv)
+
+    per = []
+    for name in a.objects:
+        r = bench_object(name, a.orientations, a.pure_every, a.seed)
+        print(json.dumps(r), flush=True)
+        per.append(r)
+    poses = sum(r["poses"] for r in per)
+    te = sum(r["exact_seconds"] for r in per)
+    tf = sum(r["fast_seconds"] for r in per)
+    pure_poses = sum(r["pure_fcl_poses"] for r in per)
+    tp = sum(r["pure_fcl_poses"] / r["pure_fcl_poses_per_s"] for r in per if r["pure_fcl_poses_per_s"])
+    fast_rate = poses / tf
+    out = {
+        "poses": poses,
+        "exact_poses_per_s": round(poses / te, 1),
+        "fast_poses_per_s": round(fast_rate, 1),
+        "speedup": round(te / tf, 2),
+        "disagreements": sum(r["disagreements"] for r in per),
+        "pure_fcl_poses_per_s": round(pure_poses / tp, 1) if tp else None,
+        "speedup_vs_pure_fcl": round((tp / pure_poses) / (tf / poses), 2) if tp else None,
+        "objects": a.objects,
+        "orientations_per_object": a.orientations,
+        "grid": "5 mm / L=3 (all lattice positions of each sampled orientation)",
+    }
+    if not a.no_projection:
+        totals = grid_totals()
+        total = sum(totals.values())
+        out["ycb21_grid_poses"] = total
+        out["ycb21_core_hours_fast"] = round(total / fast_rate / 3600, 1)
+        out["ycb21_core_hours_exact"] = round(total / (poses / te) / 3600, 1)
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
