@@ -36,6 +36,7 @@ def box():
 
 def test_run_chunk_writes_and_caches(store, box):
     grid = GridSpec(**TINY).to_dict()
+    chunk_task._processors.clear()  # other tests in this process may have warmed it
     builds = chunk_task.STATS["processor_builds"]
     a = run_chunk(store.uri, JOB, box.object_id, grid, None, False, 0)
     b = run_chunk(store.uri, JOB, box.object_id, grid, None, False, 1)
