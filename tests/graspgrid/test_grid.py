@@ -154,12 +154,14 @@ def test_bound_is_the_minkowski_difference(plan):
     assert plan.positions_per_orientation().mean() < 0.5 * sphere_box
 
 
-def test_no_feasible_pose_lies_just_outside_the_bound(box_obj):
+@pytest.mark.parametrize("which", ["builtin:box", "ycb:025_mug"])
+def test_no_feasible_pose_lies_just_outside_the_bound(which, request):
     """Random orientations, lattice points one step outside the bound on one axis: the closing region
     never holds object volume there, so no such pose is feasible (some are collisions: the palm can still hit)."""
+    obj = resolve_object("builtin:box") if which == "builtin:box" else request.getfixturevalue("ycb_object")("025_mug")
     spec = GridSpec(step=0.005, so3_level=3, chunk_size=1 << 20)
-    plan = GridPlan.build(box_obj.bounds, spec)
-    f = FeasibilityFilter(box_obj, franka_panda())
+    plan = GridPlan.build(obj.bounds, spec)
+    f = FeasibilityFilter(obj, franka_panda())
     rng = np.random.default_rng(11)
     o = rng.integers(0, plan.num_orientations, 4000)
     lo, hi = plan.lo[o], plan.hi[o]
