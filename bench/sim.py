@@ -3,7 +3,8 @@
 For each object: draw random grasp ids of its default grid (5 mm, SO(3) level 3), keep
 the first ``--n`` feasible ones (the collision filter), simulate them with the default
 :class:`~graspgrid.simulation.SimulationSpec` at 1 and 2 rollout threads, and again at
-half the timestep. Reports grasps/s/core (simulated grasps / wall second / threads),
+half the timestep. Reports grasps/s/core (simulated grasps / wall second / threads; on a shared machine
+also grasps per CPU second of this process, which other users' load does not dilute),
 the success rate, and the label agreement (equal ``object_in_gripper``) with the
 half-timestep run. The decomposition is cached (first run per mesh: tens of seconds).
 
@@ -74,10 +75,11 @@ def run_object(name: str, args) -> dict:
     ref = None
     for nt in args.threads:
         with GraspSimulator(obj, spec, nthread=nt, batch_size=args.batch_size, model=gm) as sim:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = sim.simulate(T)
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         out["grasps_per_s_per_core"][str(nt)] = round(len(T) / wall / nt, 2)
+        out.setdefault("grasps_per_cpu_second", {})[str(nt)] = round(len(T) / cpu, 2)
         if ref is None:
             ref = res
         else:

@@ -13,7 +13,11 @@ Divergence
 is trustworthy. It raises :class:`~graspgrid.errors.SimulationDivergedError` on NaN /
 infinite sensor values, a non-monotonic clock (a reset), an object speed relative to the
 hand above the spec's ``max_linear_speed`` / ``max_angular_speed``, or a MuJoCo warning
-(arena full, bad accelerations) raised while that grasp ran. :meth:`GraspSimulator.simulate`
+(arena full, bad accelerations) raised while that grasp ran. MuJoCo's auto-reset is off
+in the model, so bad positions / accelerations stay in the record as NaN or huge values
+and are caught per grasp by the value checks. The warning counters of the rollout's
+thread data are a best-effort extra: when any is set after a batch, the batch is rerun
+grasp by grasp (same results, deterministic) to attribute the warning. :meth:`GraspSimulator.simulate`
 catches it per grasp and records ``sim_status = "unstable"`` (object_in_gripper False,
 numbers null); one bad grasp never fails a chunk.
 

@@ -57,8 +57,8 @@ class DecompositionSpec:
     convex_tolerance : relative volume gap under which the mesh counts as convex.
     """
 
-    threshold: float = 0.08
-    max_convex_hull: int = 16
+    threshold: float = 0.05
+    max_convex_hull: int = 32
     preprocess_mode: str = "auto"
     preprocess_resolution: int = 40
     resolution: int = 1000

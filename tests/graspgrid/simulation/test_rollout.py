@@ -109,3 +109,16 @@ def test_empty_batch(box, sim_cache):
     with GraspSimulator(box, cache_dir=sim_cache) as sim:
         r = sim.simulate(np.zeros((0, 4, 4)))
     assert len(r) == 0 and r.columns()["sim_status"] == []
+
+
+def test_mujoco_warning_is_attributed_to_its_grasp(box, sim_cache):
+    """A NaN pose makes MuJoCo warn (bad qpos); the batch is rerun grasp by grasp and only that grasp is unstable."""
+    firm = hand_pose(BOX_ACROSS_5CM, [0, 0, TCP_Z])
+    bad = firm.copy()
+    bad[0, 3] = np.nan
+    with GraspSimulator(box, SimulationSpec(), nthread=2, batch_size=3, cache_dir=sim_cache) as sim:
+        r = sim.simulate(np.stack([firm, bad, firm]))
+        ref = sim.simulate(firm[None])
+    assert list(r.status) == ["ok", "unstable", "ok"]
+    assert "warning" in r.reasons[1] or "non-finite" in r.reasons[1]
+    assert r.shaking_linear[0] == ref.shaking_linear[0] == r.shaking_linear[2]
