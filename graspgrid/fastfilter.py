@@ -45,6 +45,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import fcl
 import numpy as np
 import trimesh
 from scipy import ndimage
@@ -196,10 +197,30 @@ class FastFeasibilityFilter:
         return out
 
     def _reference(self, box: Box, co, P: np.ndarray, R: np.ndarray) -> np.ndarray:
-        """The reference's own intersects(box) at poses P (m,3) of rotation R (3,3): the band."""
+        """The reference's intersects(box) at poses P (m,3) of rotation R (3,3): the band.
+
+        The same FCL call as :meth:`FeasibilityFilter._intersects`, on the same objects
+        with bit-identical transforms (centres computed by the same expression on a
+        contiguous (m,3,3) rotation stack). Its KD-tree pre-pass is skipped (it only
+        skips FCL where FCL would find no contact) and, where FCL finds no contact, the
+        centre's containment is read from the label grid: the box then keeps clear of the
+        surface, so its centre lies at least half the box's smallest edge from it.
+        """
         self.stats.band[box.name] = self.stats.band.get(box.name, 0) + len(P)
-        Rs = np.broadcast_to(R, (len(P), 3, 3))
-        return self.ref._intersects(box, co, P, Rs, np.arange(len(P)))
+        Rs = np.ascontiguousarray(np.broadcast_to(R, (len(P), 3, 3)))
+        centers = P + (Rs @ np.asarray(box.center))
+        ref = self.ref
+        obj_co, request = ref._obj_co, ref._request
+        result = np.zeros(len(P), dtype=bool)
+        for j in range(len(P)):
+            co.setTransform(fcl.Transform(Rs[j], centers[j]))
+            result[j] = fcl.collide(co, obj_co, request, fcl.CollisionResult()) > 0
+        free = np.flatnonzero(~result)
+        if len(free):
+            inside = self._labels.contains(centers[free])
+            v_local = np.einsum("nji,nj->ni", Rs[free], ref._probe_vertex - P[free])
+            result[free] = inside | box.contains(v_local)
+        return result
 
     def _certify(self, box: Box, table: "_SummedAreaTable", Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(hit, clear) bool arrays for the box at hand-frame shifts Q (m,3); see the module docstring."""
