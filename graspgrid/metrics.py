@@ -1,0 +1,310 @@
+"""The paper's grasp-set metrics (Eppner, Mousavian, Fox 2019, Sec. 4), with exact fast ρ queries.
+
+Distance
+--------
+    ρ(g, h) = ω ‖g_t − h_t‖ + arccos |⟨g_q, h_q⟩|,     ω = (π/180 rad) / (1e-3 m) = 17.4533 rad/m,
+
+so 1 mm of translation weighs as much as 1° of the angular term. **ρ is in radians**
+("rad-equivalent"): ρ = 0.01745 is "1 mm or 1°". The angular term is the paper's,
+kept exactly: arccos|⟨q, q'⟩| is *half* the geodesic rotation angle between the two
+hand orientations (a 20° rotation contributes 10° = 0.1745 rad, like 10 mm). Helpers
+:func:`mm_deg` / :func:`to_mm_deg` convert from/to that "mm or deg" unit.
+
+Exactness of the fast queries
+-----------------------------
+ρ is not a norm of one Euclidean embedding, so queries are *bounded then certified*.
+Embed a pose as x(g) = (ω g_t, g_q) ∈ R^7 and store both signs ±q of every indexed
+pose. With a = ω‖Δt‖ and chord c = min(|p − q|, |p + q|) of unit quaternions,
+|⟨p, q⟩| = 1 − c²/2, so arccos|⟨p, q⟩| = 2 arcsin(c/2) ≥ c, hence
+
+    ρ ≥ a + c ≥ sqrt(a² + c²) = d_E   (the Euclidean distance to the nearer sign copy).
+
+So every pose with ρ ≤ r has d_E ≤ r: a Euclidean (cKDTree) ball of radius r is a
+superset of the ρ-ball, and after k Euclidean nearest neighbours with k-th distance
+d_k, no unseen pose can have ρ < d_k. Candidates are then scored with the exact ρ;
+a nearest neighbour is accepted only when its exact ρ ≤ d_k (else k grows, and
+finally a Euclidean ball of radius "best ρ so far" is scanned). Results are exact up to
+floating-point rounding of ρ itself (ties at ≤ 1e-12 rad). Tested against brute force.
+
+Metrics (R = successful reference grasps, S = samples; all poses hand-in-object)
+---------------------------------------------------------------------------
+* ``cov1_ε`` = |{r ∈ R : ∃ s ∈ S, ρ(r, s) ≤ ε}| / |R| (closed ball; ε in rad-equivalent).
+* ``cov2`` (ε-free, *cell* coverage): the share of R whose cell of the dense grid — its
+  ρ-Voronoi cell among all grid poses, lattice × SO(3) grid — contains a sample. The
+  nearest grid pose under ρ factorises (ρ is a sum of a position and an orientation
+  term over a product set): the nearest lattice point (rounding) and the nearest grid
+  orientation (max |⟨q, q_o⟩|). Needs the reference's grid spec.
+* ``cov3`` (ε-free, *assignment* coverage): the share of R that is the ρ-nearest
+  member of R of at least one sample (each sample votes for its closest successful
+  grasp, wherever it lies). Needs no grid.
+* ``precision``: share of samples that succeeded (their simulation labels); without
+  labels, ``grid_precision`` estimates it as the share of samples whose grid cell is a
+  successful grid grasp.
+The issue restates only cov1's definition; cov2/cov3 are defined here as the two
+ε-free coverages a dense *grid* reference supports, and documented as such.
+Robustness is in :mod:`graspgrid.robustness`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import SpecError
+
+OMEGA = (math.pi / 180.0) / 1e-3  # rad per metre: 1 mm == 1 degree of arccos|<q,q'>|
+RHO_UNIT = "rad (rad-equivalent: omega*|dt| + arccos|<q,q'>|, omega = 17.4533 rad/m, 1 mm == 1 deg)"
+_K = 8  # Euclidean candidates per nearest-neighbour query before certification
+
+
+def mm_deg(x: float) -> float:
+    """ρ value [rad] of ``x`` "mm-or-degrees" (x mm of translation, or x° of arccos|⟨q,q'⟩|)."""
+    return math.radians(float(x))
+
+
+def to_mm_deg(rho_value):
+    """ρ [rad] -> "mm-or-degrees"."""
+    return np.degrees(rho_value)
+
+
+def _unit(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, np.float64).reshape(-1, 4)
+    n = np.sqrt((q * q).sum(axis=1, keepdims=True))
+    if np.any(~np.isfinite(n)) or np.any(n < 1e-9):
+        raise SpecError("quaternions must be finite and non-zero")
+    return q / n
+
+
+def half_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """arccos|⟨q1, q2⟩| [rad] row-wise, (..., 4) unit quaternions; in [0, π/2]."""
+    q1, q2 = np.asarray(q1, np.float64), np.asarray(q2, np.float64)
+    d = q1[..., 0] * q2[..., 0] + q1[..., 1] * q2[..., 1] + q1[..., 2] * q2[..., 2] + q1[..., 3] * q2[..., 3]
+    return np.arccos(np.minimum(np.abs(d), 1.0))
+
+
+def rho(t1: np.ndarray, q1: np.ndarray, t2: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """ρ [rad] between poses (t [m] (...,3), unit q w,x,y,z (...,4)), broadcasting."""
+    dt = np.asarray(t1, np.float64) - np.asarray(t2, np.float64)
+    return OMEGA * np.sqrt((dt * dt).sum(axis=-1)) + half_angle(q1, q2)
+
+
+def rho_matrix(t1, q1, t2, q2) -> np.ndarray:
+    """Brute-force (N, M) matrix of ρ [rad]; for tests and small sets."""
+    t1, t2 = np.asarray(t1, np.float64), np.asarray(t2, np.float64)
+    return rho(t1[:, None, :], _unit(q1)[:, None, :], t2[None, :, :], _unit(q2)[None, :, :])
+
+
+def _embed(t: np.ndarray, q: np.ndarray) -> np.ndarray:
+    return np.concatenate([OMEGA * np.asarray(t, np.float64).reshape(-1, 3), q], axis=1)
+
+
+class PoseIndex:
+    """Exact nearest-neighbour and radius queries under ρ over a fixed pose set.
+
+    positions (N,3) [m], quats (N,4) w,x,y,z (normalised here). ``workers``: threads of
+    the cKDTree queries (-1 = all cores). Distances returned are ρ [rad].
+    """
+
+    def __init__(self, positions: np.ndarray, quats: np.ndarray, *, workers: int = -1, leafsize: int = 32):
+        self.t = np.ascontiguousarray(np.asarray(positions, np.float64).reshape(-1, 3))
+        self.q = _unit(quats)
+        if len(self.t) != len(self.q):
+            raise SpecError(f"{len(self.t)} positions but {len(self.q)} quaternions")
+        self.n = len(self.t)
+        self.workers = workers
+        x = _embed(self.t, self.q)
+        x2 = np.concatenate([x, x], axis=0)
+        x2[self.n :, 3:] *= -1.0  # the -q copy of every pose
+        self.tree = cKDTree(x2, leafsize=leafsize, balanced_tree=False, compact_nodes=False) if self.n else None
+
+    def __len__(self) -> int:
+        return self.n
+
+    def _exact(self, t, q, j):
+        return OMEGA * np.sqrt(((self.t[j] - t[:, None, :]) ** 2).sum(-1)) + half_angle(self.q[j], q[:, None, :])
+
+    def nearest(self, positions, quats, *, max_distance: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Exact ρ-nearest indexed pose of each query.
+
+        Returns (dist (M,) float64 [rad], index (M,) int64). With ``max_distance`` the
+        search stops there: a query whose nearest pose is farther gets dist = inf,
+        index = -1 (exact: then no pose lies within max_distance).
+        """
+        t = np.asarray(positions, np.float64).reshape(-1, 3)
+        q = _unit(quats)
+        m = len(t)
+        dist = np.full(m, np.inf)
+        index = np.full(m, -1, np.int64)
+        if m == 0 or self.n == 0:
+            return dist, index
+        x = _embed(t, q)
+        ub = np.inf if max_distance is None else float(max_distance) * (1 + 1e-12) + 1e-15
+        k = min(_K, 2 * self.n)
+        dE, jj = self.tree.query(x, k=k, distance_upper_bound=ub, workers=self.workers)
+        dE, jj = dE.reshape(m, k), jj.reshape(m, k)
+        valid = jj < 2 * self.n
+        j = np.where(valid, jj % self.n, 0)
+        r = np.where(valid, self._exact(t, q, j), np.inf)
+        b = np.argmin(r, axis=1)
+        rows = np.arange(m)
+        dist, index = r[rows, b], np.where(valid[rows, b], j[rows, b], -1)
+        # every unseen pose has d_E >= d_k (or > ub when fewer than k were found), so rho >= that
+        lower = np.where(valid[:, -1], dE[:, -1], np.inf)
+        todo = np.flatnonzero((dist > lower) & (k < 2 * self.n))
+        if len(todo):  # certify the rest on the Euclidean ball of radius "best so far" (a superset)
+            rad = np.minimum(dist[todo], ub) * (1 + 1e-12) + 1e-15
+            lists = self.tree.query_ball_point(x[todo], rad, workers=self.workers)
+            lens = np.fromiter((len(a) for a in lists), np.int64, len(lists))
+            js = np.concatenate([np.asarray(a, np.int64) for a in lists]) % self.n if lens.sum() else np.zeros(0, np.int64)
+            qi = np.repeat(todo, lens)
+            d = rho(t[qi], q[qi], self.t[js], self.q[js])
+            order = np.lexsort((d, qi))
+            qi, js, d = qi[order], js[order], d[order]
+            first = np.flatnonzero(np.r_[True, qi[1:] != qi[:-1]]) if len(qi) else np.zeros(0, np.int64)
+            better = d[first] < dist[qi[first]]
+            dist[qi[first[better]]], index[qi[first[better]]] = d[first[better]], js[first[better]]
+        if max_distance is not None:
+            far = dist > max_distance
+            dist[far], index[far] = np.inf, -1
+        return dist, index
+
+    def pairs_within(self, positions, quats, eps: float, *, batch: int = 20000) -> tuple[np.ndarray, np.ndarray]:
+        """All (query i, indexed j) with ρ ≤ eps, as two int64 arrays (sorted by i)."""
+        t = np.asarray(positions, np.float64).reshape(-1, 3)
+        q = _unit(quats)
+        out_i, out_j = [], []
+        if self.n == 0 or len(t) == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        r = float(eps) * (1 + 1e-12) + 1e-15
+        for s in range(0, len(t), batch):
+            xb = _embed(t[s : s + batch], q[s : s + batch])
+            sdm = cKDTree(xb).sparse_distance_matrix(self.tree, r, output_type="ndarray")
+            i, j = sdm["i"].astype(np.int64), sdm["j"].astype(np.int64) % self.n
+            key = np.unique(i * self.n + j)  # a pose may come in through both signs
+            i, j = key // self.n, key % self.n
+            d = rho(t[s + i], q[s + i], self.t[j], self.q[j])
+            keep = d <= eps
+            out_i.append(i[keep] + s)
+            out_j.append(j[keep])
+        return np.concatenate(out_i), np.concatenate(out_j)
+
+
+# --------------------------------------------------------------------------- coverage
+
+
+def cov1(ref_to_sample_dist: np.ndarray, eps) -> np.ndarray | float:
+    """cov1_ε from the exact nearest-sample distance [rad] of every reference grasp.
+
+    ``eps`` a float or a sequence [rad]; returns a float or an array like it.
+    An empty reference gives NaN.
+    """
+    d = np.asarray(ref_to_sample_dist, np.float64)
+    e = np.atleast_1d(np.asarray(eps, np.float64))
+    if len(d) == 0:
+        val = np.full(len(e), np.nan)
+    else:
+        ds = np.sort(d)
+        val = np.searchsorted(ds, e, side="right") / len(d)
+    return float(val[0]) if np.ndim(eps) == 0 else val
+
+
+def nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, *, max_distance=None, workers=-1) -> np.ndarray:
+    """(|R|,) exact ρ [rad] from each reference grasp to its nearest sample (inf if none / beyond max)."""
+    return PoseIndex(samp_t, samp_q, workers=workers).nearest(ref_t, ref_q, max_distance=max_distance)[0]
+
+
+def cov3(ref_t, ref_q, samp_t, samp_q, *, workers=-1) -> float:
+    """Assignment coverage: share of R that is the ρ-nearest member of R of some sample."""
+    if len(ref_t) == 0:
+        return float("nan")
+    _, idx = PoseIndex(ref_t, ref_q, workers=workers).nearest(samp_t, samp_q)
+    return float(len(np.unique(idx[idx >= 0])) / len(ref_t))
+
+
+class GridCells:
+    """Nearest dense-grid pose (cell) of arbitrary poses, under ρ.
+
+    step [m] lattice spacing; grid_quats (O,4) the SO(3) grid (w,x,y,z). The nearest
+    grid pose of (t, q) is (round(t / step), argmax_o |⟨q, q_o⟩|): ρ's two terms are
+    minimised independently over the product lattice × SO(3) grid (exact; ties broken
+    arbitrarily). Lattice points outside an orientation's grid bound are provably
+    ``empty`` poses, so they are cells of failures.
+    """
+
+    def __init__(self, step: float, grid_quats: np.ndarray):
+        self.step = float(step)
+        g = _unit(grid_quats)
+        self.num_orientations = len(g)
+        self._tree = cKDTree(np.concatenate([g, -g]))
+
+    def assign(self, positions, quats) -> tuple[np.ndarray, np.ndarray]:
+        """-> (orientation (N,) int64, lattice index (N,3) int64)."""
+        _, j = self._tree.query(_unit(quats), k=1, workers=-1)
+        ijk = np.rint(np.asarray(positions, np.float64).reshape(-1, 3) / self.step).astype(np.int64)
+        return np.asarray(j, np.int64) % self.num_orientations, ijk
+
+
+def cell_keys(orientation: np.ndarray, ijk: np.ndarray) -> np.ndarray:
+    """Pack (orientation, lattice index) into one int64 key (|index| < 2^17, orientation < 2^28)."""
+    o = np.asarray(orientation, np.int64)
+    ijk = np.asarray(ijk, np.int64).reshape(-1, 3)
+    if ijk.size and np.abs(ijk).max() >= 1 << 17:
+        raise SpecError("lattice index beyond ±2^17 (object too large for the step)")
+    u = ijk + (1 << 17)
+    return (((o << 18) | u[:, 0]) << 18 | u[:, 1]) << 18 | u[:, 2]
+
+
+def cov2(ref_keys: np.ndarray, sample_keys: np.ndarray) -> float:
+    """Cell coverage: share of reference cells (unique keys) that hold a sample's cell."""
+    ref = np.unique(ref_keys)
+    if len(ref) == 0:
+        return float("nan")
+    return float(np.isin(ref, sample_keys).sum() / len(ref))
+
+
+def precision(sample_success: np.ndarray) -> float:
+    """Share of samples that succeeded (bool labels); NaN for no samples."""
+    s = np.asarray(sample_success, bool)
+    return float(s.mean()) if len(s) else float("nan")
+
+
+def grid_precision(ref_keys: np.ndarray, sample_keys: np.ndarray) -> float:
+    """Share of samples whose grid cell is a successful grid grasp (estimate of precision)."""
+    s = np.asarray(sample_keys)
+    return float(np.isin(s, ref_keys).mean()) if len(s) else float("nan")
+
+
+def missed_grasps(ref_to_sample_dist: np.ndarray, k: int = 20) -> np.ndarray:
+    """Indices of the k reference grasps farthest (exact ρ) from every sample, farthest first."""
+    d = np.asarray(ref_to_sample_dist, np.float64)
+    k = min(int(k), len(d))
+    idx = np.argpartition(-d, k - 1)[:k] if k else np.zeros(0, np.int64)
+    return idx[np.argsort(-d[idx], kind="stable")]
+
+
+def coverage_report(ref_t, ref_q, samp_t, samp_q, eps, *, grid: GridCells | None = None,
+                    sample_success: np.ndarray | None = None, workers: int = -1) -> dict:
+    """cov1 per ε, cov2 (needs ``grid``), cov3, precision, as a JSON-able dict.
+
+    eps : sequence of ε [rad]. ``sample_success`` : (|S|,) bool simulation labels, if any.
+    """
+    eps = [float(e) for e in np.atleast_1d(eps)]
+    d = nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, max_distance=max(eps), workers=workers)
+    out = {
+        "rho_unit": RHO_UNIT,
+        "references": int(len(ref_t)),
+        "samples": int(len(samp_t)),
+        "cov1": {f"{e:.6g}": c for e, c in zip(eps, map(float, np.atleast_1d(cov1(d, eps))))},
+        "cov3": cov3(ref_t, ref_q, samp_t, samp_q, workers=workers),
+        "cov2": None,
+        "precision": precision(sample_success) if sample_success is not None else None,
+        "grid_precision": None,
+    }
+    if grid is not None:
+        rk = cell_keys(*grid.assign(ref_t, ref_q))
+        sk = cell_keys(*grid.assign(samp_t, samp_q))
+        out["cov2"] = cov2(rk, sk)
+        out["grid_precision"] = grid_precision(rk, sk)
+    return out
