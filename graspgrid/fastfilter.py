@@ -158,7 +158,7 @@ class FastFeasibilityFilter:
         n = len(P)
         R = quat_to_matrix(quats[:1])[0]  # the reference's rotation, bit for bit
         table = _SummedAreaTable(self._samples @ R, self.cell)  # samples in the hand frame
-        Q = P @ R  # (n,3): R^T p, how far the pose shifts the object in the hand frame
+        Q = table.to_cells(P @ R)  # (n,3): R^T p, the pose's shift of the object in the hand frame, in cells
         out = np.full(n, Outcome.EMPTY, dtype=np.uint8)
         ref = self.ref
 
@@ -222,16 +222,18 @@ class FastFeasibilityFilter:
             result[free] = inside | box.contains(v_local)
         return result
 
-    def _certify(self, box: Box, table: "_SummedAreaTable", Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(hit, clear) bool arrays for the box at hand-frame shifts Q (m,3); see the module docstring."""
-        self.stats.box_tests += len(Q)
-        lo = Q + box.lo
-        hi = Q + box.hi
-        hit = table.any_inner(lo + DELTA, hi - DELTA)
+    def _certify(self, box: Box, table: "_SummedAreaTable", Qc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(hit, clear) bool arrays for the box at shifts Qc (m,3, table cell units); see the module docstring.
+
+        Rounding in these float64 index computations is ~1e-16 m, far inside DELTA.
+        """
+        self.stats.box_tests += len(Qc)
+        lo, hi = box.lo, box.hi
+        hit = table.any_inner(Qc, lo + DELTA, hi - DELTA)
         grow = self.cover + DELTA
         clear = ~hit
         if clear.any():
-            clear[clear] = ~table.any_outer(lo[clear] - grow, hi[clear] + grow)
+            clear[clear] = ~table.any_outer(Qc[clear], lo - grow, hi + grow)
         return hit, clear
 
     def _centre_inside(self, box: Box, P: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -249,11 +251,15 @@ class _SummedAreaTable:
         n = ijk.max(axis=0) + 2
         self.n = n
         flat = (ijk[:, 0] * n[1] + ijk[:, 1]) * n[2] + ijk[:, 2]
-        counts = np.zeros(int(np.prod(n)), np.int32)  # occupancy (0/1): only "any point" is ever asked
+        # Occupancy (0/1): only "any point in the box" is ever asked. Box counts are computed
+        # with wrap-around integer arithmetic, exact while the number of occupied cells fits
+        # the type: uint16 when it does (half the memory traffic), int32 otherwise.
+        counts = np.zeros(int(np.prod(n)), np.uint8)
         counts[flat] = 1
+        dt = np.uint16 if int(counts.sum(dtype=np.int64)) < np.iinfo(np.uint16).max else np.int32
         counts = counts.reshape(n)
-        S = np.zeros(n + 1, np.int32)  # S[i,j,k] = points in cells [0,i) x [0,j) x [0,k)
-        np.cumsum(counts, axis=2, dtype=np.int32, out=S[1:, 1:, 1:])  # int32 throughout: no int64 promotion
+        S = np.zeros(n + 1, dt)  # S[i,j,k] = occupied cells in [0,i) x [0,j) x [0,k)
+        np.cumsum(counts, axis=2, dtype=dt, out=S[1:, 1:, 1:])  # no promotion to int64
         for j in range(2, n[1] + 1):  # slice-wise running sums: faster than cumsum on outer axes
             S[:, j] += S[:, j - 1]
         for i in range(2, n[0] + 1):
@@ -275,19 +281,26 @@ class _SummedAreaTable:
             + S[x0 + y0 + z1] + S[x0 + y1 + z0] + S[x1 + y0 + z0] - S[x0 + y0 + z0]
         )  # fmt: skip
 
-    def any_inner(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """(m,) bool: some point lies in a cell wholly inside [lo, hi] (m,3 each)."""
-        inv = 1.0 / self.a
-        i0 = np.ceil((lo - self.origin) * inv).astype(np.int64)
-        i1 = np.floor((hi - self.origin) * inv).astype(np.int64)
-        return self._count(i0, i1) > 0
+    def to_cells(self, Q: np.ndarray) -> np.ndarray:
+        """Hand-frame shifts Q (m,3) [m] in cell units of this table (origin removed)."""
+        return (Q - self.origin) * (1.0 / self.a)
 
-    def any_outer(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """(m,) bool: some point lies in a cell that meets [lo, hi] (m,3 each)."""
+    def any_inner(self, Qc: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(m,) bool: some point lies in a cell wholly inside the box [Q + lo, Q + hi].
+
+        Qc (m,3): shifts in cell units (:meth:`to_cells`); lo, hi (3,) [m]: box in the hand frame.
+        """
         inv = 1.0 / self.a
-        i0 = np.floor((lo - self.origin) * inv).astype(np.int64)
-        i1 = np.floor((hi - self.origin) * inv).astype(np.int64) + 1
-        return self._count(i0, i1) > 0
+        i0 = np.ceil(Qc + lo * inv).astype(np.int64)
+        i1 = np.floor(Qc + hi * inv).astype(np.int64)
+        return self._count(i0, i1) != 0
+
+    def any_outer(self, Qc: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(m,) bool: some point lies in a cell that meets the box [Q + lo, Q + hi] (as any_inner)."""
+        inv = 1.0 / self.a
+        i0 = np.floor(Qc + lo * inv).astype(np.int64)
+        i1 = np.floor(Qc + hi * inv).astype(np.int64) + 1
+        return self._count(i0, i1) != 0
 
 
 class _LabelGrid:
