@@ -1,0 +1,67 @@
+"""``graspgrid sample``: draw N feasible grasps from one of the paper's samplers."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import SpecError
+from .common import add_object_args, object_from_args, print_json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sample", help="draw N feasible grasps from a sampler (uniform, zhou, approach, antipodal)")
+    add_object_args(p)
+    p.add_argument("--sampler", required=True, help="uniform | zhou | approach | antipodal")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="sampler parameter, names as in the paper: alpha, beta (rad, 'pi/6' allowed), s_min [m], "
+                        "spacing [m] (zhou), qmc=none|sobol|halton (repeatable)")
+    p.add_argument("--n", type=int, required=True, help="number of feasible samples to write")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--max-attempts", type=int, default=None, help="give up after this many candidates")
+    p.add_argument("--out", type=Path, required=True, help=".npy ((N,4,4) poses) or .parquet (chunk schema)")
+    p.set_defaults(func=run)
+
+
+def parse_params(items: list[str]) -> dict[str, str]:
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise SpecError(f"--param takes KEY=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def make_filter(obj, gripper):
+    """The fast exact filter when importable, else the reference filter (same outcomes)."""
+    try:
+        from ..fastfilter import FastFeasibilityFilter
+
+        return FastFeasibilityFilter(obj, gripper)
+    except ImportError:
+        from ..filters import FeasibilityFilter
+
+        return FeasibilityFilter(obj, gripper)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..gripper import franka_panda
+    from ..poses_io import write_samples
+    from ..samplers import draw_feasible, make_sampler
+
+    if args.n < 1:
+        raise SpecError(f"--n must be >= 1, got {args.n}")
+    if args.out.suffix.lower() not in (".npy", ".parquet"):
+        raise SpecError(f"{args.out}: --out must end in .npy or .parquet")
+    obj = object_from_args(args)
+    gripper = franka_panda()
+    sampler = make_sampler(args.sampler, obj, gripper, seed=args.seed, params=parse_params(args.param))
+    res = draw_feasible(sampler, make_filter(obj, gripper), args.n, max_attempts=args.max_attempts)
+    meta = {"sampler": sampler.name, "params": sampler.params, "seed": args.seed, "n": args.n,
+            "attempts": res.attempts, "object_id": obj.object_id, "object": obj.name}
+    write_samples(args.out, res.positions, res.quats, meta)
+    print_json({**meta, "classified": res.classified, "seconds": res.seconds, "cpu_seconds": res.cpu_seconds,
+                "feasible_per_cpu_second": args.n / res.cpu_seconds if res.cpu_seconds else None,
+                "out": str(args.out)})
+    return 0

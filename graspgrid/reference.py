@@ -1,0 +1,86 @@
+"""The dense reference of one object: successful grid grasps read from chunk files.
+
+A *reference dataset* is a results directory of chunk files (``graspgrid filter`` /
+``graspgrid run`` output, :mod:`graspgrid.chunkio` layout) or one chunk file, of one
+object and one grid spec. Its successful grasps R are the feasible rows with
+``object_in_gripper`` true when the chunks were simulated; when no chunk was simulated,
+R is the feasible set and ``labels`` says ``"feasible"`` (so coverage is then coverage
+of the feasible grasps, and the caller is told). Mixing simulated and unsimulated
+chunks, objects or grid specs is an error.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .chunkio import read_chunk
+from .errors import ChunkFileError
+from .grid import GridSpec
+from .poses_io import table_poses
+
+
+@dataclass(frozen=True)
+class ReferenceSet:
+    """positions (N,3) [m], quats (N,4) w,x,y,z, orientation (N,) int64, ijk (N,3) int64 of R."""
+
+    object_id: str
+    spec: GridSpec
+    positions: np.ndarray
+    quats: np.ndarray
+    orientation: np.ndarray
+    ijk: np.ndarray
+    labels: str  # "simulated" or "feasible"
+    feasible: int  # feasible rows read
+    chunks: int
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+
+def _chunk_paths(path: Path) -> list[Path]:
+    if path.is_dir():
+        files = sorted(path.rglob("chunk-*.parquet"))
+    elif path.is_file():
+        files = [path]
+    else:
+        raise ChunkFileError(f"{path}: no such file or directory")
+    if not files:
+        raise ChunkFileError(f"{path}: no chunk files (chunk-*.parquet) found")
+    return files
+
+
+def load_reference(path: str | os.PathLike) -> ReferenceSet:
+    """Read the successful grid grasps of a reference dataset (see the module docstring)."""
+    files = _chunk_paths(Path(path))
+    pos, quat, ori, simulated, feasible = [], [], [], set(), 0
+    oid = spec_d = None
+    for f in files:
+        table, meta = read_chunk(f)
+        if oid is None:
+            oid, spec_d = meta.object_id, meta.grid_spec
+        elif meta.object_id != oid or meta.grid_spec != spec_d:
+            raise ChunkFileError(f"{f}: chunk of another object or grid spec than {files[0]}")
+        outcome = np.asarray(table.column("outcome").to_pylist(), dtype=object)
+        feas = outcome == "feasible"
+        feasible += int(feas.sum())
+        sim = meta.simulation_spec is not None
+        simulated.add(sim)
+        keep = feas
+        if sim:
+            held = np.asarray(table.column("object_in_gripper").to_pylist(), dtype=object)
+            keep = feas & (held == True)  # noqa: E712 - nulls are not successes
+        p, q = table_poses(table)
+        pos.append(p[keep])
+        quat.append(q[keep])
+        ori.append(table.column("orientation_index").to_numpy(zero_copy_only=False)[keep].astype(np.int64))
+    if len(simulated) > 1:
+        raise ChunkFileError(f"{path}: some chunks are simulated and some are not; simulate all of them first")
+    spec = GridSpec.from_dict(spec_d)
+    P = np.concatenate(pos)
+    ijk = np.rint(P / spec.step).astype(np.int64)
+    return ReferenceSet(oid, spec, P, np.concatenate(quat), np.concatenate(ori), ijk,
+                        "simulated" if simulated == {True} else "feasible", feasible, len(files))
