@@ -2,8 +2,8 @@
 
 Two forms:
 
-* ``graspgrid simulate --object REF --poses FILE.npy --out FILE.parquet`` — arbitrary
-  grasps: (N,4,4) hand poses in the object frame (metres, the ACRONYM hand frame). The
+* ``graspgrid simulate --object REF --poses FILE.npy|FILE.parquet --out FILE.parquet`` — arbitrary
+  grasps: (N,4,4) hand poses (or a Parquet pose table, see :mod:`graspgrid.poses_io`) in the object frame (metres, the ACRONYM hand frame). The
   output has one row per pose (``pose_index``, position, quaternion w,x,y,z, and the
   simulation columns of the chunk schema); its metadata carries the simulation spec.
 * ``graspgrid simulate --object REF --chunks PATH [PATH ...]`` — fill the simulation
@@ -32,7 +32,7 @@ def register(sub) -> None:
     p = sub.add_parser("simulate", help="simulate grasps in MuJoCo (poses file, or fill chunk files)")
     add_object_args(p)
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--poses", type=Path, help="(N,4,4) .npy hand poses in the object frame [m]")
+    src.add_argument("--poses", type=Path, help="hand poses in the object frame [m]: (N,4,4) .npy, or .parquet with the chunk schema's pose columns")
     src.add_argument("--chunks", type=Path, nargs="+", metavar="PATH", help="chunk files or result directories to fill")
     p.add_argument("--out", type=Path, help="output Parquet file (with --poses)")
     p.add_argument("--spec", type=Path, help="simulation spec JSON (SimulationSpec.to_dict()); overrides the defaults")
@@ -100,20 +100,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _load_poses(path: Path) -> np.ndarray:
-    try:
-        T = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise SpecError(f"{path}: not a readable .npy array ({e})") from None
-    if T.ndim != 3 or T.shape[1:] != (4, 4) or not np.issubdtype(T.dtype, np.number):
-        raise SpecError(f"{path}: poses must be a numeric (N,4,4) array, got {T.dtype} {T.shape}")
-    T = T.astype(np.float64)
-    if not np.all(np.isfinite(T)):
-        raise SpecError(f"{path}: poses contain NaN/inf")
-    R = T[:, :3, :3]
-    err = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max() if len(T) else 0.0
-    if err > 1e-6 or (len(T) and np.abs(np.linalg.det(R) - 1).max() > 1e-6):
-        raise SpecError(f"{path}: the rotation parts are not rotations (max |RᵀR - I| = {err:.2g})")
-    return T
+    """(N,4,4) poses from a .npy array or a .parquet pose table (e.g. `graspgrid sample` output)."""
+    from ..poses_io import load_poses
+
+    return load_poses(path)
 
 
 def _chunk_files(paths: list[Path]) -> list[Path]:
