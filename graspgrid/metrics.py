@@ -28,7 +28,8 @@ floating-point rounding of ρ itself (ties at ≤ 1e-12 rad). Tested against bru
 
 Metrics (R = successful reference grasps, S = samples; all poses hand-in-object)
 ---------------------------------------------------------------------------
-* ``cov1_ε`` = |{r ∈ R : ∃ s ∈ S, ρ(r, s) ≤ ε}| / |R| (closed ball; ε in rad-equivalent).
+* ``cov1_ε`` = |{r ∈ R : ∃ s ∈ S, ρ(r, s) ≤ ε}| / |R| (closed ball; ε in rad-equivalent;
+  every ball here counts ties within 1e-12 relative as inside, see :func:`within`).
 * ``cov2`` (ε-free, *cell* coverage): the share of R whose cell of the dense grid — its
   ρ-Voronoi cell among all grid poses, lattice × SO(3) grid — contains a sample. The
   nearest grid pose under ρ factorises (ρ is a sum of a position and an orientation
@@ -78,10 +79,26 @@ def _unit(q: np.ndarray) -> np.ndarray:
 
 
 def half_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """arccos|⟨q1, q2⟩| [rad] row-wise, (..., 4) unit quaternions; in [0, π/2]."""
+    """arccos|⟨q1, q2⟩| [rad] row-wise, (..., 4) unit quaternions; in [0, π/2].
+
+    Evaluated as 2·atan2(|q1 − s q2|, |q1 + s q2|), s = sign⟨q1, q2⟩ (the same angle,
+    but accurate near 0 where arccos loses half the digits: identical rotations give 0).
+    """
     q1, q2 = np.asarray(q1, np.float64), np.asarray(q2, np.float64)
     d = q1[..., 0] * q2[..., 0] + q1[..., 1] * q2[..., 1] + q1[..., 2] * q2[..., 2] + q1[..., 3] * q2[..., 3]
-    return np.arccos(np.minimum(np.abs(d), 1.0))
+    s = np.where(d < 0, -1.0, 1.0)[..., None]
+    a = q1 - s * q2
+    b = q1 + s * q2
+    return 2.0 * np.arctan2(np.sqrt((a * a).sum(axis=-1)), np.sqrt((b * b).sum(axis=-1)))
+
+
+def within(d, eps):
+    """ρ-ball membership d ≤ ε, closed, with ties up to 1e-12 relative (+1e-15 rad) counted as inside."""
+    return np.asarray(d) <= _tie(eps)
+
+
+def _tie(eps):
+    return np.asarray(eps, np.float64) * (1 + 1e-12) + 1e-15
 
 
 def rho(t1: np.ndarray, q1: np.ndarray, t2: np.ndarray, q2: np.ndarray) -> np.ndarray:
@@ -140,7 +157,7 @@ class PoseIndex:
         if m == 0 or self.n == 0:
             return dist, index
         x = _embed(t, q)
-        ub = np.inf if max_distance is None else float(max_distance) * (1 + 1e-12) + 1e-15
+        ub = np.inf if max_distance is None else float(_tie(max_distance)) * (1 + 1e-12)
         k = min(_K, 2 * self.n)
         dE, jj = self.tree.query(x, k=k, distance_upper_bound=ub, workers=self.workers)
         dE, jj = dE.reshape(m, k), jj.reshape(m, k)
@@ -166,7 +183,7 @@ class PoseIndex:
             better = d[first] < dist[qi[first]]
             dist[qi[first[better]]], index[qi[first[better]]] = d[first[better]], js[first[better]]
         if max_distance is not None:
-            far = dist > max_distance
+            far = ~within(dist, max_distance)
             dist[far], index[far] = np.inf, -1
         return dist, index
 
@@ -177,7 +194,7 @@ class PoseIndex:
         out_i, out_j = [], []
         if self.n == 0 or len(t) == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        r = float(eps) * (1 + 1e-12) + 1e-15
+        r = float(_tie(eps)) * (1 + 1e-12)
         for s in range(0, len(t), batch):
             xb = _embed(t[s : s + batch], q[s : s + batch])
             sdm = cKDTree(xb).sparse_distance_matrix(self.tree, r, output_type="ndarray")
@@ -185,7 +202,7 @@ class PoseIndex:
             key = np.unique(i * self.n + j)  # a pose may come in through both signs
             i, j = key // self.n, key % self.n
             d = rho(t[s + i], q[s + i], self.t[j], self.q[j])
-            keep = d <= eps
+            keep = within(d, eps)
             out_i.append(i[keep] + s)
             out_j.append(j[keep])
         return np.concatenate(out_i), np.concatenate(out_j)
@@ -206,7 +223,7 @@ def cov1(ref_to_sample_dist: np.ndarray, eps) -> np.ndarray | float:
         val = np.full(len(e), np.nan)
     else:
         ds = np.sort(d)
-        val = np.searchsorted(ds, e, side="right") / len(d)
+        val = np.searchsorted(ds, _tie(e), side="right") / len(d)
     return float(val[0]) if np.ndim(eps) == 0 else val
 
 

@@ -39,9 +39,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import SpecError
-from .metrics import OMEGA, PoseIndex, half_angle
+from .metrics import OMEGA, PoseIndex, cell_keys, half_angle, within
 
-_TOL = 1e-12  # rad, ties at the ball's boundary count as inside
 
 
 def _grid_rho(d2: np.ndarray, theta: np.ndarray, step: float) -> np.ndarray:
@@ -59,10 +58,13 @@ class GridRobustness:
         self.step = float(step)
         self.quats = np.asarray(grid_quats, np.float64)
         o, ijk = success
-        self.o = np.asarray(o, np.int64)
-        self.ijk = np.asarray(ijk, np.int64).reshape(-1, 3)
-        if len(self.o) != len(self.ijk):
+        o = np.asarray(o, np.int64)
+        ijk = np.asarray(ijk, np.int64).reshape(-1, 3)
+        if len(o) != len(ijk):
             raise SpecError("success orientation and lattice arrays differ in length")
+        _, first = np.unique(cell_keys(o, ijk), return_index=True)  # R is a set: duplicates count once
+        first.sort()
+        self.o, self.ijk = o[first], ijk[first]
         self._qtree = cKDTree(np.concatenate([self.quats, -self.quats]))
         self._index = PoseIndex(self.ijk * self.step, self.quats[self.o]) if len(self.o) else None
 
@@ -86,16 +88,16 @@ class GridRobustness:
         key = np.unique(owner * len(self.quats) + nb)
         owner, nb = key // len(self.quats), key % len(self.quats)
         theta = half_angle(self.quats[uo[owner]], self.quats[nb])
-        ok = _grid_rho(0, theta, self.step) <= eps + _TOL
+        ok = within(_grid_rho(0, theta, self.step), eps)
         owner, theta = owner[ok], theta[ok]
         vals, cum = self._offset_table(eps)
         # number of |δ|² values with _grid_rho(|δ|², θ) <= eps (monotone in |δ|²)
         thr = ((eps - theta) / (OMEGA * self.step)) ** 2
         idx = np.searchsorted(vals, thr, side="right")
         for _ in range(3):  # fix the rounding of thr against the exact test, both ways
-            dn = (idx > 0) & (_grid_rho(vals[np.maximum(idx - 1, 0)], theta, self.step) > eps + _TOL)
+            dn = (idx > 0) & ~within(_grid_rho(vals[np.maximum(idx - 1, 0)], theta, self.step), eps)
             idx -= dn
-            up = (idx < len(vals)) & (_grid_rho(vals[np.minimum(idx, len(vals) - 1)], theta, self.step) <= eps + _TOL)
+            up = (idx < len(vals)) & within(_grid_rho(vals[np.minimum(idx, len(vals) - 1)], theta, self.step), eps)
             idx += up
         cnt = np.where(idx > 0, cum[np.maximum(idx - 1, 0)], 0)
         per = np.bincount(owner, weights=cnt, minlength=len(uo)).astype(np.int64)
@@ -112,7 +114,7 @@ class GridRobustness:
             return out
         t = ijk * self.step
         q = self.quats[o]
-        r = float(eps) * (1 + 1e-9) + 1e-12  # candidate superset, a bit wider than the exact test
+        r = float(eps) * (1 + 1e-9) + 1e-12  # candidate superset, wider than the exact test's tie tolerance
         for s in range(0, len(o), batch):
             xb = np.concatenate([OMEGA * t[s : s + batch], q[s : s + batch]], axis=1)
             sdm = cKDTree(xb).sparse_distance_matrix(self._index.tree, r, output_type="ndarray")
@@ -121,7 +123,7 @@ class GridRobustness:
             i, j = key // n, key % n
             d2 = ((ijk[s + i] - self.ijk[j]) ** 2).sum(axis=1)
             theta = half_angle(q[s + i], self.quats[self.o[j]])
-            inside = _grid_rho(d2, theta, self.step) <= eps + _TOL
+            inside = within(_grid_rho(d2, theta, self.step), eps)
             out[s : s + batch] = np.bincount(i[inside], minlength=min(batch, len(o) - s))
         return out
 
@@ -130,7 +132,7 @@ class GridRobustness:
         return self.success_counts(orientations, ijk, eps) / self.ball_sizes(orientations, eps)
 
     def robust_set(self, eps: float, gamma: float) -> np.ndarray:
-        """Indices (into the success arrays) of robust_{ε,γ}(R) = {r ∈ R : robust_ε(r) ≥ γ}."""
+        """Indices (into ``self.o`` / ``self.ijk``, R without duplicates) of robust_{ε,γ}(R) = {r ∈ R : robust_ε(r) ≥ γ}."""
         if not 0.0 <= gamma <= 1.0:
             raise SpecError(f"gamma must be in [0, 1], got {gamma}")
         rob = self.robustness(self.o, self.ijk, eps)

@@ -1,0 +1,124 @@
+"""ρ, the exact fast queries (against brute force), and the coverage metrics on hand-computed cases."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from graspgrid.errors import SpecError
+from graspgrid.metrics import (
+    OMEGA, GridCells, PoseIndex, cell_keys, cov1, cov2, cov3, coverage_report, grid_precision, missed_grasps,
+    mm_deg, nearest_sample_distance, precision, rho, rho_matrix,
+)
+from graspgrid.so3 import so3_grid
+
+I = np.array([1.0, 0, 0, 0])
+
+
+def rotz(deg):
+    a = math.radians(deg) / 2
+    return np.array([math.cos(a), 0, 0, math.sin(a)])
+
+
+def rand_quats(rng, n):
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def test_omega_makes_one_mm_one_degree():
+    assert OMEGA == pytest.approx(17.453292519943, rel=1e-12)
+    assert rho([0, 0, 0], I, [0.001, 0, 0], I) == pytest.approx(math.radians(1), abs=1e-15)
+    # the angular term is arccos|<q,q'>| = half the rotation angle: a 20 deg turn counts 10 deg
+    assert rho([0, 0, 0], I, [0, 0, 0], rotz(20)) == pytest.approx(math.radians(10), abs=1e-12)
+    # sign of the quaternion does not matter; terms add
+    assert rho([0, 0, 0], I, [0, 0.003, 0], -rotz(4)) == pytest.approx(math.radians(5), abs=1e-12)
+    assert mm_deg(10) == pytest.approx(0.174533, rel=1e-5)
+
+
+def _sets(rng, n, m, clustered):
+    if clustered:  # many near-duplicates: the hard case for certification
+        base_t, base_q = rng.uniform(-0.01, 0.01, (20, 3)), rand_quats(rng, 20)
+        k = rng.integers(0, 20, n)
+        t1 = base_t[k] + rng.normal(scale=0.002, size=(n, 3))
+        q1 = base_q[k] + rng.normal(scale=0.05, size=(n, 4))
+    else:
+        t1, q1 = rng.uniform(-0.03, 0.03, (n, 3)), rand_quats(rng, n)
+    t2, q2 = rng.uniform(-0.03, 0.03, (m, 3)), rand_quats(rng, m)
+    return t1, q1 / np.linalg.norm(q1, axis=1, keepdims=True), t2, q2
+
+
+@pytest.mark.parametrize("seed,clustered", [(0, False), (1, True), (2, False), (3, True)])
+def test_nearest_is_exact_against_brute_force(seed, clustered):
+    rng = np.random.default_rng(seed)
+    t1, q1, t2, q2 = _sets(rng, 1500, 400, clustered)
+    D = rho_matrix(t2, q2, t1, q1)
+    idx = PoseIndex(t1, q1, workers=1)
+    d, j = idx.nearest(t2, q2)
+    np.testing.assert_allclose(d, D.min(axis=1), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(D[np.arange(len(j)), j], d, rtol=0, atol=1e-12)
+    cap = 0.25
+    dc, jc = idx.nearest(t2, q2, max_distance=cap)
+    want = np.where(D.min(axis=1) <= cap, D.min(axis=1), np.inf)
+    assert np.array_equal(np.isinf(dc), np.isinf(want)) and np.all(jc[np.isinf(dc)] == -1)
+    np.testing.assert_allclose(dc[np.isfinite(dc)], want[np.isfinite(want)], atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_pairs_within_is_exact_against_brute_force(seed):
+    rng = np.random.default_rng(seed)
+    t1, q1, t2, q2 = _sets(rng, 800, 300, bool(seed))
+    eps = 0.35
+    i, j = PoseIndex(t1, q1).pairs_within(t2, q2, eps, batch=97)
+    bi, bj = np.nonzero(rho_matrix(t2, q2, t1, q1) <= eps)
+    assert set(zip(i.tolist(), j.tolist())) == set(zip(bi.tolist(), bj.tolist()))
+    assert len(i) == len(bi) > 0
+
+
+def test_cov1_hand_computed():
+    R = np.array([[0, 0, 0], [0.002, 0, 0], [0.010, 0, 0]])
+    S = np.array([[0.0, 0, 0]])
+    d = nearest_sample_distance(R, np.tile(I, (3, 1)), S, I[None])
+    np.testing.assert_allclose(d, np.radians([0, 2, 10]), atol=1e-14)
+    assert cov1(d, mm_deg(1)) == pytest.approx(1 / 3)
+    np.testing.assert_allclose(cov1(d, [mm_deg(2), mm_deg(9.99), mm_deg(10)]), [2 / 3, 2 / 3, 1.0])  # closed ball
+    assert math.isnan(cov1(np.zeros(0), 0.1))
+
+
+def test_cov3_counts_reference_grasps_that_some_sample_is_closest_to():
+    R = np.array([[0, 0, 0], [0.010, 0, 0], [0.050, 0, 0]])
+    S = np.array([[0.001, 0, 0], [0.002, 0, 0], [0.041, 0, 0]])
+    q = lambda n: np.tile(I, (n, 1))  # noqa: E731
+    assert cov3(R, q(3), S, q(3)) == pytest.approx(2 / 3)  # r0 (twice) and r2
+
+
+def test_cov2_and_grid_precision_use_the_grid_cell():
+    grid = GridCells(0.005, so3_grid(0))
+    g = so3_grid(0)
+    R_t = np.array([[0, 0, 0], [0.005, 0, 0], [0.010, 0, 0], [0, 0, 0]])
+    R_q = np.stack([g[0], g[0], g[0], g[5]])
+    rk = cell_keys(*grid.assign(R_t, R_q))
+    # samples: one in r0's cell (2 mm off, slightly rotated), one in r3's, one in no reference cell
+    S_t = np.array([[0.002, 0.001, -0.002], [0.0, 0.0, 0.0024], [0.030, 0, 0]])
+    tilt = g[0] + 0.01 * np.array([0, 1, 0, 0])
+    S_q = np.stack([tilt / np.linalg.norm(tilt), g[5], g[0]])
+    sk = cell_keys(*grid.assign(S_t, S_q))
+    assert cov2(rk, sk) == pytest.approx(2 / 4)
+    assert grid_precision(rk, sk) == pytest.approx(2 / 3)
+
+
+def test_precision_and_missed_grasps():
+    assert precision([True, False, True, True]) == 0.75
+    assert math.isnan(precision([]))
+    np.testing.assert_array_equal(missed_grasps(np.array([0.1, 0.5, np.inf, 0.2]), k=3), [2, 1, 3])
+
+
+def test_coverage_report_keys_and_errors():
+    rng = np.random.default_rng(5)
+    t, q = rng.uniform(-0.01, 0.01, (50, 3)), rand_quats(rng, 50)
+    out = coverage_report(t, q, t[:10], q[:10], [0.0, 0.1], grid=GridCells(0.005, so3_grid(0)))
+    assert out["cov1"]["0"] == pytest.approx(0.2) and out["cov3"] == pytest.approx(0.2)
+    assert out["samples"] == 10 and "rad" in out["rho_unit"]
+    with pytest.raises(SpecError):
+        PoseIndex(t, np.zeros((50, 4)))
