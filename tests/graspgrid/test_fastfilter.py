@@ -133,6 +133,30 @@ def test_grazing_contacts_on_a_box_at_exact_distances():
     assert seen.min() > 0, seen  # collisions, grasps and empties around the contacts
 
 
+def test_grazing_contacts_on_the_lattice():
+    """Every 5 mm lattice position of a box whose faces sit exactly where pads, finger sides and
+    fingertips land at lattice positions: thousands of touching (to the last bit or so) contacts."""
+    from graspgrid.grid import position_bounds
+
+    # faces where, at lattice positions, the pads (|x| = 0.0399), finger sides (|y| = 0.0105) and
+    # fingertips (z = 0.1122) land: x = ±(0.0399 - 0.015), y = ±(0.03 - 0.0105), z = -0.15 + 0.1122
+    fx, fy, fz = G.left_finger.lo[0] - 0.015, 0.03 - G.left_finger.hi[1], -0.15 + G.fingertip_z
+    box = trimesh.creation.box(bounds=np.array([[-fx, -fy, fz], [fx, fy, 0.06]]))
+    obj = _obj(box, "lattice_box")
+    exact = FeasibilityFilter(obj, G)
+    fast = FastFeasibilityFilter(obj, G, reference=exact)
+    seen = np.zeros(3, int)
+    for euler in ([0, 0, 0], [0, 0, 90], [180, 0, 0]):
+        q = xyzw_to_wxyz(Rotation.from_euler("xyz", euler, degrees=True).as_quat())
+        blo, bhi = position_bounds(obj.bounds, q[None], G)
+        ijk = [np.arange(np.ceil(a / 0.005), np.floor(b / 0.005) + 1) for a, b in zip(blo[0], bhi[0])]
+        P = 0.005 * np.stack(np.meshgrid(*ijk, indexing="ij"), -1).reshape(-1, 3)
+        r, _ = _assert_same(obj, P, np.tile(q, (len(P), 1)), fast=fast, exact=exact)
+        seen += np.bincount(r, minlength=3)
+    assert fast.stats.reference_poses == 0 and fast.stats.band_total() > 0
+    assert seen.min() > 0, seen
+
+
 def test_grazing_contacts_rotated_90_degrees():
     """The same contacts with the hand rotated by multiples of 90° (exactly representable rotations)."""
     obj = _obj(trimesh.creation.box(extents=(0.05, 0.05, 0.10)), "box")
