@@ -45,7 +45,7 @@ def feasible_grid_grasps(obj, grid: GridSpec, n: int, seed: int) -> tuple[np.nda
     rng = np.random.default_rng(seed)
     ids_out, T_out, got = [], [], 0
     while got < n:
-        ids = np.unique(rng.integers(0, plan.total, size=50_000))
+        ids = rng.permutation(np.unique(rng.integers(0, plan.total, size=50_000)))  # random order: ids are orientation-major
         _, pos, quat = plan.poses(ids)
         keep = filt.classify(pos, quat) == Outcome.FEASIBLE
         ids_out.append(ids[keep])
