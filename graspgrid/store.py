@@ -87,10 +87,10 @@ class ResultsStore:
 
     def __init__(self, uri: str | os.PathLike):
         uri = os.fspath(uri)
+        if "://" not in uri:
+            uri = os.path.abspath(uri)  # workers resolve it, and their working directory is not ours
         self.uri = uri
         try:
-            if "://" not in uri:
-                uri = os.path.abspath(uri)
             self.fs, root = pafs.FileSystem.from_uri(uri)
         except (pa.ArrowInvalid, OSError, ValueError) as e:
             raise StoreUnavailableError(f"cannot open results store {redact_uri(self.uri)}: {e}") from e

@@ -196,12 +196,15 @@ class Scheduler:
             self.ledger.mark_published(job_id)
 
 
-def manifest(ledger: Ledger, store: ResultsStore, job_id: str) -> dict:
-    """The job's manifest: its spec, counters and every committed chunk (path, rows, sha256, bytes)."""
+def manifest(ledger: Ledger, store: ResultsStore, job_id: str, *, limit: int | None = None, offset: int = 0) -> dict:
+    """The job's manifest: its spec, counters and its committed chunks (path, rows, sha256, bytes), by number.
+
+    ``limit``/``offset`` page the chunk list (in SQL); the counters always cover the whole job.
+    """
     job = ledger.get_job(job_id)
     chunks = [
         {key: m[key] for key in ("chunk", "relpath", "rows", "poses", "sha256", "bytes", "counts", "attempt")}
-        for m in ledger.committed(job_id)
+        for m in ledger.committed(job_id, limit=limit, offset=offset)
     ]
     return {
         "job_id": job_id,
@@ -212,10 +215,10 @@ def manifest(ledger: Ledger, store: ResultsStore, job_id: str) -> dict:
         "store": store.display_uri,
         "dataset": "dataset",
         "num_chunks": job["num_chunks"],
-        "chunks_committed": len(chunks),
+        "chunks_committed": job["chunks_done"],
         "chunks_failed": job["chunks_failed"],
         "total_poses": job["total_poses"],
-        "rows": sum(c["rows"] for c in chunks),
+        "rows": job["rows"],
         "chunks": chunks,
     }
 

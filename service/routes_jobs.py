@@ -103,8 +103,7 @@ def job_results(
 ) -> Manifest:
     """The job's manifest so far: committed chunks with rows and sha256 (a page of them), and the dataset's place."""
     _job_or_404(ledger, job_id)
-    m = manifest(ledger, store, job_id)
-    m["chunks"] = m["chunks"][offset : offset + limit]
+    m = manifest(ledger, store, job_id, limit=limit, offset=offset)
     return Manifest(**m, limit=limit, offset=offset)
 
 

@@ -167,3 +167,8 @@ def test_s3_roundtrip(moto, tmp_path, box_chunks):
 def test_faults_s3(moto, tmp_path, box_chunks):
     moto.make_bucket("gg-faults")
     _check_faults(tmp_path, moto.uri("gg-faults"), box_chunks)
+
+
+def test_local_uri_is_absolute(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert ResultsStore("rel").uri == str(tmp_path / "rel")  # workers run elsewhere: never ship a relative path

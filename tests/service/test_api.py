@@ -102,6 +102,8 @@ def test_end_to_end_exact_results(api, controller, object_id):
         d = api.get(f"/v1/jobs/{job_id}/chunks/{c['chunk']}")
         assert d.status_code == 200 and hashlib.sha256(d.content).hexdigest() == c["sha256"]
         assert d.headers["content-type"] == "application/vnd.apache.parquet"
+    page = api.get(f"/v1/jobs/{job_id}/results", params={"limit": 5, "offset": 10}).json()
+    assert [c["chunk"] for c in page["chunks"]] == list(range(10, 15)) and page["rows"] == want
     listed = api.get("/v1/jobs", params={"state": "succeeded"}).json()["jobs"]
     assert job_id in {x["job_id"] for x in listed}
     stored = (controller.tmp / "store" / "jobs" / job_id / "manifest.json").read_text()

@@ -1,0 +1,57 @@
+"""The two run modes as a user starts them: ``graspgrid run`` (the default job through the scheduler on an
+embedded two-worker Ray) and ``graspgrid serve`` (embedded Ray), each as a subprocess, stopped by PID."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import pyarrow.dataset as ds
+import pytest
+
+from tests.ray_helpers import PROJECT_ROOT, free_port, stop_pid, wait_http, expected_feasible
+
+pytestmark = pytest.mark.cluster
+
+
+def _env():
+    return {k: v for k, v in os.environ.items() if not k.startswith(("GRASPGRID_", "RAY_ADDRESS"))}
+
+
+def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "graspgrid.cli.main", "run", "--step", "0.02", "--level", "0", "--chunk-size", "2048"],
+        cwd=tmp_path, env={**_env(), "PYTHONPATH": str(PROJECT_ROOT)}, capture_output=True, text=True, timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    summary = json.loads(r.stdout.strip().splitlines()[-1])
+    assert summary["state"] == "succeeded" and summary["workers"] == 2 and summary["chunks"] == 8
+    assert "results:" in r.stderr and "manifest:" in r.stderr
+    dataset = tmp_path / "results" / "jobs" / summary["job_id"] / "dataset"  # relative --out: under the cwd
+    assert summary["results"] == str(dataset)
+    t = ds.dataset(dataset, format="parquet", partitioning="hive").to_table()
+    want = expected_feasible(dict(step=0.02, so3_level=0, chunk_size=2048))
+    assert t.num_rows == summary["rows"] == summary["counts"]["feasible"] == want
+    assert json.loads((dataset.parent / "manifest.json").read_text())["rows"] == want
+
+
+def test_graspgrid_serve_embedded_ray(tmp_path):
+    port = free_port()
+    env = {**_env(), "GRASPGRID_DEV_MODE": "1", "PYTHONPATH": str(PROJECT_ROOT)}
+    with open(tmp_path / "serve.log", "wb") as log:
+        p = subprocess.Popen([sys.executable, "-m", "graspgrid.cli.main", "serve", "--port", str(port), "--workers", "2"],
+                             cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        wait_http(f"http://127.0.0.1:{port}/readyz", 120, p)
+        import httpx
+
+        assert httpx.get(f"http://127.0.0.1:{port}/v1/jobs").status_code == 200  # dev mode: no token needed
+    finally:
+        stop_pid(p, signal.SIGTERM, timeout=30)
+    log = (tmp_path / "serve.log").read_text()
+    # uvicorn shuts down gracefully, then re-raises the SIGTERM it captured (so the exit status says SIGTERM)
+    assert p.returncode in (0, -signal.SIGTERM), log[-3000:]
+    assert "Application shutdown complete" in log, log[-3000:]
