@@ -28,8 +28,9 @@ new complete file, never a torn one. Hidden temporaries left by a crash are igno
 dataset readers (names starting with ``.``) and removed by :meth:`sweep_temporaries`.
 
 Fault injection (tests only): with ``GRASPGRID_FAULT_POINT`` set to one of
-:data:`FAULT_POINTS` (and optionally ``GRASPGRID_FAULT_CHUNK`` to a chunk number), the
-writing process exits abruptly (``os._exit(86)``) at that point of a chunk write.
+:data:`FAULT_POINTS` (and optionally ``GRASPGRID_FAULT_CHUNK`` to a chunk number, and
+``GRASPGRID_FAULT_ONCE`` to a path so that only the first writer to create it crashes),
+the writing process exits abruptly (``os._exit(86)``) at that point of a chunk write.
 """
 
 from __future__ import annotations
@@ -289,7 +290,15 @@ def _fault_armed(point: str, chunk: int | None) -> bool:
     if os.environ.get("GRASPGRID_FAULT_POINT") != point or chunk is None:
         return False
     want = os.environ.get("GRASPGRID_FAULT_CHUNK")
-    return want is None or want == str(chunk)
+    if want is not None and want != str(chunk):
+        return False
+    once = os.environ.get("GRASPGRID_FAULT_ONCE")  # a path: fire only for the process that creates it
+    if once:
+        try:
+            os.close(os.open(once, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            return False
+    return True
 
 
 def _fault(point: str, chunk: int | None) -> None:

@@ -138,3 +138,27 @@ def test_s3_store_through_the_cluster(ray_cluster, tmp_path, box, feasible):
         _check_results(ledger, store, job["job_id"], feasible)
     finally:
         moto.stop()
+
+
+@pytest.mark.parametrize("point", [
+    pytest.param("before_write", marks=pytest.mark.chaos),  # each ~15 s (fresh runtime-env workers):
+    pytest.param("mid_write", marks=pytest.mark.chaos),  # the default suite keeps one; the store-level
+    pytest.param("before_rename", marks=pytest.mark.chaos),  # tests cover all four points by default
+    "after_rename",
+])
+def test_worker_crash_at_each_write_point_during_a_job(ray_cluster, tmp_path, box, point):
+    """A Ray worker dies (os._exit) at a point of writing chunk 2: Ray retries it; no torn, lost or extra file."""
+    ledger, store, job = _setup(tmp_path, box, chunk_size=2048)  # 8 chunks
+    env = {"GRASPGRID_FAULT_POINT": point, "GRASPGRID_FAULT_CHUNK": "2", "GRASPGRID_FAULT_ONCE": str(tmp_path / "fired")}
+    sched = Scheduler(ledger, store, max_in_flight=2, task_options={"runtime_env": {"env_vars": env}}).start()
+    try:
+        j = sched.wait_job(job["job_id"], timeout=180)
+    finally:
+        sched.stop()
+    assert (tmp_path / "fired").exists()  # the fault really fired in a worker
+    assert j["state"] == "succeeded" and j["chunks_failed"] == 0
+    want = expected_feasible(dict(TINY, chunk_size=2048))
+    _check_results(ledger, store, job["job_id"], want)
+    c2 = ledger.chunk(job["job_id"], 2)
+    assert c2["attempts"] == 2 and c2["submissions"] == 1  # Ray's retry, recorded
+    store.sweep_temporaries(job["job_id"])
