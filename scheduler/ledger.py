@@ -244,7 +244,7 @@ class Ledger:
             if r is None or r["state"] in ("committed", "failed"):
                 return r["state"] if r else "missing"
             new = "pending" if retry and r["submissions"] < max_submissions else "failed"
-            db.execute("UPDATE chunks SET state=?, error=?, attempts=MAX(attempts, ?), updated_at=?"
+            db.execute("UPDATE chunks SET state=?, error=?, attempts=MAX(attempts, ?, submissions), updated_at=?"
                        " WHERE job_id=? AND chunk=?", (new, error[:2000], attempts, time.time(), job_id, k))
             if new == "failed":
                 db.execute("UPDATE jobs SET chunks_failed=chunks_failed+1 WHERE job_id=?", (job_id,))

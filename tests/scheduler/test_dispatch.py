@@ -77,7 +77,7 @@ def test_deterministic_error_fails_chunks_with_reason_not_retried(ray_cluster, t
     assert len(errs) == 4 and all("ChunkFileError" in e["error"] and "not in the results store" in e["error"] for e in errs)
     for k in range(4):  # not retried: one attempt each (Ray retries only RetryableError)
         assert store.mark_attempt(job["job_id"], k) == 2
-        assert ledger.chunk(job["job_id"], k)["submissions"] == 1
+        assert ledger.chunk(job["job_id"], k)["submissions"] == ledger.chunk(job["job_id"], k)["attempts"] == 1
 
 
 def test_resume_after_restart_skips_committed_and_reruns_uncommitted(ray_cluster, tmp_path, box, feasible):
