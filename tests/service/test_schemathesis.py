@@ -33,7 +33,7 @@ def test_no_server_errors(fuzz_controller):
         [str(exe), "run", f"{fuzz_controller.url}/openapi.json", "-H", f"Authorization: Bearer {TOKEN}",
          "--checks", "not_a_server_error", "--max-examples", "30", "--seed", "4", "--workers", "1",
          "--request-timeout", "30", "--suppress-health-check", "all", "--no-color"],
-        capture_output=True, text=True, timeout=400,
+        capture_output=True, text=True, timeout=400, cwd=fuzz_controller.tmp,  # its cache dir goes there
     )
     out = r.stdout + r.stderr
     assert r.returncode == 0, out[-6000:]
