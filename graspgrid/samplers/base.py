@@ -117,7 +117,7 @@ class DrawResult:
         return poses_to_matrices(self.positions, self.quats)
 
 
-def draw_feasible(sampler, feasibility, n: int, *, max_attempts: int | None = None, batch: int = 4096) -> DrawResult:
+def draw_feasible(sampler, feasibility, n: int, *, max_attempts: int | None = None, batch: int = 8192) -> DrawResult:
     """Draw candidates from ``sampler`` until ``n`` pass ``feasibility.classify`` (outcome 0).
 
     ``max_attempts``: give up (:class:`SpecError`, naming the counts) after this many
@@ -137,7 +137,11 @@ def draw_feasible(sampler, feasibility, n: int, *, max_attempts: int | None = No
                 f"sampler {sampler.name!r} found only {have} of {n} feasible poses in {attempts} attempts "
                 f"(max_attempts={limit}); the parameters may leave too few feasible grasps"
             )
-        m = int(min(batch, limit - attempts))
+        # size the batch to what is still missing at the feasible share seen so far (deterministic,
+        # so the result still depends only on the seed), within [256, batch]
+        share = have / classified if classified and have else 0.0
+        want = (n - have) / share * 1.2 if share > 0 else (2 * n if classified == 0 else batch)
+        m = int(min(max(256, want), batch, limit - attempts))
         p, q, drawn = sampler.candidates(m)
         attempts += drawn
         classified += len(p)

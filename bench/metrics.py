@@ -1,0 +1,113 @@
+"""Coverage metrics at scale: 1 M reference grasps vs 3 M samples, exact ρ, and brute-force agreement.
+
+Data (stated, not hidden): real object, synthetic pose sets of the right shape. On the YCB
+mug, the reference is 1 M approach(0, π) candidates snapped to the dense grid's cells
+(5 mm lattice × L = 3 Hopf orientations) — grid grasps that crowd the surface the way a
+feasible reference does — and the samples are 3 M approach(π/2, 0) candidates; neither
+is filtered (filtering is not what is timed). Falls back to the built-in box without
+../shared/data.
+
+Timed: cov1 at ε = 5, 10, 20 mm-deg (exact nearest-sample distance of every reference
+grasp, capped at the largest ε), cov2 (grid cells), cov3 (exact nearest reference of
+every sample, uncapped), index builds included. Brute force: exact ρ of a random
+subsample of reference grasps against all samples, compared with the fast distances.
+Last line: one JSON object. Options: --refs N --samples M --brute K --workers W.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--refs", type=int, default=1_000_000)
+    ap.add_argument("--samples", type=int, default=3_000_000)
+    ap.add_argument("--brute", type=int, default=200)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--object", default="ycb:025_mug")
+    args = ap.parse_args()
+
+    from graspgrid.catalog import resolve_object
+    from graspgrid.errors import UnreadableMeshError
+    from graspgrid.gripper import franka_panda
+    from graspgrid.metrics import GridCells, PoseIndex, cell_keys, cov1, cov2, mm_deg, rho
+    from graspgrid.samplers import make_sampler
+    from graspgrid.so3 import so3_grid
+
+    try:
+        obj = resolve_object(args.object)
+    except UnreadableMeshError:
+        obj = resolve_object("builtin:box")
+    g = franka_panda()
+    grid_q = so3_grid(3)
+    cells = GridCells(0.005, grid_q)
+
+    t0 = time.perf_counter()
+    rp, rq, _ = make_sampler("approach", obj, g, seed=1, params={"alpha": 0, "beta": np.pi}).candidates(args.refs)
+    o, ijk = cells.assign(rp, rq)
+    ref_keys, first = np.unique(cell_keys(o, ijk), return_index=True)
+    rp, rq = ijk[first] * 0.005, grid_q[o[first]]
+    sp, sq, _ = make_sampler("approach", obj, g, seed=2, params={"alpha": np.pi / 2, "beta": 0}).candidates(args.samples)
+    t_data = time.perf_counter() - t0
+    print(f"data: {len(rp)} distinct grid references, {len(sp)} samples ({t_data:.1f} s)", flush=True)
+
+    eps = [mm_deg(5), mm_deg(10), mm_deg(20)]
+    c0 = time.process_time()
+    t0 = time.perf_counter()
+    sidx = PoseIndex(sp, sq, workers=args.workers)
+    t_build = time.perf_counter() - t0
+    d, _ = sidx.nearest(rp, rq, max_distance=max(eps))
+    t_cov1 = time.perf_counter() - t0
+    c1 = cov1(d, eps)
+    print(f"cov1: build {t_build:.1f} s, total {t_cov1:.1f} s: {dict(zip(['5mm', '10mm', '20mm'], c1))}", flush=True)
+
+    t0 = time.perf_counter()
+    c2 = cov2(ref_keys, cell_keys(*cells.assign(sp, sq)))
+    t_cov2 = time.perf_counter() - t0
+    print(f"cov2: {t_cov2:.1f} s: {c2}", flush=True)
+
+    t0 = time.perf_counter()
+    ridx = PoseIndex(rp, rq, workers=args.workers)
+    _, nn = ridx.nearest(sp, sq)
+    c3 = len(np.unique(nn)) / len(rp)
+    t_cov3 = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    print(f"cov3: {t_cov3:.1f} s: {c3}", flush=True)
+
+    rng = np.random.default_rng(0)
+    pick = rng.choice(len(rp), size=min(args.brute, len(rp)), replace=False)
+    t0 = time.perf_counter()
+    full, _ = sidx.nearest(rp[pick], rq[pick])
+    brute = np.full(len(pick), np.inf)
+    for s in range(0, len(sp), 250_000):
+        D = rho(rp[pick][:, None], rq[pick][:, None], sp[None, s : s + 250_000], sq[None, s : s + 250_000])
+        brute = np.minimum(brute, D.min(axis=1))
+    capped = np.where(brute <= max(eps), brute, np.inf)
+    agree_capped = bool(np.array_equal(np.isinf(capped), np.isinf(d[pick]))
+                        and np.allclose(capped[np.isfinite(capped)], d[pick][np.isfinite(d[pick])], rtol=0, atol=1e-12))
+    err = float(np.abs(full - brute).max())
+    print(f"brute force on {len(pick)} references: max |fast - brute| = {err:.3g} rad ({time.perf_counter() - t0:.1f} s)")
+
+    load = os.getloadavg()
+    print(json.dumps({
+        "bench": "metrics", "object": obj.name, "references": int(len(rp)), "samples": int(len(sp)),
+        "workers": args.workers, "eps_rad": eps,
+        "cov1": [float(v) for v in c1], "cov2": c2, "cov3": c3,
+        "seconds": {"cov1_incl_build": t_cov1, "index_build": t_build, "cov2": t_cov2, "cov3_incl_build": t_cov3,
+                    "cov1_cov2_cov3": t_cov1 + t_cov2 + t_cov3},
+        "cpu_seconds_all_metrics": cpu,
+        "goal_seconds": 120, "meets_goal_cov1": t_cov1 <= 120,
+        "brute_force": {"references": int(len(pick)), "max_abs_diff_rad": err, "exact_nearest_agrees": err <= 1e-12,
+                        "capped_cov1_distances_agree": agree_capped},
+        "loadavg_at_end": [round(x, 2) for x in load], "cpu_count": os.cpu_count(),
+    }))
+
+
+if __name__ == "__main__":
+    main()

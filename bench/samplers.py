@@ -1,0 +1,77 @@
+"""Feasible samples per second per core of every sampler configuration on the YCB mug, sugar box, scissors.
+
+Each configuration draws N feasible samples (a sample counts only if it passes the
+collision and empty filters) with one thread (OMP/BLAS pinned to 1), timed in process
+CPU seconds, so the figure is per core; building the filter per object is reported
+separately. The filter is graspgrid.fastfilter's when importable (for scattered sampler
+poses it defers to the reference FCL filter, which gives the same outcomes), else the
+reference filter.
+
+Baseline: graspsampling-py (the paper's sampler library) is not installable here (not on
+PyPI), so its figures are the ones quoted in issue 6, measured on these objects:
+uniform 1.2–2.5/s, approach(0,0) 40–141/s, antipodal(π/6) 26–117/s feasible samples per
+core. ``speedup_vs_best_baseline`` divides by the top of that range (conservative).
+Last line: one JSON object. Needs ../shared/data/ycb.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+
+OBJECTS = ("025_mug", "004_sugar_box", "037_scissors")
+BASELINE = {"uniform": (1.2, 2.5), "approach(0,0)": (40.0, 141.0), "antipodal(pi/6,0)": (26.0, 117.0)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=1000, help="feasible samples per configuration (uniform/zhou: n/5)")
+    ap.add_argument("--qmc", default="sobol", help="quasi-random variant also measured (none to skip)")
+    args = ap.parse_args()
+
+    from graspgrid.catalog import resolve_object
+    from graspgrid.cli.cmd_sample import make_filter
+    from graspgrid.gripper import franka_panda
+    from graspgrid.samplers import CONFIGURATIONS, draw_feasible, make_sampler
+
+    g = franka_panda()
+    rows: dict[str, dict] = {}
+    build: dict[str, float] = {}
+    for name in OBJECTS:
+        obj = resolve_object(f"ycb:{name}")
+        c0 = time.process_time()
+        filt = make_filter(obj, g)
+        build[name] = time.process_time() - c0
+        for label, (sampler, params) in CONFIGURATIONS.items():
+            variants = [("none", label)] + ([(args.qmc, f"{label}+{args.qmc}")] if args.qmc != "none" else [])
+            for kind, key in variants:
+                n = max(20, args.n // 5) if sampler in ("uniform", "zhou") else args.n
+                s = make_sampler(sampler, obj, g, seed=0, params={**params, "qmc": kind})
+                r = draw_feasible(s, filt, n)
+                rate = n / r.cpu_seconds
+                rows.setdefault(key, {})[name] = round(rate, 1)
+                print(f"{name:14s} {key:26s} {rate:9.1f} feasible/s/core  ({n} of {r.attempts} attempts, "
+                      f"{r.cpu_seconds:.2f} cpu-s, {n / r.attempts:.4f} feasible share)", flush=True)
+    speedup = {}
+    for key, (lo, hi) in BASELINE.items():
+        ours = rows[key]
+        speedup[key] = {o: round(v / hi, 1) for o, v in ours.items()}
+    print(json.dumps({
+        "bench": "samplers", "unit": "feasible samples per second per core (process CPU time, 1 thread)",
+        "objects": list(OBJECTS), "feasible_per_s_per_core": rows, "filter_build_cpu_s": build,
+        "filter": type(filt).__name__,
+        "baseline_graspsampling_py_per_s_per_core (issue 6, not measured here)": BASELINE,
+        "speedup_vs_best_baseline": speedup, "goal_speedup": 50,
+        "meets_goal": {k: all(v >= 50 for v in d.values()) for k, d in speedup.items()},
+        "loadavg_at_end": [round(x, 2) for x in os.getloadavg()],
+    }))
+
+
+if __name__ == "__main__":
+    main()
