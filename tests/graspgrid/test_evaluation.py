@@ -1,0 +1,48 @@
+"""The in-process sampler evaluation: curves, monotonicity, plot."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from graspgrid.evaluation import evaluate_sampler, log_checkpoints, plot_curves
+
+
+def test_log_checkpoints():
+    assert log_checkpoints(1000, count=4) == [10, 46, 215, 1000]
+    assert log_checkpoints(5) == [5]
+    assert log_checkpoints(0) == []
+
+
+@pytest.fixture(scope="module")
+def box_reference(tmp_path_factory):
+    from graspgrid.catalog import resolve_object
+    from graspgrid.grid import GridSpec
+    from graspgrid.pipeline import ChunkProcessor
+    from graspgrid.reference import load_reference
+
+    obj = resolve_object("builtin:box")
+    out = tmp_path_factory.mktemp("ref")
+    proc = ChunkProcessor(obj, GridSpec(step=0.02, so3_level=0, chunk_size=4096))
+    for k in range(proc.plan.num_chunks):
+        proc.process(k, out)
+    return obj, load_reference(out)
+
+
+def test_evaluate_sampler_curves(box_reference, tmp_path):
+    obj, ref = box_reference
+    ev = evaluate_sampler(obj, ref, "antipodal", {"alpha": np.pi / 6}, n=300, seed=1, chunk=100,
+                          eps=(0.2, 0.6), robust_eps=0.7, gamma=0.05, missed_k=5)
+    assert ev.checkpoints[-1] == 300 and len(ev.positions) == 300
+    for curve in ev.coverage.values():
+        assert np.all(np.diff(curve) >= 0) and 0 <= curve[0] <= curve[-1] <= 1
+    assert ev.coverage["0.6"][-1] >= ev.coverage["0.2"][-1]
+    assert np.all(np.diff(ev.cpu_seconds) >= 0) and ev.cpu_seconds[-1] > 0
+    assert ev.robust_set_size is not None and ev.precision is None
+    assert len(ev.missed) == 5 and ev.missed[0]["distance"] >= ev.missed[-1]["distance"]
+    json.dumps(ev.to_dict())
+    png = tmp_path / "fig4.png"
+    plot_curves([ev], png, title="box")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
