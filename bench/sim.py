@@ -97,6 +97,7 @@ def run_object(name: str, args) -> dict:
     out.update(
         {
             "success_rate": round(ref.succeeded / len(T), 4),
+            "held_after_closing_rate": round(float(np.mean(ref.in_gripper_after_closing)), 4),
             "unstable": ref.unstable,
             "success_rate_half_timestep": round(res_h.succeeded / len(T), 4),
             "agreement_half_timestep": round(float(np.mean(ref.object_in_gripper == res_h.object_in_gripper)), 4),

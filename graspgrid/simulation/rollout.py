@@ -29,6 +29,9 @@ object_motion_during_closing_linear / _angular : ∫|v| dt [m] and ∫|ω| dt [r
     computed as sums of per-step displacements and rotation angles.
 object_motion_during_shaking_linear / _angular : the same over both shakes.
 final_opening : distance between the pads at the end [m].
+in_gripper_after_closing : (diagnostic, not written to chunk files) the object touched both
+    fingers at the end of the closing phase; with object_in_gripper it tells grasps lost
+    while closing from grasps lost while shaking.
 """
 
 from __future__ import annotations
@@ -60,6 +63,7 @@ class SimulationResult:
     shaking_linear: np.ndarray  # (N,) float64 [m]
     shaking_angular: np.ndarray  # (N,) float64 [rad]
     final_opening: np.ndarray  # (N,) float64 [m]
+    in_gripper_after_closing: np.ndarray | None = None  # (N,) bool, diagnostic (not a chunk column)
     reasons: dict[int, str] = field(default_factory=dict)  # grasp index -> why unstable
     seconds: float = 0.0
 
@@ -69,7 +73,9 @@ class SimulationResult:
     @classmethod
     def empty(cls, n: int) -> "SimulationResult":
         nan = np.full(n, np.nan)
-        return cls(np.full(n, STATUS_OK, object), np.zeros(n, bool), *(nan.copy() for _ in range(5)))
+        return cls(
+            np.full(n, STATUS_OK, object), np.zeros(n, bool), *(nan.copy() for _ in range(5)), np.zeros(n, bool)
+        )
 
     @property
     def succeeded(self) -> int:
@@ -195,6 +201,7 @@ class GraspSimulator:
         res.shaking_linear[i] = lab["shaking_linear"]
         res.shaking_angular[i] = lab["shaking_angular"]
         res.final_opening[i] = lab["final_opening"]
+        res.in_gripper_after_closing[i] = lab["in_gripper_after_closing"]
 
 
 def _step_motion(sens: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -240,8 +247,10 @@ def trajectory_labels(sens: np.ndarray, spec: SimulationSpec, max_opening: float
     last = sens[-1]
     q = last[slice(*SENSOR_LAYOUT["fingers"])]
     touch = last[slice(*SENSOR_LAYOUT["touch"])]
+    touch_closed = sens[max(n_close - 1, 0), slice(*SENSOR_LAYOUT["touch"])]
     return {
         "object_in_gripper": bool(touch[0] > 0 and touch[1] > 0),
+        "in_gripper_after_closing": bool(touch_closed[0] > 0 and touch_closed[1] > 0),
         "closing_linear": float(dp[:n_close].sum()),
         "closing_angular": float(dth[:n_close].sum()),
         "shaking_linear": float(dp[n_close:].sum()),

@@ -37,11 +37,11 @@ def test_box_approached_across_its_10cm_side_is_not_feasible(box):
     assert np.all(FeasibilityFilter(box, franka_panda()).classify_matrices(T) == Outcome.COLLISION)
 
 
-def test_fingertips_catching_only_an_edge_mostly_lose_the_box(box, box_sim):
+def test_fingertips_catching_only_an_edge_mostly_lose_the_box_while_shaking(box, box_sim):
     """The box turned 45° about the hand's y: only its edge (a 90° wedge) reaches between the fingertips.
 
-    The pads meet the wedge's faces at 45° (= atan of friction 1.0): the squeeze drives the
-    box out of the hand, which the closing-phase motion integral records.
+    The pads meet the wedge's faces at 45° (= atan of friction 1.0): the squeeze wedges the
+    box at the fingertips (still touching both fingers after closing), and the shakes drive it out.
     """
     R = rot_y(45.0) @ BOX_ACROSS_5CM
     half_diag = 0.025 * np.sqrt(2)
@@ -53,6 +53,9 @@ def test_fingertips_catching_only_an_edge_mostly_lose_the_box(box, box_sim):
     assert np.all(r.status == "ok")
     lost = ~r.object_in_gripper
     assert lost.mean() >= 0.75
+    # held through the closing, lost while shaking
+    assert np.mean(r.in_gripper_after_closing & lost) >= 0.75
+    assert np.all(r.in_gripper_after_closing[r.object_in_gripper])
     assert np.all(r.shaking_linear[lost] + r.closing_linear[lost] > 0.05)
 
 
