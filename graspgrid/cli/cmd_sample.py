@@ -34,15 +34,20 @@ def parse_params(items: list[str]) -> dict[str, str]:
 
 
 def make_filter(obj, gripper):
-    """The fast exact filter when importable, else the reference filter (same outcomes)."""
+    """The filter for scattered sampler poses: vectorised collision certificates
+    (:class:`~graspgrid.samplers.prefilter.CertifiedFilter`) in front of the fast exact filter when
+    importable, else the reference filter. Outcomes equal the reference filter's."""
+    from ..samplers.prefilter import CertifiedFilter
+
     try:
         from ..fastfilter import FastFeasibilityFilter
 
-        return FastFeasibilityFilter(obj, gripper)
+        inner = FastFeasibilityFilter(obj, gripper)
     except ImportError:
         from ..filters import FeasibilityFilter
 
-        return FeasibilityFilter(obj, gripper)
+        inner = FeasibilityFilter(obj, gripper)
+    return CertifiedFilter(inner, obj, gripper)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,33 @@
+"""The collision certificates for sampler poses change no outcome of the reference filter."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graspgrid.filters import FeasibilityFilter, Outcome
+from graspgrid.samplers import CONFIGURATIONS, make_sampler
+from graspgrid.samplers.prefilter import DELTA, CertifiedFilter, inscribed_balls
+
+
+def test_inscribed_balls_lie_in_the_shrunk_box(panda):
+    for part in panda.collision_parts:
+        c, r = inscribed_balls(part.lo, part.hi)
+        assert np.all(c - r >= part.lo + DELTA - 1e-15) and np.all(c + r <= part.hi - DELTA + 1e-15)
+
+
+def _check(obj, panda, n):
+    ref = FeasibilityFilter(obj, panda)
+    cert = CertifiedFilter(ref, obj, panda)
+    for i, (name, params) in enumerate(CONFIGURATIONS.values()):
+        p, q, _ = make_sampler(name, obj, panda, seed=i, params=params).candidates(n)
+        np.testing.assert_array_equal(cert.classify(p, q), ref.classify(p, q))
+    assert cert.certified > 0
+
+
+def test_same_outcomes_as_the_reference_on_the_box(box, panda):
+    _check(box, panda, 1500)
+
+
+def test_same_outcomes_as_the_reference_on_the_mug(ycb_object, panda):
+    _check(ycb_object("025_mug"), panda, 1500)
