@@ -11,7 +11,8 @@ Divergence
 ----------
 :func:`check_trajectory` is the one choke point that decides whether a simulated grasp
 is trustworthy. It raises :class:`~graspgrid.errors.SimulationDivergedError` on NaN /
-infinite sensor values, a non-monotonic clock (a reset), an object speed relative to the
+infinite sensor values, a non-monotonic clock (a reset), an object more than 100 m from
+the hand (MuJoCo's "huge value"), an object speed relative to the
 hand above the spec's ``max_linear_speed`` / ``max_angular_speed``, or a MuJoCo warning
 (arena full, bad accelerations) raised while that grasp ran. MuJoCo's auto-reset is off
 in the model, so bad positions / accelerations stay in the record as NaN or huge values
@@ -43,13 +44,14 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from ..errors import SimulationDivergedError
+from ..errors import SimulationDivergedError, SpecError
 from ..objects import GraspObject
 from .model import SENSOR_LAYOUT, GraspModel, build_model
 from .spec import SimulationSpec
 
 STATUS_OK, STATUS_UNSTABLE = "ok", "unstable"
 DEFAULT_BATCH = 64
+MAX_DISTANCE = 100.0  # m; farther from the hand is a huge (diverged) state, never physics
 
 
 @dataclass
@@ -155,6 +157,9 @@ class GraspSimulator:
         """Simulate (N,4,4) hand poses in the object frame [m]; returns their labels."""
         t0 = time.perf_counter()
         T = np.asarray(hand_poses, np.float64).reshape(-1, 4, 4)
+        if not np.all(np.isfinite(T)):
+            bad = int(np.argmax(~np.all(np.isfinite(T), axis=(1, 2))))
+            raise SpecError(f"hand pose {bad} has NaN/inf entries")
         res = SimulationResult.empty(len(T))
         for a in range(0, len(T), self.batch_size):
             idx = np.arange(a, min(a + self.batch_size, len(T)))
@@ -226,6 +231,9 @@ def check_trajectory(sens: np.ndarray, spec: SimulationSpec, warning: str | None
     clock = sens[:, SENSOR_LAYOUT["clock"][0]]
     if len(clock) > 1 and not np.all(np.diff(clock) > 0):
         raise SimulationDivergedError("the simulation clock went backwards (the model was reset)")
+    p = sens[:, slice(*SENSOR_LAYOUT["pos"])]
+    if np.abs(p).max() > MAX_DISTANCE:
+        raise SimulationDivergedError(f"object {np.abs(p).max():.3g} m from the hand (> {MAX_DISTANCE} m): huge state value")
     dp, dth = _step_motion(sens)
     v, w = dp / spec.timestep, dth / spec.timestep
     if len(v) and v.max() > spec.max_linear_speed:

@@ -111,14 +111,32 @@ def test_empty_batch(box, sim_cache):
     assert len(r) == 0 and r.columns()["sim_status"] == []
 
 
-def test_mujoco_warning_is_attributed_to_its_grasp(box, sim_cache):
-    """A NaN pose makes MuJoCo warn (bad qpos); the batch is rerun grasp by grasp and only that grasp is unstable."""
+def test_mujoco_warning_is_attributed_to_its_grasp(box, sim_cache, tmp_path, monkeypatch):
+    """A pose 1e12 m away makes MuJoCo warn (huge qpos); only that grasp becomes unstable, the others are unchanged."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo appends its warnings to ./MUJOCO_LOG.TXT
     firm = hand_pose(BOX_ACROSS_5CM, [0, 0, TCP_Z])
-    bad = firm.copy()
-    bad[0, 3] = np.nan
+    far = firm.copy()
+    far[0, 3] = 1e12
     with GraspSimulator(box, SimulationSpec(), nthread=2, batch_size=3, cache_dir=sim_cache) as sim:
-        r = sim.simulate(np.stack([firm, bad, firm]))
+        r = sim.simulate(np.stack([firm, far, firm]))
         ref = sim.simulate(firm[None])
     assert list(r.status) == ["ok", "unstable", "ok"]
-    assert "warning" in r.reasons[1] or "non-finite" in r.reasons[1]
+    assert r.reasons[1]
     assert r.shaking_linear[0] == ref.shaking_linear[0] == r.shaking_linear[2]
+
+
+def test_non_finite_poses_are_rejected(box, sim_cache):
+    from graspgrid.errors import SpecError
+
+    bad = np.eye(4)[None].copy()
+    bad[0, 0, 3] = np.nan
+    with GraspSimulator(box, SimulationSpec(), cache_dir=sim_cache) as sim:
+        with pytest.raises(SpecError):
+            sim.simulate(bad)
+
+
+def test_choke_point_raises_on_huge_values():
+    s = _record()
+    s[10:, 1] = 1e12
+    with pytest.raises(SimulationDivergedError):
+        check_trajectory(s, SimulationSpec())
