@@ -130,7 +130,8 @@ class FastFeasibilityFilter:
             return out
         self.stats.poses += n
         # Grid chunks are orientation-major: split into runs of one (bitwise equal) quaternion.
-        change = np.flatnonzero(np.any(quats[1:] != quats[:-1], axis=1)) + 1
+        d = quats[1:] != quats[:-1]  # column-wise ORs: much faster than any(axis=1) on (N,4)
+        change = np.flatnonzero(d[:, 0] | d[:, 1] | d[:, 2] | d[:, 3]) + 1
         starts = np.concatenate(([0], change, [n]))
         small = []
         for s0, s1 in zip(starts[:-1], starts[1:]):
@@ -246,9 +247,9 @@ class _SummedAreaTable:
 
     def __init__(self, pts: np.ndarray, a: float):
         self.a = a
-        self.origin = pts.min(axis=0) - a
+        self.origin = np.array([pts[:, 0].min(), pts[:, 1].min(), pts[:, 2].min()]) - a
         ijk = ((pts - self.origin) * (1.0 / a)).astype(np.int64)  # >= 1 (origin is one cell out)
-        n = ijk.max(axis=0) + 2
+        n = np.array([ijk[:, 0].max(), ijk[:, 1].max(), ijk[:, 2].max()]) + 2
         self.n = n
         flat = (ijk[:, 0] * n[1] + ijk[:, 1]) * n[2] + ijk[:, 2]
         # Occupancy (0/1): only "any point in the box" is ever asked. Box counts are computed
@@ -337,7 +338,8 @@ class _LabelGrid:
     def contains(self, pts: np.ndarray) -> np.ndarray:
         """(m,) bool for points (m,3) [m] that are farther than the cell diagonal from the surface."""
         ijk = np.floor((pts - self.origin) / self.a).astype(np.int64)
-        outside_grid = np.any((ijk < 0) | (ijk >= self.n), axis=1)
+        o = (ijk < 0) | (ijk >= self.n)
+        outside_grid = o[:, 0] | o[:, 1] | o[:, 2]
         res = np.zeros(len(pts), bool)
         ok = np.flatnonzero(~outside_grid)  # the grid covers the object's bounds: beyond it is outside
         lab = self.cell_label[ijk[ok, 0], ijk[ok, 1], ijk[ok, 2]]
