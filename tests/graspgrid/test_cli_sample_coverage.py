@@ -1,4 +1,4 @@
-"""`graspgrid sample` and `graspgrid coverage` as real subprocesses; the shared pose loader."""
+"""`graspgrid sample` and `graspgrid coverage` (one real subprocess, the rest in-process); the shared pose loader."""
 
 from __future__ import annotations
 
@@ -20,10 +20,25 @@ def _run(*args):
     return subprocess.run([*GRASPGRID, *args], capture_output=True, text=True)
 
 
-def test_sample_writes_npy_and_parquet_with_the_same_poses(tmp_path):
+class _Result:
+    def __init__(self, returncode, stdout, stderr):
+        self.returncode, self.stdout, self.stderr = returncode, stdout, stderr
+
+
+def _main(capsys, *args):
+    """The CLI in-process (imports once; the subprocess path is covered by the first test)."""
+    from graspgrid.cli.main import main
+
+    capsys.readouterr()
+    rc = main(list(args))
+    out = capsys.readouterr()
+    return _Result(rc, out.out, out.err)
+
+
+def test_sample_writes_npy_and_parquet_with_the_same_poses(tmp_path, capsys):
     a, b = tmp_path / "s.npy", tmp_path / "s.parquet"
-    for out in (a, b):
-        r = _run("sample", "--object", "builtin:box", "--sampler", "antipodal", "--param", "alpha=pi/6",
+    for run, out in ((_run, a), (lambda *x: _main(capsys, *x), b)):
+        r = run("sample", "--object", "builtin:box", "--sampler", "antipodal", "--param", "alpha=pi/6",
                  "--param", "s_min=0", "--n", "40", "--seed", "9", "--out", str(out))
         assert r.returncode == 0, r.stderr
         summary = json.loads(r.stdout.strip().splitlines()[-1])
@@ -38,20 +53,20 @@ def test_sample_writes_npy_and_parquet_with_the_same_poses(tmp_path):
     assert meta["sampler"] == "antipodal" and meta["seed"] == 9
 
 
-def test_sample_errors_are_clear(tmp_path):
-    r = _run("sample", "--object", "builtin:box", "--sampler", "approach", "--param", "alpha=7", "--n", "5",
+def test_sample_errors_are_clear(tmp_path, capsys):
+    r = _main(capsys, "sample", "--object", "builtin:box", "--sampler", "approach", "--param", "alpha=7", "--n", "5",
              "--out", str(tmp_path / "x.npy"))
     assert r.returncode == 2 and "alpha" in r.stderr
-    r = _run("sample", "--object", "builtin:box", "--sampler", "uniform", "--n", "50", "--max-attempts", "10",
+    r = _main(capsys, "sample", "--object", "builtin:box", "--sampler", "uniform", "--n", "50", "--max-attempts", "10",
              "--out", str(tmp_path / "x.npy"))
     assert r.returncode == 2 and "attempts" in r.stderr
-    r = _run("sample", "--object", "builtin:box", "--sampler", "uniform", "--n", "5", "--out", str(tmp_path / "x.csv"))
+    r = _main(capsys, "sample", "--object", "builtin:box", "--sampler", "uniform", "--n", "5", "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 2 and ".npy or .parquet" in r.stderr
 
 
-def test_coverage_of_the_reference_by_itself_is_complete(tmp_path):
+def test_coverage_of_the_reference_by_itself_is_complete(tmp_path, capsys):
     ref = tmp_path / "ref"
-    r = _run("filter", "--object", "builtin:box", "--step", "0.02", "--level", "0", "--all", "--out", str(ref))
+    r = _main(capsys, "filter", "--object", "builtin:box", "--step", "0.02", "--level", "0", "--all", "--out", str(ref))
     assert r.returncode == 0, r.stderr
     from graspgrid.reference import load_reference
 
@@ -59,7 +74,7 @@ def test_coverage_of_the_reference_by_itself_is_complete(tmp_path):
     assert R.labels == "feasible" and len(R) == R.feasible > 0
     samples = tmp_path / "self.parquet"
     write_samples(samples, R.positions, R.quats, {"sampler": "self"})
-    r = _run("coverage", "--reference", str(ref), "--samples", str(samples), "--eps", "0", "1mm", "0.5",
+    r = _main(capsys, "coverage", "--reference", str(ref), "--samples", str(samples), "--eps", "0", "1mm", "0.5",
              "--robust-eps", "20mm", "--gamma", "0.01")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
@@ -67,7 +82,7 @@ def test_coverage_of_the_reference_by_itself_is_complete(tmp_path):
     assert out["cov2"] == 1.0 and out["cov3"] == 1.0 and out["grid_precision"] == 1.0
     assert out["precision"] is None and out["reference_labels"] == "feasible"
     assert out["robust"]["size"] > 0 and out["robust"]["coverage"]["0"] == 1.0
-    r = _run("coverage", "--reference", str(ref), "--samples", str(samples), "--eps", "ten")
+    r = _main(capsys, "coverage", "--reference", str(ref), "--samples", str(samples), "--eps", "ten")
     assert r.returncode == 2 and "ε" in r.stderr
 
 
