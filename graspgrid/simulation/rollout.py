@@ -14,11 +14,11 @@ is trustworthy. It raises :class:`~graspgrid.errors.SimulationDivergedError` on 
 infinite sensor values, a non-monotonic clock (a reset), an object more than 100 m from
 the hand (MuJoCo's "huge value"), an object speed relative to the
 hand above the spec's ``max_linear_speed`` / ``max_angular_speed``, or a MuJoCo warning
-(arena full, bad accelerations) raised while that grasp ran. MuJoCo's auto-reset is off
-in the model, so bad positions / accelerations stay in the record as NaN or huge values
-and are caught per grasp by the value checks. The warning counters of the rollout's
-thread data are a best-effort extra: when any is set after a batch, the batch is rerun
-grasp by grasp (same results, deterministic) to attribute the warning. :meth:`GraspSimulator.simulate`
+(arena full, bad positions or accelerations) raised while that grasp ran. Warnings are
+collected with a MuJoCo warning handler during each rollout call; when a batch raised any,
+it is rerun grasp by grasp (same results: deterministic) so each warning lands on its own
+grasp. MuJoCo's auto-reset is off in the model, so bad states also stay in the record as
+NaN or huge values for the value checks. :meth:`GraspSimulator.simulate`
 catches it per grasp and records ``sim_status = "unstable"`` (object_in_gripper False,
 numbers null); one bad grasp never fails a chunk.
 
@@ -177,19 +177,25 @@ class GraspSimulator:
     # ----------------------------------------------------------------- private
 
     def _rollout(self, states: np.ndarray, datas, pool) -> tuple[np.ndarray, str | None]:
+        """Roll out ``states``; returns (B, nstep, nsensor) sensor records and the MuJoCo warnings raised, if any.
+
+        MuJoCo's rollout resets each thread's data per trajectory, so the data's warning
+        counters only describe the last one; instead a warning handler collects every
+        warning raised during the call (it also keeps MuJoCo from writing MUJOCO_LOG.TXT).
+        The handler is process-wide while the call runs and is reset to MuJoCo's default after.
+        """
         m = self.gm.model
-        for d in datas:
-            for w in d.warning:
-                w.number = 0
         warm = np.zeros((len(states), m.nv))
-        if pool is None:
-            _, sens = mujoco.rollout.rollout(m, datas[0], states, self._control, initial_warmstart=warm)
-        else:
-            _, sens = pool.rollout(m, datas, states, self._control, initial_warmstart=warm)
-        warned = [
-            mujoco.mjtWarning(k).name for d in datas for k, w in enumerate(d.warning) if w.number > 0
-        ]
-        return sens, (", ".join(sorted(set(warned))) or None)
+        messages: list[str] = []
+        mujoco.set_mju_user_warning(messages.append)
+        try:
+            if pool is None:
+                _, sens = mujoco.rollout.rollout(m, datas[0], states, self._control, initial_warmstart=warm)
+            else:
+                _, sens = pool.rollout(m, datas, states, self._control, initial_warmstart=warm)
+        finally:
+            mujoco.set_mju_user_warning(None)
+        return sens, ("; ".join(sorted(set(messages))) or None)
 
     def _label(self, res: SimulationResult, i: int, sens: np.ndarray, warning: str | None) -> None:
         try:

@@ -121,8 +121,10 @@ def test_mujoco_warning_is_attributed_to_its_grasp(box, sim_cache, tmp_path, mon
         r = sim.simulate(np.stack([firm, far, firm]))
         ref = sim.simulate(firm[None])
     assert list(r.status) == ["ok", "unstable", "ok"]
-    assert r.reasons[1]
+    assert "MuJoCo warning" in r.reasons[1] and "huge value in QPOS" in r.reasons[1]
+    assert 0 not in r.reasons and 2 not in r.reasons
     assert r.shaking_linear[0] == ref.shaking_linear[0] == r.shaking_linear[2]
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()  # the handler keeps MuJoCo from logging to cwd
 
 
 def test_non_finite_poses_are_rejected(box, sim_cache):
