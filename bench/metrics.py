@@ -60,10 +60,12 @@ def main() -> None:
     eps = [mm_deg(5), mm_deg(10), mm_deg(20)]
     c0 = time.process_time()
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     sidx = PoseIndex(sp, sq, workers=args.workers)
     t_build = time.perf_counter() - t0
     d, _ = sidx.nearest(rp, rq, max_distance=max(eps))
     t_cov1 = time.perf_counter() - t0
+    cpu_cov1 = time.process_time() - cpu0
     c1 = cov1(d, eps)
     print(f"cov1: build {t_build:.1f} s, total {t_cov1:.1f} s: {dict(zip(['5mm', '10mm', '20mm'], c1))}", flush=True)
 
@@ -73,10 +75,12 @@ def main() -> None:
     print(f"cov2: {t_cov2:.1f} s: {c2}", flush=True)
 
     t0 = time.perf_counter()
+    cpu0 = time.process_time()
     ridx = PoseIndex(rp, rq, workers=args.workers)
     _, nn = ridx.nearest(sp, sq)
     c3 = len(np.unique(nn)) / len(rp)
     t_cov3 = time.perf_counter() - t0
+    cpu_cov3 = time.process_time() - cpu0
     cpu = time.process_time() - c0
     print(f"cov3: {t_cov3:.1f} s: {c3}", flush=True)
 
@@ -85,8 +89,8 @@ def main() -> None:
     t0 = time.perf_counter()
     full, _ = sidx.nearest(rp[pick], rq[pick])
     brute = np.full(len(pick), np.inf)
-    for s in range(0, len(sp), 250_000):
-        D = rho(rp[pick][:, None], rq[pick][:, None], sp[None, s : s + 250_000], sq[None, s : s + 250_000])
+    for s in range(0, len(sp), 20_000):
+        D = rho(rp[pick][:, None], rq[pick][:, None], sp[None, s : s + 20_000], sq[None, s : s + 20_000])
         brute = np.minimum(brute, D.min(axis=1))
     capped = np.where(brute <= max(eps), brute, np.inf)
     agree_capped = bool(np.array_equal(np.isinf(capped), np.isinf(d[pick]))
@@ -101,8 +105,9 @@ def main() -> None:
         "cov1": [float(v) for v in c1], "cov2": c2, "cov3": c3,
         "seconds": {"cov1_incl_build": t_cov1, "index_build": t_build, "cov2": t_cov2, "cov3_incl_build": t_cov3,
                     "cov1_cov2_cov3": t_cov1 + t_cov2 + t_cov3},
-        "cpu_seconds_all_metrics": cpu,
-        "goal_seconds": 120, "meets_goal_cov1": t_cov1 <= 120,
+        "cpu_seconds": {"cov1_incl_build": cpu_cov1, "cov3_incl_build": cpu_cov3, "all_metrics": cpu},
+        "cov1_seconds_if_2_dedicated_cores (cpu/2)": cpu_cov1 / 2,
+        "goal_seconds": 120, "meets_goal_cov1_wall": t_cov1 <= 120, "meets_goal_cov1_cpu_over_2": cpu_cov1 / 2 <= 120,
         "brute_force": {"references": int(len(pick)), "max_abs_diff_rad": err, "exact_nearest_agrees": err <= 1e-12,
                         "capped_cov1_distances_agree": agree_capped},
         "loadavg_at_end": [round(x, 2) for x in load], "cpu_count": os.cpu_count(),

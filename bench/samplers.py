@@ -3,14 +3,17 @@
 Each configuration draws N feasible samples (a sample counts only if it passes the
 collision and empty filters) with one thread (OMP/BLAS pinned to 1), timed in process
 CPU seconds, so the figure is per core; building the filter per object is reported
-separately. The filter is graspgrid.fastfilter's when importable (for scattered sampler
+separately. The filter is `graspgrid sample`'s (graspgrid.cli.cmd_sample.make_filter): exact collision
+certificates for scattered poses, then graspgrid.fastfilter's filter when importable (for scattered sampler
 poses it defers to the reference FCL filter, which gives the same outcomes), else the
 reference filter.
 
 Baseline: graspsampling-py (the paper's sampler library) is not installable here (not on
 PyPI), so its figures are the ones quoted in issue 6, measured on these objects:
 uniform 1.2–2.5/s, approach(0,0) 40–141/s, antipodal(π/6) 26–117/s feasible samples per
-core. ``speedup_vs_best_baseline`` divides by the top of that range (conservative).
+core. The issue does not say which object gave which end of a range, so
+``speedup_vs_best_baseline`` divides by the top of the range (conservative) and
+``speedup_vs_worst_baseline`` by the bottom.
 Last line: one JSON object. Needs ../shared/data/ycb.
 """
 
@@ -58,17 +61,19 @@ def main() -> None:
                 rows.setdefault(key, {})[name] = round(rate, 1)
                 print(f"{name:14s} {key:26s} {rate:9.1f} feasible/s/core  ({n} of {r.attempts} attempts, "
                       f"{r.cpu_seconds:.2f} cpu-s, {n / r.attempts:.4f} feasible share)", flush=True)
-    speedup = {}
+    speedup, speedup_lo = {}, {}
     for key, (lo, hi) in BASELINE.items():
         ours = rows[key]
         speedup[key] = {o: round(v / hi, 1) for o, v in ours.items()}
+        speedup_lo[key] = {o: round(v / lo, 1) for o, v in ours.items()}
     print(json.dumps({
         "bench": "samplers", "unit": "feasible samples per second per core (process CPU time, 1 thread)",
         "objects": list(OBJECTS), "feasible_per_s_per_core": rows, "filter_build_cpu_s": build,
-        "filter": type(filt).__name__,
+        "filter": f"{type(filt).__name__}({type(filt.inner).__name__})",
         "baseline_graspsampling_py_per_s_per_core (issue 6, not measured here)": BASELINE,
-        "speedup_vs_best_baseline": speedup, "goal_speedup": 50,
-        "meets_goal": {k: all(v >= 50 for v in d.values()) for k, d in speedup.items()},
+        "speedup_vs_best_baseline": speedup, "speedup_vs_worst_baseline": speedup_lo, "goal_speedup": 50,
+        "meets_goal_vs_best_baseline": {k: all(v >= 50 for v in d.values()) for k, d in speedup.items()},
+        "meets_goal_vs_worst_baseline": {k: all(v >= 50 for v in d.values()) for k, d in speedup_lo.items()},
         "loadavg_at_end": [round(x, 2) for x in os.getloadavg()],
     }))
 
