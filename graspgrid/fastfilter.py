@@ -1,10 +1,10 @@
-"""Fast exact feasibility filter: bulk certificates per orientation, the exact filter on the band.
+"""Fast exact feasibility filter: bulk certificates per orientation, FCL only on a thin band.
 
 :class:`FastFeasibilityFilter` returns, for every pose, exactly what
 :class:`graspgrid.filters.FeasibilityFilter` (the *reference*) returns. Equality holds by
-construction: a pose is decided here only when a certificate proves what the reference
-will answer; every other pose ("the band") is handed to the reference's own per-box
-routine, on the same arrays, so it gets the reference's answer bit for bit.
+construction: a box is decided in bulk only when a certificate proves what the
+reference will answer; every other box ("the band") gets the reference's own FCL call
+on the same FCL objects with bit-identical transforms.
 
 Definitions (the reference's semantics)
 ---------------------------------------
@@ -14,28 +14,35 @@ at a pose, the reference's ``intersects(B)`` is
     FCL(B vs the surface triangles) OR contains(centre of B) OR (mesh vertex 0 in B),
 
 and the outcome is ``collision`` if intersects(part) for some part (collision takes
-precedence), else ``feasible`` if intersects(region), else ``empty``. FCL has its own tolerance for
-grazing contacts (~1e-6 m); this filter never decides a box whose distance to the
-surface is within ``DELTA`` (20 µm) of zero, so that tolerance cannot matter.
+precedence), else ``feasible`` if intersects(region), else ``empty``. Touching counts
+as intersecting as far as FCL resolves it: FCL has its own tolerance for grazing
+contacts (~1e-6 m). This filter never decides a box in bulk whose distance to the
+surface is within ``DELTA`` (20 µm) of zero, so that tolerance cannot make them differ:
+grazing boxes always go to FCL.
 
 Certificates (per orientation, in the hand frame)
 -------------------------------------------------
 The surface is sampled by the vertices ``V`` of a midpoint subdivision of the mesh
 (every edge <= ``h``): each sample is a point of the surface, and every surface point
-is within ``h`` of a sample. For one orientation ``R`` the samples are rotated once,
-``W = R^T V``, and binned into cubic cells of edge ``a`` with a 3-D summed-area table
-(integral image); a pose at position ``p`` puts the object's surface at ``W - R^T p``,
-so "samples inside B" is an axis-aligned box count, 8 table look-ups.
+is within ``cover = 0.6 h`` (>= h/sqrt(3)) of a sample. For one orientation ``R`` the
+samples are rotated once, ``W = R^T V``, and their occupied cells (edge ``a``) go into
+a 3-D summed-area table (integral image); a pose at position ``p`` puts the object's
+surface at ``W - R^T p``, so "samples inside B" is an axis-aligned box query, 8 table
+look-ups, for every lattice position at once.
 
 * **hit**: a sample lies in a cell wholly inside ``B`` shrunk by ``DELTA``. That
   surface point is at depth >= DELTA inside B, so FCL reports contact: intersects.
-* **clear**: no sample lies in any cell meeting ``B`` grown by ``h + DELTA``. Then no
-  surface point is within DELTA of B (FCL: no contact; vertex 0 is a surface point, so
-  not in B) and B is wholly inside or wholly outside the solid; intersects =
+* **clear**: no sample lies in any cell meeting ``B`` grown by ``cover + DELTA``. Then
+  no surface point is within DELTA of B (FCL: no contact; vertex 0 is a surface point,
+  so not in B) and B is wholly inside or wholly outside the solid; intersects =
   contains(centre of B). That is read from an object-frame label grid: connected
-  components of surface-free cells, one ``mesh.contains`` call per component (or the
+  components of surface-free cells, one ``mesh.contains`` call per component (the
   reference's own containment test where the centre's cell is not certified).
-* otherwise: the band, decided by the reference.
+* otherwise (the band, ~1-1.5 % of poses per box on YCB objects): FCL, as the reference.
+
+Defaults: a = h = 1.5 mm (a = diagonal / 160 where the bounding-box diagonal exceeds 0.24 m). Poses are grouped
+into runs of one orientation (grid chunks are orientation-major); runs shorter than
+MIN_GROUP go to the reference as they are.
 
 Units: metres; quaternions (w, x, y, z); poses are the hand frame (ACRONYM
 convention, approach +z, fingers along ±x) in the object frame.
@@ -60,8 +67,8 @@ DEFAULT_CELL = 0.0015  # m, summed-area-table cell edge a
 DEFAULT_SAMPLE_EDGE = 0.0015  # m, subdivision edge h of the surface samples
 LABEL_CELL = 0.002  # m, cell edge of the object-frame inside/outside label grid
 COVER_FACTOR = 0.6  # >= 1/sqrt(3): covering radius of a triangle by its vertices / its longest edge
-MIN_GROUP = 48
-MAX_CELLS_PER_AXIS = 160  # cell >= object diagonal / this  # orientations with fewer poses go straight to the reference
+MIN_GROUP = 48  # runs of one orientation with fewer poses go straight to the reference
+MAX_CELLS_PER_AXIS = 160  # cell edge >= (bounding-box diagonal) / this
 
 
 @dataclass
