@@ -25,7 +25,8 @@ def connect_ray(address: str | None = None, *, num_workers: int = 2, node_ip: st
         if address:
             ray.init(address=address, **kw)
         else:
-            ray.init(num_cpus=num_workers, include_dashboard=False, _node_ip_address=node_ip, **kw)
+            # address="local": always a new instance, never an existing cluster found via /tmp/ray
+            ray.init(address="local", num_cpus=num_workers, include_dashboard=False, _node_ip_address=node_ip, **kw)
     ctx = ray.get_runtime_context()
     return {
         "mode": "cluster" if address else "embedded",
