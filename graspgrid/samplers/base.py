@@ -87,10 +87,6 @@ def frame_from_xz(x: np.ndarray, z: np.ndarray) -> np.ndarray:
     return np.stack([x, np.cross(z, x), z], axis=2)
 
 
-def matrix_to_quat_fast(R: np.ndarray) -> np.ndarray:
-    from ..transforms import matrix_to_quat
-
-    return matrix_to_quat(R)
 
 
 def check_angle(name: str, value: float, hi: float) -> float:
