@@ -8,7 +8,7 @@ is filtered (filtering is not what is timed). Falls back to the built-in box wit
 ../shared/data.
 
 Timed: cov1 at ε = 5, 10, 20 mm-deg (exact nearest-sample distance of every reference
-grasp, capped at the largest ε), cov2 (grid cells), cov3 (exact nearest reference of
+grasp, capped at the largest ε), cov2 (grid cells), with --cov3 also cov3 (exact nearest reference of
 every sample, uncapped), index builds included. Brute force: exact ρ of a random
 subsample of reference grasps against all samples, compared with the fast distances.
 Last line: one JSON object. Options: --refs N --samples M --brute K --workers W.
@@ -31,12 +31,13 @@ def main() -> None:
     ap.add_argument("--brute", type=int, default=200)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--object", default="ycb:025_mug")
+    ap.add_argument("--cov3", action="store_true", help="also time cov3 (exact uncapped nearest reference of every sample)")
     args = ap.parse_args()
 
     from graspgrid.catalog import resolve_object
     from graspgrid.errors import UnreadableMeshError
     from graspgrid.gripper import franka_panda
-    from graspgrid.metrics import GridCells, PoseIndex, cell_keys, cov1, cov2, mm_deg, rho
+    from graspgrid.metrics import GridCells, PoseIndex, cell_keys, cov1, cov2, mm_deg, rho, within
     from graspgrid.samplers import make_sampler
     from graspgrid.so3 import so3_grid
 
@@ -74,16 +75,6 @@ def main() -> None:
     t_cov2 = time.perf_counter() - t0
     print(f"cov2: {t_cov2:.1f} s: {c2}", flush=True)
 
-    t0 = time.perf_counter()
-    cpu0 = time.process_time()
-    ridx = PoseIndex(rp, rq, workers=args.workers)
-    _, nn = ridx.nearest(sp, sq)
-    c3 = len(np.unique(nn)) / len(rp)
-    t_cov3 = time.perf_counter() - t0
-    cpu_cov3 = time.process_time() - cpu0
-    cpu = time.process_time() - c0
-    print(f"cov3: {t_cov3:.1f} s: {c3}", flush=True)
-
     rng = np.random.default_rng(0)
     pick = rng.choice(len(rp), size=min(args.brute, len(rp)), replace=False)
     t0 = time.perf_counter()
@@ -92,19 +83,30 @@ def main() -> None:
     for s in range(0, len(sp), 20_000):
         D = rho(rp[pick][:, None], rq[pick][:, None], sp[None, s : s + 20_000], sq[None, s : s + 20_000])
         brute = np.minimum(brute, D.min(axis=1))
-    capped = np.where(brute <= max(eps), brute, np.inf)
+    capped = np.where(within(brute, max(eps)), brute, np.inf)
     agree_capped = bool(np.array_equal(np.isinf(capped), np.isinf(d[pick]))
                         and np.allclose(capped[np.isfinite(capped)], d[pick][np.isfinite(d[pick])], rtol=0, atol=1e-12))
     err = float(np.abs(full - brute).max())
     print(f"brute force on {len(pick)} references: max |fast - brute| = {err:.3g} rad ({time.perf_counter() - t0:.1f} s)")
 
+    c3 = t_cov3 = cpu_cov3 = None
+    if args.cov3:
+        t0 = time.perf_counter()
+        cpu0 = time.process_time()
+        ridx = PoseIndex(rp, rq, workers=args.workers)
+        _, nn = ridx.nearest(sp, sq)
+        c3 = len(np.unique(nn)) / len(rp)
+        t_cov3 = time.perf_counter() - t0
+        cpu_cov3 = time.process_time() - cpu0
+        print(f"cov3: {t_cov3:.1f} s: {c3}", flush=True)
+    cpu = time.process_time() - c0
     load = os.getloadavg()
     print(json.dumps({
         "bench": "metrics", "object": obj.name, "references": int(len(rp)), "samples": int(len(sp)),
         "workers": args.workers, "eps_rad": eps,
         "cov1": [float(v) for v in c1], "cov2": c2, "cov3": c3,
         "seconds": {"cov1_incl_build": t_cov1, "index_build": t_build, "cov2": t_cov2, "cov3_incl_build": t_cov3,
-                    "cov1_cov2_cov3": t_cov1 + t_cov2 + t_cov3},
+                    "cov1_cov2": t_cov1 + t_cov2},
         "cpu_seconds": {"cov1_incl_build": cpu_cov1, "cov3_incl_build": cpu_cov3, "all_metrics": cpu},
         "cov1_seconds_if_2_dedicated_cores (cpu/2)": cpu_cov1 / 2,
         "goal_seconds": 120, "meets_goal_cov1_wall": t_cov1 <= 120, "meets_goal_cov1_cpu_over_2": cpu_cov1 / 2 <= 120,
