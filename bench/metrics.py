@@ -64,7 +64,7 @@ def main() -> None:
     cpu0 = time.process_time()
     sidx = PoseIndex(sp, sq, workers=args.workers)
     t_build = time.perf_counter() - t0
-    d, _ = sidx.nearest(rp, rq, max_distance=max(eps))
+    d, _ = sidx.nearest(rp, rq, max_distance=max(eps), thresholds=eps)
     t_cov1 = time.perf_counter() - t0
     cpu_cov1 = time.process_time() - cpu0
     c1 = cov1(d, eps)
@@ -84,8 +84,7 @@ def main() -> None:
         D = rho(rp[pick][:, None], rq[pick][:, None], sp[None, s : s + 20_000], sq[None, s : s + 20_000])
         brute = np.minimum(brute, D.min(axis=1))
     capped = np.where(within(brute, max(eps)), brute, np.inf)
-    agree_capped = bool(np.array_equal(np.isinf(capped), np.isinf(d[pick]))
-                        and np.allclose(capped[np.isfinite(capped)], d[pick][np.isfinite(d[pick])], rtol=0, atol=1e-12))
+    agree_capped = bool(all(np.array_equal(within(capped, e), within(d[pick], e)) for e in eps))
     err = float(np.abs(full - brute).max())
     print(f"brute force on {len(pick)} references: max |fast - brute| = {err:.3g} rad ({time.perf_counter() - t0:.1f} s)")
 
@@ -111,7 +110,7 @@ def main() -> None:
         "cov1_seconds_if_2_dedicated_cores (cpu/2)": cpu_cov1 / 2,
         "goal_seconds": 120, "meets_goal_cov1_wall": t_cov1 <= 120, "meets_goal_cov1_cpu_over_2": cpu_cov1 / 2 <= 120,
         "brute_force": {"references": int(len(pick)), "max_abs_diff_rad": err, "exact_nearest_agrees": err <= 1e-12,
-                        "capped_cov1_distances_agree": agree_capped},
+                        "cov1_decisions_agree": agree_capped},
         "loadavg_at_end": [round(x, 2) for x in load], "cpu_count": os.cpu_count(),
     }))
 

@@ -147,11 +147,13 @@ def evaluate_sampler(obj, reference: ReferenceSet, sampler: str, params: dict | 
     d_final = None
     for c in cps:
         idx = PoseIndex(P[:c], Q[:c], workers=workers)
-        d, _ = idx.nearest(reference.positions, reference.quats, max_distance=None if c == cps[-1] else max(eps))
+        last = c == cps[-1]  # exact and uncapped at the end (missed grasps), decisions only before
+        d, _ = idx.nearest(reference.positions, reference.quats, max_distance=None if last else max(eps),
+                           thresholds=None if last else eps)
         for e, v in zip(eps, np.atleast_1d(cov1(d, eps))):
             cov[f"{e:.6g}"].append(float(v))
         if rcov is not None:
-            rd, _ = idx.nearest(robust_pos, robust_q, max_distance=max(eps))
+            rd, _ = idx.nearest(robust_pos, robust_q, max_distance=max(eps), thresholds=eps)
             for e, v in zip(eps, np.atleast_1d(cov1(rd, eps))):
                 rcov[f"{e:.6g}"].append(float(v))
         if prec is not None:

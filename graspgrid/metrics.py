@@ -142,12 +142,19 @@ class PoseIndex:
     def _exact(self, t, q, j):
         return OMEGA * np.sqrt(((self.t[j] - t[:, None, :]) ** 2).sum(-1)) + half_angle(self.q[j], q[:, None, :])
 
-    def nearest(self, positions, quats, *, max_distance: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def nearest(self, positions, quats, *, max_distance: float | None = None,
+                thresholds=None) -> tuple[np.ndarray, np.ndarray]:
         """Exact ρ-nearest indexed pose of each query.
 
         Returns (dist (M,) float64 [rad], index (M,) int64). With ``max_distance`` the
         search stops there: a query whose nearest pose is farther gets dist = inf,
         index = -1 (exact: then no pose lies within max_distance).
+
+        With ``thresholds`` (a sequence of ε [rad]) the answer is only guaranteed to
+        *decide* them: ``within(dist, ε)`` equals the exact nearest distance's for every
+        ε given, and dist is an upper bound on it (the pose at ``index`` is that close).
+        Queries whose certified interval [lower, best] contains no ε are not refined:
+        this is all cov1 needs, and it saves most of the certification work.
         """
         t = np.asarray(positions, np.float64).reshape(-1, 3)
         q = _unit(quats)
@@ -169,7 +176,14 @@ class PoseIndex:
         dist, index = r[rows, b], np.where(valid[rows, b], j[rows, b], -1)
         # every unseen pose has d_E >= d_k (or > ub when fewer than k were found), so rho >= that
         lower = np.where(valid[:, -1], dE[:, -1], np.inf)
-        todo = np.flatnonzero((dist > lower) & (k < 2 * self.n))
+        unsure = (dist > lower) & (k < 2 * self.n)
+        if thresholds is not None:  # refine only where some threshold lies in [lower, best)
+            te = _tie(np.atleast_1d(np.asarray(thresholds, np.float64)))
+            amb = np.zeros(m, bool)
+            for e in te:
+                amb |= (lower <= e) & (dist > e)
+            unsure &= amb
+        todo = np.flatnonzero(unsure)
         if len(todo):  # certify the rest on the Euclidean ball of radius "best so far" (a superset)
             rad = np.minimum(dist[todo], ub) * (1 + 1e-12) + 1e-15
             lists = self.tree.query_ball_point(x[todo], rad, workers=self.workers)
@@ -227,9 +241,14 @@ def cov1(ref_to_sample_dist: np.ndarray, eps) -> np.ndarray | float:
     return float(val[0]) if np.ndim(eps) == 0 else val
 
 
-def nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, *, max_distance=None, workers=-1) -> np.ndarray:
-    """(|R|,) exact ρ [rad] from each reference grasp to its nearest sample (inf if none / beyond max)."""
-    return PoseIndex(samp_t, samp_q, workers=workers).nearest(ref_t, ref_q, max_distance=max_distance)[0]
+def nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, *, max_distance=None, thresholds=None,
+                            workers=-1) -> np.ndarray:
+    """(|R|,) exact ρ [rad] from each reference grasp to its nearest sample (inf if none / beyond max).
+
+    With ``thresholds``: exact only as far as deciding ρ ≤ ε for those ε (see :meth:`PoseIndex.nearest`).
+    """
+    idx = PoseIndex(samp_t, samp_q, workers=workers)
+    return idx.nearest(ref_t, ref_q, max_distance=max_distance, thresholds=thresholds)[0]
 
 
 def cov3(ref_t, ref_q, samp_t, samp_q, *, workers=-1) -> float:
@@ -308,7 +327,7 @@ def coverage_report(ref_t, ref_q, samp_t, samp_q, eps, *, grid: GridCells | None
     eps : sequence of ε [rad]. ``sample_success`` : (|S|,) bool simulation labels, if any.
     """
     eps = [float(e) for e in np.atleast_1d(eps)]
-    d = nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, max_distance=max(eps), workers=workers)
+    d = nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, max_distance=max(eps), thresholds=eps, workers=workers)
     out = {
         "rho_unit": RHO_UNIT,
         "references": int(len(ref_t)),

@@ -10,7 +10,7 @@ import pytest
 from graspgrid.errors import SpecError
 from graspgrid.metrics import (
     OMEGA, GridCells, PoseIndex, cell_keys, cov1, cov2, cov3, coverage_report, grid_precision, missed_grasps,
-    mm_deg, nearest_sample_distance, precision, rho, rho_matrix,
+    mm_deg, nearest_sample_distance, precision, rho, rho_matrix, within,
 )
 from graspgrid.so3 import so3_grid
 
@@ -63,6 +63,14 @@ def test_nearest_is_exact_against_brute_force(seed, clustered):
     want = np.where(D.min(axis=1) <= cap, D.min(axis=1), np.inf)
     assert np.array_equal(np.isinf(dc), np.isinf(want)) and np.all(jc[np.isinf(dc)] == -1)
     np.testing.assert_allclose(dc[np.isfinite(dc)], want[np.isfinite(want)], atol=1e-12)
+    # threshold mode: every decision rho <= eps agrees with brute force; the distance is an upper bound
+    eps = [0.05, 0.1, 0.2]
+    dt, jt = idx.nearest(t2, q2, max_distance=max(eps), thresholds=eps)
+    for e in eps:
+        np.testing.assert_array_equal(within(dt, e), within(D.min(axis=1), e))
+    fin = np.isfinite(dt)
+    np.testing.assert_allclose(D[np.flatnonzero(fin), jt[fin]], dt[fin], atol=1e-12)
+    assert np.all(dt[fin] >= D.min(axis=1)[fin] - 1e-12)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
