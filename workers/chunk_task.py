@@ -34,7 +34,7 @@ from graspgrid.pipeline import ChunkProcessor
 from graspgrid.errors import ChunkFileError
 from graspgrid.store import ResultsStore
 
-from .sim import build_sim_spec, processor_kwargs, sim_spec_hash
+from .sim import build_sim_spec, sim_spec_hash
 
 CACHE_SIZE = 4  # processors per worker process (each holds one object's BVH + grid plan)
 
@@ -63,12 +63,13 @@ def get_processor(store: ResultsStore, object_id: str, grid: dict, simulation: d
     obj = load_object(store.get_object(object_id), file_type="ply", name=object_id)
     if obj.object_id != object_id:
         raise ChunkFileError(f"stored object {object_id} reloads as {obj.object_id}: the store copy is not that object")
-    proc = ChunkProcessor(obj, spec, include_rejected=include_rejected, **processor_kwargs(ChunkProcessor, build_sim_spec(simulation)))
+    proc = ChunkProcessor(obj, spec, include_rejected=include_rejected, sim_spec=build_sim_spec(simulation))
     with _lock:
         _processors[key] = proc
         STATS["processor_builds"] += 1
         while len(_processors) > CACHE_SIZE:
-            _processors.popitem(last=False)
+            _, evicted = _processors.popitem(last=False)
+            evicted.close()  # frees the simulator's rollout threads
     return proc
 
 

@@ -1,7 +1,8 @@
 """``graspgrid run``: the built-in default job, and ``graspgrid fetch-ycb``.
 
-The default job grids the built-in 5 x 5 x 10 cm box at 1 cm / L = 1 (576
-orientations) and runs it through the distributed scheduler (``scheduler/``) on an
+The default job grids the built-in 5 x 5 x 10 cm box at 2 cm / L = 1 (576
+orientations), filters every pose and simulates the feasible ones in MuJoCo with the
+default :class:`~graspgrid.simulation.SimulationSpec`, and runs it through the distributed scheduler (``scheduler/``) on an
 embedded local Ray of two workers — the same ledger, dispatch loop, worker task
 and results store the REST controller uses — showing progress, then prints a
 summary and where the results are: ``<out>/jobs/<job id>/dataset`` (a Parquet
@@ -19,6 +20,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from ..catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
+from ..simulation.spec import SimulationSpec
 from .common import add_grid_args, add_object_args, object_from_args, print_json, spec_from_args
 
 DEFAULT_OUT = Path("results")
@@ -28,7 +30,8 @@ def register(sub) -> None:
     p = sub.add_parser("run", help="run the default job (built-in box, coarse grid) and print a summary")
     add_object_args(p, required=False)
     p.set_defaults(object="builtin:box")
-    add_grid_args(p, step=0.01, level=1, chunk_size=16384)
+    add_grid_args(p, step=0.02, level=1, chunk_size=4096)
+    p.add_argument("--no-simulate", action="store_true", help="filter only: skip the MuJoCo simulation")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results store directory (default ./results)")
     p.add_argument("--workers", type=int, default=2, help="Ray workers (CPUs) of the embedded local Ray (default 2)")
     p.add_argument("--ray-address", default=None, help="run on this Ray cluster instead of an embedded one")
@@ -48,8 +51,9 @@ def run(args: argparse.Namespace) -> int:
     obj = object_from_args(args)
     spec = spec_from_args(args)
     store = ResultsStore(args.out)
+    simulation = None if args.no_simulate else SimulationSpec().to_dict()
     if args.in_process:
-        return _run_in_process(console, obj, spec, args.out)
+        return _run_in_process(console, obj, spec, args.out, simulation)
 
     import ray
 
@@ -61,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     ledger = Ledger(str(Path(args.out) / "ledger.sqlite"))
     register_object(ledger, store, obj)
-    job, _ = submit_job(ledger, obj.object_id, spec)
+    job, _ = submit_job(ledger, obj.object_id, spec, simulation)
     info = connect_ray(args.ray_address, num_workers=args.workers)
     console.print(
         f"[bold]graspgrid run[/]: {obj.name} ({obj.object_id}), {job['total_poses']:,} poses in "
@@ -88,6 +92,8 @@ def run(args: argparse.Namespace) -> int:
     console.print(
         f"{j['state']} in {wall:.1f} s: {j['chunks_done']}/{j['num_chunks']} chunks, {j['feasible']:,} feasible "
         f"({100 * j['feasible'] / max(1, j['poses_done']):.2f} %), {j['collision']:,} collision, {j['empty']:,} empty"
+        + (f"; simulated {j['simulated']:,}, held through shaking {j['sim_succeeded']:,} "
+           f"({100 * j['sim_succeeded'] / max(1, j['simulated']):.1f} %)" if simulation else "")
         + (f", {j['chunks_failed']} chunks FAILED: {j['error']}" if j["chunks_failed"] else "")
         + f"\nresults: {dataset}\nmanifest: {dataset.parent / 'manifest.json'}"
     )
@@ -95,30 +101,36 @@ def run(args: argparse.Namespace) -> int:
         "job_id": j["job_id"], "state": j["state"], "object": obj.name, "object_id": obj.object_id,
         "grid_hash": spec.content_hash(), "grid": spec.to_dict(), "poses": j["poses_done"], "chunks": j["num_chunks"],
         "chunks_failed": j["chunks_failed"], "counts": totals, "rows": j["rows"], "seconds": round(wall, 3),
+        "simulated": j["simulated"], "sim_succeeded": j["sim_succeeded"], "simulation": simulation,
         "workers": info["cpus"], "results": str(dataset), "manifest": str(dataset.parent / "manifest.json"),
     })
     return 0 if j["state"] == "succeeded" else 1
 
 
-def _run_in_process(console: Console, obj, spec, out: Path) -> int:
+def _run_in_process(console: Console, obj, spec, out: Path, simulation: dict | None) -> int:
     from ..pipeline import ChunkProcessor
 
-    proc = ChunkProcessor(obj, spec)
+    proc = ChunkProcessor(obj, spec, sim_spec=None if simulation is None else SimulationSpec.from_dict(simulation))
     n = proc.plan.num_chunks
     totals = {"feasible": 0, "empty": 0, "collision": 0}
     t0 = time.perf_counter()
-    with Progress(TextColumn("filtering"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+    with Progress(TextColumn("chunks (in-process)"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                   console=console) as progress:
         task = progress.add_task("chunks", total=n)
+        simulated = succeeded = 0
         for k in range(n):
-            for key, v in proc.process(k, out).counts.items():
+            s = proc.process(k, out)
+            for key, v in s.counts.items():
                 totals[key] += v
+            simulated, succeeded = simulated + s.simulated, succeeded + s.succeeded
             progress.advance(task)
     wall = time.perf_counter() - t0
     where = (out / f"object_id={obj.object_id}" / f"grid_hash={spec.content_hash()}").resolve()
-    console.print(f"done in {wall:.1f} s: {totals['feasible']:,} feasible\nresults: {where}")
+    console.print(f"done in {wall:.1f} s: {totals['feasible']:,} feasible, {simulated:,} simulated, "
+                  f"{succeeded:,} held\nresults: {where}")
     print_json({"object": obj.name, "object_id": obj.object_id, "grid_hash": spec.content_hash(), "grid": spec.to_dict(),
                 "poses": sum(totals.values()), "chunks": n, "counts": totals, "seconds": round(wall, 3),
+                "simulated": simulated, "sim_succeeded": succeeded,
                 "results": str(where)})
     return 0
 

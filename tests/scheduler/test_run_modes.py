@@ -36,6 +36,10 @@ def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
     want = expected_feasible(dict(step=0.02, so3_level=0, chunk_size=2048))
     assert t.num_rows == summary["rows"] == summary["counts"]["feasible"] == want
     assert json.loads((dataset.parent / "manifest.json").read_text())["rows"] == want
+    # the main job simulates every feasible grasp: the simulation columns are filled
+    assert summary["simulated"] == want and 0 < summary["sim_succeeded"] < want
+    assert t.column("sim_status").null_count == 0 and t.column("object_in_gripper").null_count == 0
+    assert sum(t.column("object_in_gripper").to_pylist()) == summary["sim_succeeded"]
 
 
 def test_graspgrid_serve_embedded_ray(tmp_path):
