@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 from graspgrid.catalog import resolve_object
-from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.grid import GridSpec
 from graspgrid.gripper import franka_panda
 from graspgrid.pipeline import ChunkProcessor
 

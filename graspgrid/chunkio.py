@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import json
 import os
-import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,7 +49,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .errors import ChunkFileError, StoreUnavailableError
+from .atomicfile import write_parquet_atomic
+from .errors import ChunkFileError
 from .filters import OUTCOME_NAMES, Outcome, outcome_counts
 from .grid import Chunk, GridSpec
 
@@ -195,18 +195,9 @@ def chunk_table(
         "quat_z": chunk.quats[keep, 3],
         "outcome": names[outcomes[keep]],
     }
-    if sim_columns is not None:
-        feasible_rows = np.flatnonzero(outcomes[keep] == Outcome.FEASIBLE)
-        for name in SIM_COLUMNS:
-            values = sim_columns[name]
-            if len(values) != len(feasible_rows):
-                raise ValueError(f"{len(values)} values of {name} for {len(feasible_rows)} feasible poses")
-            full: list = [None] * n
-            for r, v in zip(feasible_rows.tolist(), values):
-                full[r] = v
-            cols[name] = full
     arrays = [pa.array(cols[f.name], type=f.type) if f.name in cols else pa.nulls(n, f.type) for f in CHUNK_SCHEMA]
-    return pa.Table.from_arrays(arrays, schema=CHUNK_SCHEMA)
+    table = pa.Table.from_arrays(arrays, schema=CHUNK_SCHEMA)
+    return table if sim_columns is None else with_sim_columns(table, sim_columns)
 
 
 def with_sim_columns(table: pa.Table, sim_columns: dict[str, list]) -> pa.Table:
@@ -268,32 +259,7 @@ def write_chunk(
 def write_table_atomic(table: pa.Table, meta: ChunkMeta, path: Path) -> None:
     """Write ``table`` with ``meta`` to ``path``: temp file in the same directory, fsync, rename."""
     table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta.to_kv()})
-    path = Path(path)
-    tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex}"
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:
-            pq.write_table(table, fh, compression="zstd", write_statistics=True)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
-    except OSError as e:
-        raise StoreUnavailableError(f"cannot write chunk file {path}: {e}") from e
-    finally:
-        if tmp.exists():
-            tmp.unlink(missing_ok=True)
-
-
-def _fsync_dir(d: Path) -> None:
-    try:
-        fd = os.open(d, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+    write_parquet_atomic(table, path)
 
 
 def read_chunk(path: str | os.PathLike) -> tuple[pa.Table, ChunkMeta]:

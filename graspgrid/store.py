@@ -47,6 +47,7 @@ import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
+from .atomicfile import fsync_dir
 from .chunkio import ChunkMeta, chunk_relpath
 from .errors import ChunkFileError, StoreUnavailableError
 
@@ -267,23 +268,12 @@ class ResultsStore:
                 os.fsync(fh.fileno())
             _fault("before_rename", chunk)
             os.replace(tmp, p)
-            _fsync_dir(d)
+            fsync_dir(d)
         except OSError as e:
             raise StoreUnavailableError(f"cannot write {p}: {e}") from e
         finally:
             if os.path.exists(tmp):
                 os.unlink(tmp)
-
-
-def _fsync_dir(d: str) -> None:
-    try:
-        fd = os.open(d, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def _fault_armed(point: str, chunk: int | None) -> bool:

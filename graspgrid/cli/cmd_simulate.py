@@ -18,13 +18,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import uuid
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import ChunkFileError, SpecError, StoreUnavailableError
+from ..atomicfile import write_parquet_atomic
+from ..errors import ChunkFileError, SpecError
 from .common import add_object_args, object_from_args, print_json
 
 
@@ -122,7 +121,6 @@ def _chunk_files(paths: list[Path]) -> list[Path]:
 
 def _write_poses_result(out: Path, obj, spec, T: np.ndarray, res) -> None:
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
     from ..chunkio import CHUNK_SCHEMA, SIM_COLUMNS
     from ..transforms import matrices_to_poses
@@ -146,14 +144,4 @@ def _write_poses_result(out: Path, obj, spec, T: np.ndarray, res) -> None:
         b"graspgrid.units": b'"m, rad; quaternions w,x,y,z; hand pose in the object frame"',
     }
     table = pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
-    out = Path(out)
-    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex}"
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(table, tmp, compression="zstd")
-        os.replace(tmp, out)
-    except OSError as e:
-        raise StoreUnavailableError(f"cannot write {out}: {e}") from e
-    finally:
-        if tmp.exists():
-            tmp.unlink(missing_ok=True)
+    write_parquet_atomic(table, out)

@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from graspgrid.catalog import resolve_object
-from graspgrid.chunkio import CHUNK_SCHEMA, SIM_COLUMNS, chunk_relpath, read_chunk, write_chunk
+from graspgrid.chunkio import CHUNK_SCHEMA, SIM_COLUMNS, chunk_relpath, read_chunk
 from graspgrid.errors import ChunkFileError
 from graspgrid.filters import Outcome
 from graspgrid.grid import GridSpec
