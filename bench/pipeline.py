@@ -12,12 +12,14 @@ is available, else filter-only) twice in the same run:
 Prints a human summary, then as its last line one JSON object: ``cluster`` and
 ``in_process`` rates (simulated grasps/s, or poses/s filter-only), ``speedup`` and
 ``overhead`` = 1 - cluster / (workers * in_process): the share of ideal linear scaling
-lost (goal <= 0.10). On a shared or small machine the workers compete for cores with
+lost (goal <= 0.10). ``in_process_parallel`` runs the same chunks in ``workers`` plain OS
+processes (no Ray, ledger or store) and ``overhead_vs_parallel`` = 1 - cluster / that: the
+cost of the distribution itself at equal parallelism, which contention cannot inflate. On a shared or small machine the workers compete for cores with
 each other and with everything else, which shows up here too (``cpu_count`` and the
 load average are reported). ``store_share`` is the part of the workers' task time spent
 handing the chunk file to the results store: the distribution's own cost per chunk.
 
-    .venv/bin/python bench/pipeline.py [--step 0.02] [--level 0] [--chunk-size 512] [--no-sim]
+    .venv/bin/python bench/pipeline.py [--step 0.02] [--level 1] [--chunk-size 4096] [--no-sim]
 """
 
 from __future__ import annotations
@@ -36,24 +38,34 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from graspgrid.catalog import resolve_object  # noqa: E402
 from graspgrid.grid import GridSpec  # noqa: E402
 from graspgrid.pipeline import ChunkProcessor  # noqa: E402
+from workers.sim import build_sim_spec  # noqa: E402
 
 
-def in_process(spec: GridSpec, sim: dict | None, out: Path) -> dict:
+def in_process(spec: GridSpec, sim: dict | None, out: Path, part: int = 0, parts: int = 1) -> dict:
+    """Process chunks ``part, part + parts, ...`` of the job in this process (all of them by default)."""
     t0 = time.perf_counter()
     obj = resolve_object("builtin:box")
-    kw = {}
-    if sim is not None:
-        from workers.sim import build_sim_spec
-
-        kw["sim_spec"] = build_sim_spec(sim)
-    proc = ChunkProcessor(obj, spec, **kw)
+    proc = ChunkProcessor(obj, spec, sim_spec=build_sim_spec(sim))
     poses = simulated = feasible = 0
-    for k in range(proc.plan.num_chunks):
+    for k in range(part, proc.plan.num_chunks, parts):
         s = proc.process(k, out)
         poses += s.poses
         feasible += s.counts["feasible"]
-        simulated += getattr(s, "simulated", 0)
+        simulated += s.simulated
     return {"seconds": time.perf_counter() - t0, "poses": poses, "feasible": feasible, "simulated": simulated}
+
+
+def in_process_parallel(spec: GridSpec, sim: dict | None, out: Path, workers: int) -> dict:
+    """The same work split over ``workers`` plain OS processes (no Ray, no ledger, no store): the
+    parallel baseline that isolates the distribution's own overhead from the cores' contention."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(workers) as pool:
+        parts = list(pool.map(in_process, [spec] * workers, [sim] * workers, [out] * workers, range(workers),
+                              [workers] * workers))
+    total = {k: sum(p[k] for p in parts) for k in ("poses", "feasible", "simulated")}
+    return {"seconds": time.perf_counter() - t0, **total}
 
 
 def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
@@ -97,8 +109,8 @@ def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--step", type=float, default=0.02, help="lattice step [m]")
-    ap.add_argument("--level", type=int, default=0, help="SO(3) level")
-    ap.add_argument("--chunk-size", type=int, default=512)
+    ap.add_argument("--level", type=int, default=1, help="SO(3) level")
+    ap.add_argument("--chunk-size", type=int, default=4096)
     ap.add_argument("--no-sim", action="store_true", help="filter only, even if the simulation is available")
     args = ap.parse_args(argv)
     simulate = not args.no_sim and importlib.util.find_spec("graspgrid.simulation") is not None
@@ -111,14 +123,17 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="graspgrid-bench-") as tmp:
         a = in_process(spec, sim, Path(tmp) / "local")
         b = on_cluster(spec, sim, Path(tmp))
-    assert (a["poses"], a["feasible"], a["simulated"]) == (b["poses"], b["feasible"], b["simulated"]), (a, b)
+        c = in_process_parallel(spec, sim, Path(tmp) / "parallel", b["workers"])
+    for x in (b, c):
+        assert (a["poses"], a["feasible"], a["simulated"]) == (x["poses"], x["feasible"], x["simulated"]), (a, x)
     unit = "simulated_grasps" if simulate else "poses"
     n = a["simulated"] if simulate else a["poses"]
-    r_in, r_cl = n / a["seconds"], n / b["seconds"]
+    r_in, r_cl, r_par = n / a["seconds"], n / b["seconds"], n / c["seconds"]
     workers = b["workers"]
     result = {
         "metric": f"{unit}_per_s", "simulated": simulate, "cluster": round(r_cl, 2), "in_process": round(r_in, 2),
         "workers": workers, "speedup": round(r_cl / r_in, 3), "overhead": round(1 - r_cl / (workers * r_in), 3),
+        "in_process_parallel": round(r_par, 2), "overhead_vs_parallel": round(1 - r_cl / r_par, 3),
         "store_share": round(b["store_share"], 4), "worker_task_seconds": round(b["task_seconds"], 3),
         "cluster_seconds": round(b["seconds"], 3), "in_process_seconds": round(a["seconds"], 3),
         "poses": a["poses"], "feasible": a["feasible"], "grid": {"step": args.step, "so3_level": args.level,
