@@ -28,7 +28,7 @@ is within ``cover = 0.6 h`` (>= h/sqrt(3)) of a sample. For one orientation ``R`
 samples are rotated once, ``W = R^T V``, and their occupied cells (edge ``a``) go into
 a 3-D summed-area table (integral image); a pose at position ``p`` puts the object's
 surface at ``W - R^T p``, so "samples inside B" is an axis-aligned box query, 8 table
-look-ups, for every lattice position at once.
+look-ups, for every lattice position at once (:mod:`graspgrid.filtering.sat`).
 
 * **hit**: a sample lies in a cell wholly inside ``B`` shrunk by ``DELTA``. That
   surface point is at depth >= DELTA inside B, so FCL reports contact: intersects.
@@ -38,7 +38,14 @@ look-ups, for every lattice position at once.
   contains(centre of B). That is read from an object-frame label grid: connected
   components of surface-free cells, one ``mesh.contains`` call per component (the
   reference's own containment test where the centre's cell is not certified).
-* otherwise (the band, ~1-1.5 % of poses per box on YCB objects): FCL, as the reference.
+* **group clear**: the bounding box ``U`` of several boxes (all parts and the region; then
+  the fingers and the region) is *clear* as above. Then so is every box in it, and ``U``
+  (connected, off the surface) lies wholly inside or outside the solid, so every box
+  centre is on the side of U's centre: all of them intersect (collision) or none does.
+  Collision does not depend on the order in which parts are tested, so each part's
+  hit test comes first, then the group test of the boxes left, then its clear test.
+* otherwise (the band, ~1-1.5 % of poses per box on YCB objects): FCL, as the reference
+  (the run's rotation is set once and only translations change: the same transforms).
 
 Defaults: a = h = 1.5 mm (a = diagonal / 160 where the bounding-box diagonal exceeds 0.24 m). Poses are grouped
 into runs of one orientation (grid chunks are orientation-major); runs shorter than
@@ -57,6 +64,7 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
+from .filtering.sat import SummedAreaTable as _SummedAreaTable
 from .filters import FeasibilityFilter, Outcome
 from .gripper import Box, GripperDescription
 from .objects import GraspObject
@@ -69,6 +77,7 @@ LABEL_CELL = 0.002  # m, cell edge of the object-frame inside/outside label grid
 COVER_FACTOR = 0.6  # >= 1/sqrt(3): covering radius of a triangle by its vertices / its longest edge
 MIN_GROUP = 48  # runs of one orientation with fewer poses go straight to the reference
 MAX_CELLS_PER_AXIS = 160  # cell edge >= (bounding-box diagonal) / this
+REST_UNION_TESTS = 2  # clear tests of the bounding box of the boxes still to test, before parts 0 .. this - 1
 
 
 @dataclass
@@ -78,6 +87,7 @@ class FilterStats:
     poses: int = 0
     reference_poses: int = 0  # poses of small orientation groups sent wholly to the reference
     box_tests: int = 0  # (pose, box) pairs examined in bulk
+    union_clear: int = 0  # poses decided by the clear test of the bounding box of the boxes left to test
     band: dict[str, int] = field(default_factory=dict)  # per box name: (pose, box) pairs sent to the reference
 
     def band_total(self) -> int:
@@ -116,9 +126,18 @@ class FastFeasibilityFilter:
         # every point of a triangle is within (longest edge)/sqrt(3) of one of its vertices
         self.cover = COVER_FACTOR * self.h
         self._samples = np.ascontiguousarray(v, np.float64)
+        self._samples_t = np.ascontiguousarray(self._samples.T)
         self._labels = _LabelGrid(mesh, self._samples, self.h, self.ref)
         self._region = gripper.closing_region
         self._parts = gripper.collision_parts
+        # _rest_union[k]: bounding box of parts k.. and the region (None where not worth a test);
+        # Box.from_bounds rounds to 1e-12 m, covered by the 1e-9 m added to every growth.
+        self._rest_union = []
+        for k in range(len(self._parts)):
+            boxes = (*self._parts[k:], self._region)
+            lo, hi = np.min([b.lo for b in boxes], 0), np.max([b.hi for b in boxes], 0)
+            self._rest_union.append(Box.from_bounds("rest", tuple(lo), tuple(hi)) if k < REST_UNION_TESTS else None)
+        self._grow = self.cover + DELTA + 1e-9
         self.stats = FilterStats()
 
     # ------------------------------------------------------------------ api
@@ -137,8 +156,8 @@ class FastFeasibilityFilter:
             return out
         self.stats.poses += n
         # Grid chunks are orientation-major: split into runs of one (bitwise equal) quaternion.
-        d = quats[1:] != quats[:-1]  # column-wise ORs: much faster than any(axis=1) on (N,4)
-        change = np.flatnonzero(d[:, 0] | d[:, 1] | d[:, 2] | d[:, 3]) + 1
+        d = np.ascontiguousarray(quats[1:] != quats[:-1])  # (N-1,4) bool: 4 bytes a row, read as one uint32
+        change = np.flatnonzero(d.view(np.uint32)[:, 0]) + 1
         starts = np.concatenate(([0], change, [n]))
         small = []
         for s0, s1 in zip(starts[:-1], starts[1:]):
@@ -162,46 +181,68 @@ class FastFeasibilityFilter:
     # ------------------------------------------------------------- internals
 
     def _classify_orientation(self, P: np.ndarray, quats: np.ndarray) -> np.ndarray:
-        """Outcomes of poses P (n,3) [m] that all share one orientation (quats (n,4), equal rows)."""
+        """Outcomes of poses P (n,3) [m] that all share one orientation (quats (n,4), equal rows).
+
+        Collision takes precedence and the outcome does not depend on the order in which parts
+        are tested, so the cheapest order is used: part k's hit certificate, then a clear test of
+        the bounding box of all boxes still to be tested (parts k.. and the region: where it keeps
+        clear of the surface, so do they, and being connected it lies wholly inside or outside the
+        solid: all their centres are on the side of its centre), then part k's clear certificate.
+        The reference's FCL call decides each part's band afterwards, then the region.
+        """
         n = len(P)
         R = quat_to_matrix(quats[:1])[0]  # the reference's rotation, bit for bit
-        table = _SummedAreaTable(self._samples @ R, self.cell)  # samples in the hand frame
-        Q = table.to_cells(P @ R)  # (n,3): R^T p, the pose's shift of the object in the hand frame, in cells
+        table = _SummedAreaTable(self._samples_t, R, self.cell)  # samples in the hand frame
+        X = table.shifts(P)  # (3,n): R^T p, the pose's shift of the object in the hand frame, in cells
         out = np.full(n, Outcome.EMPTY, dtype=np.uint8)
-        ref = self.ref
-
-        # Parts first (collision takes precedence): bulk certificates, then the
-        # reference on each part's band, in the reference's part order.
-        colliding = np.zeros(n, bool)
+        ref, st = self.ref, self.stats
+        live = np.arange(n)  # poses whose outcome still depends on boxes not yet certified
         band = []
         for k, part in enumerate(self._parts):
-            todo = np.flatnonzero(~colliding)
-            if len(todo) == 0:
+            if len(live) == 0:
                 break
-            hit, clear = self._certify(part, table, Q[todo])
-            colliding[todo[hit]] = True
-            cl = todo[clear]
-            if len(cl):
-                colliding[cl] = self._centre_inside(part, P[cl], R)
-            band.append((k, part, todo[~hit & ~clear]))
+            Xl = X[:, live]
+            st.box_tests += len(live)
+            hit = table.any_inner(Xl, part.lo + DELTA, part.hi - DELTA)
+            out[live[hit]] = Outcome.COLLISION
+            live, Xl = live[~hit], Xl[:, ~hit]
+            rest = self._rest_union[k]
+            if rest is not None and len(live):
+                st.box_tests += len(live)
+                clear = ~table.any_outer(Xl, rest.lo - self._grow, rest.hi + self._grow)
+                cl = live[clear]
+                st.union_clear += len(cl)
+                out[cl[self._centre_inside(rest, P[cl], R)]] = Outcome.COLLISION  # else: none of them intersects
+                live, Xl = live[~clear], Xl[:, ~clear]
+            st.box_tests += len(live)
+            clear = ~table.any_outer(Xl, part.lo - self._grow, part.hi + self._grow)
+            cl = live[clear]
+            inside = self._centre_inside(part, P[cl], R)
+            out[cl[inside]] = Outcome.COLLISION
+            band.append((k, part, live[~clear]))
+            keep = ~clear
+            keep[clear] = ~inside
+            live = live[keep]
         for k, part, idx in band:
-            idx = idx[~colliding[idx]]
+            idx = idx[out[idx] != Outcome.COLLISION]
             if len(idx):
-                colliding[idx] = self._reference(part, ref._part_cos[k], P[idx], R)
-        out[colliding] = Outcome.COLLISION
-
-        # The closing region of the collision-free poses.
-        free = np.flatnonzero(~colliding)
-        if len(free):
-            hit, clear = self._certify(self._region, table, Q[free])
-            holds = hit
-            cl = np.flatnonzero(clear)
-            if len(cl):
-                holds[cl] = self._centre_inside(self._region, P[free[cl]], R)
-            amb = np.flatnonzero(~hit & ~clear)
+                idx = idx[self._reference(part, ref._part_cos[k], P[idx], R)]
+                out[idx] = Outcome.COLLISION
+        # The closing region of the poses still undecided (collision-free so far: empty or feasible).
+        live = live[out[live] != Outcome.COLLISION]
+        if len(live):
+            region = self._region
+            Xl = X[:, live]
+            st.box_tests += len(live)
+            hit = table.any_inner(Xl, region.lo + DELTA, region.hi - DELTA)
+            out[live[hit]] = Outcome.FEASIBLE
+            live, Xl = live[~hit], Xl[:, ~hit]
+            clear = ~table.any_outer(Xl, region.lo - self._grow, region.hi + self._grow)
+            cl = live[clear]
+            out[cl[self._centre_inside(region, P[cl], R)]] = Outcome.FEASIBLE
+            amb = live[~clear]
             if len(amb):
-                holds[amb] = self._reference(self._region, ref._region_co, P[free[amb]], R)
-            out[free[holds]] = Outcome.FEASIBLE
+                out[amb[self._reference(region, ref._region_co, P[amb], R)]] = Outcome.FEASIBLE
         return out
 
     def _reference(self, box: Box, co, P: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -219,10 +260,17 @@ class FastFeasibilityFilter:
         centers = P + (Rs @ np.asarray(box.center))
         ref = self.ref
         obj_co, request = ref._obj_co, ref._request
-        result = np.zeros(len(P), dtype=bool)
-        for j in range(len(P)):
-            co.setTransform(fcl.Transform(Rs[j], centers[j]))
-            result[j] = fcl.collide(co, obj_co, request, fcl.CollisionResult()) > 0
+        # One rotation for the whole run: setting it once and then only the translation leaves
+        # the object's transform bit-identical to setTransform(Transform(Rs[j], centers[j])).
+        # collide's return value comes from a fresh C++ result, so one Python result is reused.
+        co.setRotation(Rs[0])
+        res = fcl.CollisionResult()
+        collide, set_t = fcl.collide, co.setTranslation
+        hits = []
+        for c in centers:
+            set_t(c)
+            hits.append(collide(co, obj_co, request, res))
+        result = np.array(hits, dtype=np.int64) > 0
         free = np.flatnonzero(~result)
         if len(free):
             inside = self._labels.contains(centers[free])
@@ -230,85 +278,9 @@ class FastFeasibilityFilter:
             result[free] = inside | box.contains(v_local)
         return result
 
-    def _certify(self, box: Box, table: "_SummedAreaTable", Qc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(hit, clear) bool arrays for the box at shifts Qc (m,3, table cell units); see the module docstring.
-
-        Rounding in these float64 index computations is ~1e-16 m, far inside DELTA.
-        """
-        self.stats.box_tests += len(Qc)
-        lo, hi = box.lo, box.hi
-        hit = table.any_inner(Qc, lo + DELTA, hi - DELTA)
-        grow = self.cover + DELTA
-        clear = ~hit
-        if clear.any():
-            clear[clear] = ~table.any_outer(Qc[clear], lo - grow, hi + grow)
-        return hit, clear
-
     def _centre_inside(self, box: Box, P: np.ndarray, R: np.ndarray) -> np.ndarray:
         """contains(centre of box) at poses P (m,3), rotation R (3,3), where the box keeps DELTA off the surface."""
         return self._labels.contains(P + R @ np.asarray(box.center))
-
-
-class _SummedAreaTable:
-    """Occupied cells (edge ``a`` [m]) of points (m,3) [m] in axis-aligned boxes: a 3-D integral image."""
-
-    def __init__(self, pts: np.ndarray, a: float):
-        self.a = a
-        self.origin = np.array([pts[:, 0].min(), pts[:, 1].min(), pts[:, 2].min()]) - a
-        ijk = ((pts - self.origin) * (1.0 / a)).astype(np.int64)  # >= 1 (origin is one cell out)
-        n = np.array([ijk[:, 0].max(), ijk[:, 1].max(), ijk[:, 2].max()]) + 2
-        self.n = n
-        flat = (ijk[:, 0] * n[1] + ijk[:, 1]) * n[2] + ijk[:, 2]
-        # Occupancy (0/1): only "any point in the box" is ever asked. Box counts are computed
-        # with wrap-around integer arithmetic, exact while the number of occupied cells fits
-        # the type: uint16 when it does (half the memory traffic), int32 otherwise.
-        counts = np.zeros(int(np.prod(n)), np.uint8)
-        counts[flat] = 1
-        dt = np.uint16 if int(counts.sum(dtype=np.int64)) < np.iinfo(np.uint16).max else np.int32
-        counts = counts.reshape(n)
-        S = np.zeros(n + 1, dt)  # S[i,j,k] = occupied cells in [0,i) x [0,j) x [0,k)
-        np.cumsum(counts, axis=2, dtype=dt, out=S[1:, 1:, 1:])  # no promotion to int64
-        for j in range(2, n[1] + 1):  # slice-wise running sums: faster than cumsum on outer axes
-            S[:, j] += S[:, j - 1]
-        for i in range(2, n[0] + 1):
-            S[i] += S[i - 1]
-        self.S = S.ravel()
-        self.dims = n + 1
-
-    def _count(self, i0: np.ndarray, i1: np.ndarray) -> np.ndarray:
-        """Points in cells [i0, i1) (int (m,3) each, clipped here)."""
-        n = self.n
-        np.minimum(np.maximum(i0, 0, out=i0), n, out=i0)
-        np.minimum(np.maximum(i1, i0, out=i1), n, out=i1)
-        _, d1, d2 = self.dims
-        S = self.S
-        x0, y0, z0 = i0[:, 0] * (d1 * d2), i0[:, 1] * d2, i0[:, 2]
-        x1, y1, z1 = i1[:, 0] * (d1 * d2), i1[:, 1] * d2, i1[:, 2]
-        return (
-            S[x1 + y1 + z1] - S[x0 + y1 + z1] - S[x1 + y0 + z1] - S[x1 + y1 + z0]
-            + S[x0 + y0 + z1] + S[x0 + y1 + z0] + S[x1 + y0 + z0] - S[x0 + y0 + z0]
-        )  # fmt: skip
-
-    def to_cells(self, Q: np.ndarray) -> np.ndarray:
-        """Hand-frame shifts Q (m,3) [m] in cell units of this table (origin removed)."""
-        return (Q - self.origin) * (1.0 / self.a)
-
-    def any_inner(self, Qc: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """(m,) bool: some point lies in a cell wholly inside the box [Q + lo, Q + hi].
-
-        Qc (m,3): shifts in cell units (:meth:`to_cells`); lo, hi (3,) [m]: box in the hand frame.
-        """
-        inv = 1.0 / self.a
-        i0 = np.ceil(Qc + lo * inv).astype(np.int64)
-        i1 = np.floor(Qc + hi * inv).astype(np.int64)
-        return self._count(i0, i1) != 0
-
-    def any_outer(self, Qc: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """(m,) bool: some point lies in a cell that meets the box [Q + lo, Q + hi] (as any_inner)."""
-        inv = 1.0 / self.a
-        i0 = np.floor(Qc + lo * inv).astype(np.int64)
-        i1 = np.floor(Qc + hi * inv).astype(np.int64) + 1
-        return self._count(i0, i1) != 0
 
 
 class _LabelGrid:

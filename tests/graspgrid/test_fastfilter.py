@@ -295,3 +295,35 @@ def test_chunk_processor_uses_the_fast_filter_by_default_with_identical_chunks(t
         assert a.counts == b.counts and a.rows == b.rows
     with pytest.raises(SpecError):
         ChunkProcessor(obj, spec, filter_kind="approximate")
+
+
+def test_bounding_box_certificates_with_objects_in_the_gripper_gaps():
+    """The clear tests of the bounding box of all boxes still to test (whole gripper, then fingers and
+    region): a 1 cm cube inside those bounding boxes but outside every box, touching the palm, the
+    fingers, the closing region and the bounding boxes' own faces at exact (lattice-aligned) distances."""
+    cube = _obj(trimesh.creation.box(extents=(0.01, 0.01, 0.01)), "cube")
+    exact = FeasibilityFilter(cube, G)
+    fast = FastFeasibilityFilter(cube, G, reference=exact)
+    lf, palm, region = G.left_finger, G.palm[0], G.closing_region
+    h = 0.005  # the cube's half edge; with the identity orientation the cube's centre sits at -p in the hand frame
+    cases = [
+        # corner gap above the palm, beside the left finger: the cube's +x face on the plane x = palm.hi[0]
+        # (the gripper bounding box's face), its -x face on the finger's outer face, its bottom on the palm
+        (-(_touching_offsets(palm.hi[0] - h)), [0.0, 0.02], [-(palm.hi[2] + h + 0.01), -(palm.hi[2] + h)]),
+        (-(_touching_offsets(lf.hi[0] + h)), [0.0, -0.015, 0.01], [-(palm.hi[2] + h + 0.01)]),
+        ([-(palm.hi[0] - h - 0.01), -(lf.hi[0] + h + 0.005)], [0.0, 0.02], -(_touching_offsets(palm.hi[2] + h))),
+        # between the fingers, below the pads: the cube's top on the region's bottom, its bottom on the palm top
+        ([0.0, 0.01], [0.0, 0.015], -(_touching_offsets(region.lo[2] - h))),
+        ([0.0, -0.02], [0.0, 0.03], -(_touching_offsets(palm.hi[2] + h))),
+        # beside the fingers in y (the fingers' bounding box face y = lf.hi[1]) at pad height
+        ([0.0, 0.05], -(_touching_offsets(lf.hi[1] + h)), [-G.tcp_z, -(lf.hi[2] - 0.001)]),
+        # beyond the fingertips: the cube's bottom on the bounding box's top face z = fingertip_z
+        ([0.0, 0.05, 0.09], [0.0, 0.02], -(_touching_offsets(G.fingertip_z + h))),
+    ]
+    seen = np.zeros(3, int)
+    for xs, ys, zs in cases:
+        P, Q = _grid_poses(xs, ys, zs)
+        r, _ = _assert_same(cube, P, Q, fast=fast, exact=exact)
+        seen += np.bincount(r, minlength=3)
+    assert fast.stats.reference_poses == 0 and fast.stats.union_clear > 0 and fast.stats.band_total() > 0
+    assert seen.min() > 0, seen

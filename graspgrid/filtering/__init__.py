@@ -1,0 +1,1 @@
+"""Helpers of the fast feasibility filter (:mod:`graspgrid.fastfilter`)."""
