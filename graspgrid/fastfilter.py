@@ -42,8 +42,8 @@ look-ups, for every lattice position at once (:mod:`graspgrid.filtering.sat`).
   the fingers and the region) is *clear* as above. Then so is every box in it, and ``U``
   (connected, off the surface) lies wholly inside or outside the solid, so every box
   centre is on the side of U's centre: all of them intersect (collision) or none does.
-  Collision does not depend on the order in which parts are tested, so each part's
-  hit test comes first, then the group test of the boxes left, then its clear test.
+  Collision does not depend on the order in which parts are tested: all hit tests (each
+  followed by the group test of the boxes left) come first, then the parts' clear tests.
 * otherwise (the band, ~1-1.5 % of poses per box on YCB objects): FCL, as the reference
   (the run's rotation is set once and only translations change: the same transforms).
 
@@ -74,7 +74,7 @@ DELTA = 2e-5  # m, margin kept from every grazing contact (>> FCL's ~1e-6 m tole
 DEFAULT_CELL = 0.0015  # m, summed-area-table cell edge a
 DEFAULT_SAMPLE_EDGE = 0.0015  # m, subdivision edge h of the surface samples
 LABEL_CELL = 0.002  # m, cell edge of the object-frame inside/outside label grid
-COVER_FACTOR = 0.6  # >= 1/sqrt(3): covering radius of a triangle by its vertices / its longest edge
+COVER_FACTOR = 0.578  # >= 1/sqrt(3): covering radius of a triangle by its vertices / its longest edge
 MIN_GROUP = 48  # runs of one orientation with fewer poses go straight to the reference
 MAX_CELLS_PER_AXIS = 160  # cell edge >= (bounding-box diagonal) / this
 REST_UNION_TESTS = 2  # clear tests of the bounding box of the boxes still to test, before parts 0 .. this - 1
@@ -184,11 +184,11 @@ class FastFeasibilityFilter:
         """Outcomes of poses P (n,3) [m] that all share one orientation (quats (n,4), equal rows).
 
         Collision takes precedence and the outcome does not depend on the order in which parts
-        are tested, so the cheapest order is used: part k's hit certificate, then a clear test of
-        the bounding box of all boxes still to be tested (parts k.. and the region: where it keeps
-        clear of the surface, so do they, and being connected it lies wholly inside or outside the
-        solid: all their centres are on the side of its centre), then part k's clear certificate.
-        The reference's FCL call decides each part's band afterwards, then the region.
+        are tested, so the cheapest order is used: for each part k its hit certificate, then a clear
+        test of the bounding box of parts k.. and the region (where it keeps clear of the surface,
+        so do they, and being connected it lies wholly inside or outside the solid: all their
+        centres are on the side of its centre); then each part's clear certificate where it is
+        still undecided. The reference's FCL call decides each part's band, then the region.
         """
         n = len(P)
         R = quat_to_matrix(quats[:1])[0]  # the reference's rotation, bit for bit
@@ -196,8 +196,12 @@ class FastFeasibilityFilter:
         X = table.shifts(P)  # (3,n): R^T p, the pose's shift of the object in the hand frame, in cells
         out = np.full(n, Outcome.EMPTY, dtype=np.uint8)
         ref, st = self.ref, self.stats
-        live = np.arange(n)  # poses whose outcome still depends on boxes not yet certified
-        band = []
+        grow = self._grow
+        live = np.arange(n)  # poses for which no box is decided yet (other than by a hit)
+        # Phase 1, hits first (the commonest certificate): part k's hit test, then the clear test
+        # of the bounding box of parts k.. and the region. Poses it clears (outside) keep only
+        # parts < k to decide: pending[k].
+        pending = {}
         for k, part in enumerate(self._parts):
             if len(live) == 0:
                 break
@@ -209,20 +213,26 @@ class FastFeasibilityFilter:
             rest = self._rest_union[k]
             if rest is not None and len(live):
                 st.box_tests += len(live)
-                clear = ~table.any_outer(Xl, rest.lo - self._grow, rest.hi + self._grow)
+                clear = ~table.any_outer(Xl, rest.lo - grow, rest.hi + grow)
                 cl = live[clear]
                 st.union_clear += len(cl)
-                out[cl[self._centre_inside(rest, P[cl], R)]] = Outcome.COLLISION  # else: none of them intersects
-                live, Xl = live[~clear], Xl[:, ~clear]
-            st.box_tests += len(live)
-            clear = ~table.any_outer(Xl, part.lo - self._grow, part.hi + self._grow)
-            cl = live[clear]
-            inside = self._centre_inside(part, P[cl], R)
-            out[cl[inside]] = Outcome.COLLISION
-            band.append((k, part, live[~clear]))
-            keep = ~clear
-            keep[clear] = ~inside
-            live = live[keep]
+                inside = self._centre_inside(rest, P[cl], R)
+                out[cl[inside]] = Outcome.COLLISION  # else: none of them intersects
+                pending[k] = cl[~inside]
+                live = live[~clear]
+        # Phase 2: each part's clear test on the poses where it is still undecided.
+        band = []
+        for k, part in enumerate(self._parts):
+            todo = np.concatenate([live] + [idx for g, idx in pending.items() if g > k])
+            todo = todo[out[todo] != Outcome.COLLISION]
+            if len(todo) == 0:
+                continue
+            st.box_tests += len(todo)
+            clear = ~table.any_outer(X[:, todo], part.lo - grow, part.hi + grow)
+            cl = todo[clear]
+            out[cl[self._centre_inside(part, P[cl], R)]] = Outcome.COLLISION
+            band.append((k, part, todo[~clear]))
+        live = live[out[live] != Outcome.COLLISION]
         for k, part, idx in band:
             idx = idx[out[idx] != Outcome.COLLISION]
             if len(idx):
