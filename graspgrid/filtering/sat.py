@@ -26,7 +26,8 @@ class SummedAreaTable:
         F = np.floor(C, out=C)  # >= 1: the cells of index 0 (along any axis) are empty
         n = F.max(1).astype(np.int64) + 1
         self.n = n
-        flat = (np.array([n[1] * n[2], n[2], 1], np.float64) @ F).astype(np.intp)
+        # flat index in the z-major layout (n2, n0 * n1): the z running sums are then whole-row adds
+        flat = (np.array([n[1], 1, n[0] * n[1]], np.float64) @ F).astype(np.intp)
         # P[i,j,k] = occupied cells in [0,i] x [0,j] x [0,k] (inclusive; the count over cells [0,i)
         # is P[i-1], and P[0] = 0 stands for P[-1]). Occupancy (0/1): only "any point in the box"
         # is ever asked. Box counts use wrap-around integer arithmetic, exact while the number of
@@ -35,9 +36,9 @@ class SummedAreaTable:
         c[flat] = 1
         if np.count_nonzero(c) >= np.iinfo(np.uint16).max:
             c = c.astype(np.int32)
-        # running sums along z on the transposed (z-major) copy, then along y and x: slice-wise
-        # sums over whole rows, several times faster than cumsum along the short last axis
-        ct = np.ascontiguousarray(c.reshape(-1, n[2]).T)
+        # running sums along z (z-major layout), then along y and x after one transposing copy:
+        # slice-wise sums over whole rows, several times faster than cumsum along the short last axis
+        ct = c.reshape(n[2], -1)
         for k in range(1, n[2]):
             ct[k] += ct[k - 1]
         P = np.ascontiguousarray(ct.T).reshape(n)
