@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import uuid
 from pathlib import Path
+from typing import BinaryIO, Callable
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -23,8 +24,8 @@ def temp_path_for(path: Path) -> Path:
     return path.parent / f".{path.name}.tmp-{uuid.uuid4().hex}"
 
 
-def write_parquet_atomic(table: pa.Table, path: str | os.PathLike) -> Path:
-    """Write ``table`` (zstd, with statistics) to ``path`` atomically; returns the path.
+def write_atomic(path: str | os.PathLike, write: Callable[[BinaryIO], None]) -> Path:
+    """Call ``write(fh)`` on a temporary file beside ``path``, fsync, rename over ``path``.
 
     Raises :class:`StoreUnavailableError` (retryable) on an I/O error, leaving any
     previous file at ``path`` untouched and no temporary behind.
@@ -34,7 +35,7 @@ def write_parquet_atomic(table: pa.Table, path: str | os.PathLike) -> Path:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "wb") as fh:
-            pq.write_table(table, fh, compression="zstd", write_statistics=True)
+            write(fh)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -45,6 +46,11 @@ def write_parquet_atomic(table: pa.Table, path: str | os.PathLike) -> Path:
         if tmp.exists():
             tmp.unlink(missing_ok=True)
     return path
+
+
+def write_parquet_atomic(table: pa.Table, path: str | os.PathLike) -> Path:
+    """Write ``table`` (zstd, with statistics) to ``path`` atomically (see :func:`write_atomic`)."""
+    return write_atomic(path, lambda fh: pq.write_table(table, fh, compression="zstd", write_statistics=True))
 
 
 def fsync_dir(d: str | os.PathLike) -> None:

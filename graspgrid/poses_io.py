@@ -20,14 +20,14 @@ from __future__ import annotations
 
 import json
 import os
-import uuid
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .errors import ChunkFileError, SpecError, StoreUnavailableError
+from .atomicfile import write_atomic, write_parquet_atomic
+from .errors import ChunkFileError, SpecError
 
 POS_COLS = ("position_x", "position_y", "position_z")
 QUAT_COLS = ("quat_w", "quat_x", "quat_y", "quat_z")
@@ -117,31 +117,20 @@ def write_samples(path: str | os.PathLike, positions: np.ndarray, quats: np.ndar
         raise SpecError(f"{path}: --out must end in .npy or .parquet")
     p = np.asarray(positions, np.float64).reshape(-1, 3)
     q = np.asarray(quats, np.float64).reshape(-1, 4)
-    tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex}"
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if suffix == ".npy":
-            with open(tmp, "wb") as fh:
-                np.save(fh, poses_to_matrices(p, q))
-        else:
-            n = len(p)
-            cols = {
-                "grasp_id": np.full(n, -1, np.int64),
-                "orientation_index": np.full(n, -1, np.int32),
-                **{c: p[:, i] for i, c in enumerate(POS_COLS)},
-                **{c: q[:, i] for i, c in enumerate(QUAT_COLS)},
-                "outcome": ["feasible"] * n,
-            }
-            arrays = [pa.array(cols[f.name], f.type) if f.name in cols else pa.nulls(n, f.type) for f in CHUNK_SCHEMA]
-            kv = {
-                b"graspgrid.sampler": json.dumps(meta or {}, sort_keys=True).encode(),
-                b"graspgrid.units": b'"m, rad; quaternions w,x,y,z; hand pose (ACRONYM frame) in the object frame"',
-            }
-            pq.write_table(pa.Table.from_arrays(arrays, schema=CHUNK_SCHEMA.with_metadata(kv)), tmp, compression="zstd")
-        os.replace(tmp, path)
-    except OSError as e:
-        raise StoreUnavailableError(f"cannot write {path}: {e}") from e
-    finally:
-        if tmp.exists():
-            tmp.unlink(missing_ok=True)
+    if suffix == ".npy":
+        return write_atomic(path, lambda fh: np.save(fh, poses_to_matrices(p, q)))
+    n = len(p)
+    cols = {
+        "grasp_id": np.full(n, -1, np.int64),
+        "orientation_index": np.full(n, -1, np.int32),
+        **{c: p[:, i] for i, c in enumerate(POS_COLS)},
+        **{c: q[:, i] for i, c in enumerate(QUAT_COLS)},
+        "outcome": ["feasible"] * n,
+    }
+    arrays = [pa.array(cols[f.name], f.type) if f.name in cols else pa.nulls(n, f.type) for f in CHUNK_SCHEMA]
+    kv = {
+        b"graspgrid.sampler": json.dumps(meta or {}, sort_keys=True).encode(),
+        b"graspgrid.units": b'"m, rad; quaternions w,x,y,z; hand pose (ACRONYM frame) in the object frame"',
+    }
+    write_parquet_atomic(pa.Table.from_arrays(arrays, schema=CHUNK_SCHEMA.with_metadata(kv)), path)
     return path
