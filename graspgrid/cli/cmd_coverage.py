@@ -21,8 +21,9 @@ def register(sub) -> None:
     p = sub.add_parser("coverage", help="coverage and precision of a sample set against a reference dataset")
     p.add_argument("--reference", type=Path, required=True, help="reference dataset: results directory or chunk file")
     p.add_argument("--samples", type=Path, required=True, help="samples: .npy (N,4,4) or .parquet pose table")
-    p.add_argument("--eps", nargs="+", default=list(DEFAULT_EPS), metavar="E",
-                   help="cov1 radii: rad, or '<x>mm' / '<x>deg' (1 mm == 1 deg); default 5mm 10mm 20mm")
+    p.add_argument("--eps", nargs="+", action="extend", default=None, metavar="E",
+                   help="cov1 radii: rad, or '<x>mm' / '<x>deg' (1 mm == 1 deg); repeatable, or several after one "
+                        "--eps; default 5mm 10mm 20mm")
     p.add_argument("--robust-eps", default=None, metavar="E", help="also report robust coverage with this robustness ε")
     p.add_argument("--gamma", type=float, default=0.5, help="robustness threshold γ of the robust set (default 0.5)")
     p.add_argument("--workers", type=int, default=-1, help="KD-tree query threads (-1: all cores)")
@@ -55,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from ..reference import load_reference
     from ..so3 import so3_grid
 
-    eps = [parse_eps(e) for e in args.eps]
+    eps = [parse_eps(e) for e in (args.eps or DEFAULT_EPS)]
     t0 = time.perf_counter()
     ref = load_reference(args.reference)
     st, sq, success = load_pose_set(args.samples)
