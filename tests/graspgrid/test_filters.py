@@ -61,23 +61,17 @@ def test_builtin_box_agrees_with_independent_check():
     assert min(counts.values()) > 50, counts  # every outcome well represented
 
 
-@pytest.mark.parametrize("name", ["025_mug", "037_scissors"])
-def test_ycb_agrees_with_independent_check(ycb_object, name):
+@pytest.mark.parametrize(
+    "name,n", [("025_mug", 1500), ("037_scissors", 1500),
+               pytest.param("025_mug", 10_000, marks=pytest.mark.slow), pytest.param("037_scissors", 10_000, marks=pytest.mark.slow)],
+)
+def test_ycb_agrees_with_independent_check(ycb_object, name, n):
     obj = ycb_object(name)
-    p, q = _poses_near_surface(obj.mesh, 1500, seed=2)
+    p, q = _poses_near_surface(obj.mesh, n, seed=2)
     fast, _ = _compare(obj, p, q)
     counts = outcome_counts(fast)
-    assert counts["feasible"] > 10 and counts["collision"] > 100 and counts["empty"] > 10, counts
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ["025_mug", "037_scissors"])
-def test_ycb_agrees_with_independent_check_on_10k_poses(ycb_object, name):
-    obj = ycb_object(name)
-    p, q = _poses_near_surface(obj.mesh, 10_000, seed=2)
-    fast, _ = _compare(obj, p, q)
-    counts = outcome_counts(fast)
-    assert counts["feasible"] > 100 and counts["collision"] > 1000 and counts["empty"] > 100, counts
+    least = {1500: 10, 10_000: 100}[n]  # every outcome well represented
+    assert counts["feasible"] > least and counts["collision"] > 10 * least and counts["empty"] > least, counts
 
 
 def test_finger_wholly_inside_a_solid_is_a_collision(ycb_object):

@@ -76,7 +76,9 @@ def test_zero_volume_fin_is_removed(box):
     f = np.vstack([box.faces, box.faces[:1], box.faces[:1, ::-1]])
     fin = trimesh.Trimesh(box.vertices, f, process=False)
     obj = load_object(_export(fin, "ply"), file_type="ply")
-    assert obj.mesh.is_watertight and len(obj.mesh.faces) == len(box.faces) - 1 or obj.mesh.is_watertight
+    # the face now stands three times (original, copy, reversed copy): one copy is kept, the fin pair dropped
+    assert obj.mesh.is_watertight and len(obj.mesh.faces) == len(box.faces)
+    assert obj.mass_properties.volume == pytest.approx(box.volume, rel=1e-6)
 
 
 def test_open_mesh_is_repaired_or_rejected(box):
