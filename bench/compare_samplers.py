@@ -123,7 +123,7 @@ def _graspgrid_cmd() -> list[str]:
     found = shutil.which("graspgrid")
     if found:
         return [found]
-    return [sys.executable, "-c", "import sys; from graspgrid.cli import main; sys.exit(main())"]
+    return [sys.executable, "-c", "import sys; from cli.main import main; sys.exit(main())"]
 
 
 def _summary_ok(path: Path, step: float, level: int, object_id: str) -> dict | None:

@@ -37,8 +37,8 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # one
     os.environ.setdefault(_v, "1")
 
 from graspgrid.catalog import YCB_VIDEO_OBJECTS, resolve_object  # noqa: E402
-from graspgrid.fastfilter import FastFeasibilityFilter  # noqa: E402
-from graspgrid.filters import FeasibilityFilter  # noqa: E402
+from graspgrid.filtering.fast import FastFeasibilityFilter  # noqa: E402
+from graspgrid.filtering.exact import FeasibilityFilter  # noqa: E402
 from graspgrid.grid import GridPlan, GridSpec  # noqa: E402
 
 

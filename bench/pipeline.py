@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from graspgrid.catalog import resolve_object  # noqa: E402
 from graspgrid.grid import GridSpec  # noqa: E402
 from graspgrid.pipeline import ChunkProcessor  # noqa: E402
-from workers.sim import build_sim_spec  # noqa: E402
+from graspgrid.simulation.spec import build_sim_spec  # noqa: E402
 
 
 def in_process(spec: GridSpec, sim: dict | None, out: Path, part: int = 0, parts: int = 1) -> dict:
@@ -72,7 +72,7 @@ def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
     import ray
     from ray.cluster_utils import Cluster
 
-    from graspgrid.store import ResultsStore
+    from scheduler.store import ResultsStore
     from scheduler.dispatch import Scheduler
     from scheduler.jobs import register_object, submit_job
     from scheduler.ledger import Ledger

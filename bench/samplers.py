@@ -3,8 +3,8 @@
 Each configuration draws N feasible samples (a sample counts only if it passes the
 collision and empty filters) with one thread (OMP/BLAS pinned to 1), timed in process
 CPU seconds, so the figure is per core; building the filter per object is reported
-separately. The filter is `graspgrid sample`'s (graspgrid.cli.cmd_sample.make_filter): exact collision
-certificates for scattered poses, then graspgrid.fastfilter's filter when importable (for scattered sampler
+separately. The filter is `graspgrid sample`'s (graspgrid.filtering.make_filter with poses="scattered"): exact collision
+certificates for scattered poses, then graspgrid.filtering.fast's filter when importable (for scattered sampler
 poses it defers to the reference FCL filter, which gives the same outcomes), else the
 reference filter.
 
@@ -39,7 +39,7 @@ def main() -> None:
     args = ap.parse_args()
 
     from graspgrid.catalog import resolve_object
-    from graspgrid.cli.cmd_sample import make_filter
+    from graspgrid.filtering import make_filter
     from graspgrid.gripper import franka_panda
     from graspgrid.samplers import CONFIGURATIONS, draw_feasible, make_sampler
 
@@ -49,7 +49,7 @@ def main() -> None:
     for name in OBJECTS:
         obj = resolve_object(f"ycb:{name}")
         c0 = time.process_time()
-        filt = make_filter(obj, g)
+        filt = make_filter(obj, g, poses="scattered")
         build[name] = time.process_time() - c0
         for label, (sampler, params) in CONFIGURATIONS.items():
             variants = [("none", label)] + ([(args.qmc, f"{label}+{args.qmc}")] if args.qmc != "none" else [])

@@ -30,7 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from graspgrid.catalog import resolve_object  # noqa: E402
-from graspgrid.filters import FeasibilityFilter, Outcome  # noqa: E402
+from graspgrid.filtering.exact import FeasibilityFilter, Outcome  # noqa: E402
 from graspgrid.grid import GridPlan, GridSpec  # noqa: E402
 from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model  # noqa: E402
 from graspgrid.transforms import poses_to_matrices  # noqa: E402

@@ -51,7 +51,7 @@ import pyarrow.parquet as pq
 
 from .atomicfile import write_parquet_atomic
 from .errors import ChunkFileError
-from .filters import OUTCOME_NAMES, Outcome, outcome_counts
+from .filtering.exact import OUTCOME_NAMES, Outcome, outcome_counts
 from .grid import Chunk, GridSpec
 
 CHUNK_SCHEMA_VERSION = 1

@@ -209,13 +209,13 @@ def evaluate_sampler(obj, reference: ReferenceSet, sampler: str, params: dict | 
     (seed, k), as the distributed job draws them: same arguments, same samples).
     simulate : label the samples in MuJoCo with ``sim_spec``.
     """
-    from .cli.cmd_sample import make_filter
+    from .filtering import make_filter
     from .gripper import get_gripper
     from .samplers import make_sampler
 
     gripper = get_gripper(reference.spec.gripper)
     canonical = make_sampler(sampler, obj, gripper, seed=seed, params=params).params  # validates params
-    filt = feasibility if feasibility is not None else make_filter(obj, gripper)
+    filt = feasibility if feasibility is not None else make_filter(obj, gripper, poses="scattered")
     sim = None
     if simulate:
         from .simulation.rollout import GraspSimulator

@@ -1,6 +1,6 @@
 """The one description of the parallel-jaw gripper.
 
-Both the collision filter (:mod:`graspgrid.filters`) and the MuJoCo model are built
+Both the collision filter (:mod:`graspgrid.filtering.exact`) and the MuJoCo model are built
 from :class:`GripperDescription`, so the two cannot disagree about where the
 gripper is.
 

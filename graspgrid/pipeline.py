@@ -24,7 +24,7 @@ import numpy as np
 
 from .chunkio import ChunkMeta, read_chunk, with_sim_columns, write_chunk, write_table_atomic
 from .errors import ChunkFileError
-from .filters import FeasibilityFilter, Outcome, outcome_counts
+from .filtering import Outcome, make_filter, outcome_counts
 from .grid import GridPlan, GridSpec
 from .objects import GraspObject
 from .transforms import poses_to_matrices
@@ -64,7 +64,7 @@ class ChunkProcessor:
     sim_threads : MuJoCo rollout threads. sim_batch_size : grasps per rollout call.
     sim_cache_dir : convex-decomposition cache directory (default: see
         graspgrid.simulation.decomposition). Results do not depend on the last three.
-    filter_kind : "fast" (default, :class:`graspgrid.fastfilter.FastFeasibilityFilter`) or
+    filter_kind : "fast" (default, :class:`graspgrid.filtering.fast.FastFeasibilityFilter`) or
         "exact" (:class:`FeasibilityFilter`); both give identical outcomes.
     """
 
@@ -83,7 +83,7 @@ class ChunkProcessor:
         self.obj = obj
         self.spec = spec
         self.plan = GridPlan.build(obj.bounds, spec)
-        self.filter = make_filter(obj, spec, filter_kind)
+        self.filter = make_filter(obj, spec.gripper_description(), filter_kind)
         self.include_rejected = include_rejected
         self.sim_spec = sim_spec
         self.simulator = None
@@ -190,22 +190,6 @@ def simulate_chunk_file(path: str | Path, obj: GraspObject, simulator) -> FillSu
         sim_seconds=res.seconds,
         sha256=file_sha256(path),
     )
-
-
-FILTER_KINDS = ("fast", "exact")
-
-
-def make_filter(obj: GraspObject, spec: GridSpec, kind: str = "fast"):
-    """The feasibility filter of ``kind`` ("fast" or "exact") for obj under spec; same outcomes either way."""
-    if kind == "exact":
-        return FeasibilityFilter(obj, spec.gripper_description())
-    if kind == "fast":
-        from .fastfilter import FastFeasibilityFilter
-
-        return FastFeasibilityFilter(obj, spec.gripper_description())
-    from .errors import SpecError
-
-    raise SpecError(f"filter_kind must be one of {FILTER_KINDS}, got {kind!r}")
 
 
 def file_sha256(path: str | Path) -> str:

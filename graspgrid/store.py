@@ -1,80 +1,45 @@
-"""The results store: where objects, chunk files and job manifests live.
+"""The object store: where processed object geometry lives, on any ``pyarrow.fs`` filesystem.
 
-A store is a root on any ``pyarrow.fs`` filesystem: a local directory (the default),
-``file:///abs/path``, or an object store such as ``s3://bucket/prefix`` (query
-parameters as ``pyarrow.fs.FileSystem.from_uri`` takes them, e.g.
-``s3://bucket/prefix?endpoint_override=127.0.0.1:9000&scheme=http&region=us-east-1``;
+A store is a root on a local directory (the default), ``file:///abs/path``, or an object
+store such as ``s3://bucket/prefix`` (query parameters as ``pyarrow.fs.FileSystem.from_uri``
+takes them, e.g. ``s3://bucket/prefix?endpoint_override=127.0.0.1:9000&scheme=http&region=us-east-1``;
 credentials from the usual AWS environment variables, or ``s3://KEY:SECRET@bucket``).
 
-Layout under the root::
+Layout under the root (this module's part; the job layout is ``scheduler.store``'s)::
 
-    objects/<object id>.ply                        processed object geometry (binary PLY, metres)
-    jobs/<job id>/dataset/object_id=<id>/grid_hash=<hash>/chunk-<k, 8 digits>.parquet
-    jobs/<job id>/attempts/chunk-<k>/<uuid>         one empty marker per execution attempt
-    jobs/<job id>/manifest.json                    chunks, rows, sha256 of every committed chunk
-    jobs/<job id>/evaluation/<name>                an evaluation job's results (curves.json, coverage.png, missed.parquet)
+    objects/<object id>.ply      processed object geometry (binary PLY, float64 vertices, metres)
 
-``jobs/<job id>/dataset`` is one Hive-partitioned Parquet dataset (partition columns
-``object_id`` and ``grid_hash``) that ``pyarrow.dataset``, DuckDB and pandas read as is.
-The chunk file format is :mod:`graspgrid.chunkio`'s.
-
-Atomicity and delivery. Chunks are delivered *at least once*: a chunk may run twice
-(a worker dies after writing, a controller dies before recording it). Its file path
-is a function of (job, object, grid, chunk), and every write replaces the whole file,
-so a rerun replaces the file rather than adding rows. On a local filesystem a write
-goes to a hidden temporary file in the target directory, is fsynced and renamed over
-the final path; on an object store the file is uploaded in one request, which the
-store makes visible atomically. Either way a reader sees no file, the old file or the
-new complete file, never a torn one. Hidden temporaries left by a crash are ignored by
-dataset readers (names starting with ``.``) and removed by :meth:`sweep_temporaries`.
-
-Fault injection (tests only): with ``GRASPGRID_FAULT_POINT`` set to one of
-:data:`FAULT_POINTS` (and optionally ``GRASPGRID_FAULT_CHUNK`` to a chunk number, and
-``GRASPGRID_FAULT_ONCE`` to a path so that only the first writer to create it crashes),
-the writing process exits abruptly (``os._exit(86)``) at that point of a chunk write.
+Atomicity. Every write replaces a whole file. On a local filesystem it goes to a hidden
+temporary file in the target directory, is fsynced and renamed over the final path; on an
+object store the file is uploaded in one request, which the store makes visible atomically.
+Either way a reader sees no file, the old file or the new complete file, never a torn one.
+Subclasses observe the write points through :meth:`ObjectStore._at_write_point` (the
+scheduler's store injects faults there in tests).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 import re
 import uuid
-from dataclasses import asdict, dataclass
+from typing import BinaryIO
 from urllib.parse import urlsplit, urlunsplit
 
 import pyarrow as pa
 import pyarrow.fs as pafs
-import pyarrow.parquet as pq
 
 from .atomicfile import fsync_dir
-from .chunkio import ChunkMeta, chunk_relpath
 from .errors import ChunkFileError, StoreUnavailableError
 
-FAULT_POINTS = ("before_write", "mid_write", "before_rename", "after_rename")
-FAULT_EXIT_CODE = 86
+WRITE_POINTS = ("before_write", "mid_write", "before_rename", "after_rename")
 _ID_RE = re.compile(r"^[A-Za-z0-9]{1,64}$")
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$")
 
 
-@dataclass(frozen=True)
-class StoredChunk:
-    """Where a chunk file went: path relative to the job's dataset, its sha256 and size [bytes]."""
-
-    relpath: str
-    sha256: str
-    bytes: int
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-
-def _check_id(label: str, v: str) -> str:
+def check_id(label: str, v: str) -> str:
+    """``v`` if it is 1-64 alphanumeric characters (safe as a path component), else ChunkFileError."""
     if not (isinstance(v, str) and _ID_RE.match(v)):
         raise ChunkFileError(f"{label} must be 1-64 alphanumeric characters, got {v!r}")
     return v
-
 
 def redact_uri(uri: str) -> str:
     """``uri`` without credentials (user:password@) and without query parameters that look secret."""
@@ -86,8 +51,8 @@ def redact_uri(uri: str) -> str:
     return urlunsplit((parts.scheme, netloc, parts.path, query, ""))
 
 
-class ResultsStore:
-    """A results store rooted at ``uri`` (a local path or any ``pyarrow.fs`` URI)."""
+class ObjectStore:
+    """An object store rooted at ``uri`` (a local path or any ``pyarrow.fs`` URI)."""
 
     def __init__(self, uri: str | os.PathLike):
         uri = os.fspath(uri)
@@ -104,7 +69,7 @@ class ResultsStore:
             os.makedirs(self.root, exist_ok=True)
 
     def __repr__(self) -> str:
-        return f"ResultsStore({redact_uri(self.uri)!r})"
+        return f"{type(self).__name__}({redact_uri(self.uri)!r})"
 
     @property
     def display_uri(self) -> str:
@@ -115,123 +80,23 @@ class ResultsStore:
     def path(self, *parts: str) -> str:
         return "/".join([self.root, *parts])
 
-    def job_dir(self, job_id: str) -> str:
-        return self.path("jobs", _check_id("job id", job_id))
-
-    def dataset_dir(self, job_id: str) -> str:
-        """The job's Parquet dataset directory (a path on :attr:`fs`)."""
-        return self.job_dir(job_id) + "/dataset"
-
-    def chunk_path(self, job_id: str, object_id: str, grid_hash: str, chunk: int) -> str:
-        return self.dataset_dir(job_id) + "/" + chunk_relpath(object_id, grid_hash, chunk)
-
     # ------------------------------------------------------------------ objects
 
     def put_object(self, object_id: str, ply: bytes) -> str:
         """Save an object's processed geometry (binary PLY); returns its path. Idempotent."""
-        p = self.path("objects", _check_id("object id", object_id) + ".ply")
+        p = self.path("objects", check_id("object id", object_id) + ".ply")
         self._write_atomic(p, ply)
         return p
 
     def has_object(self, object_id: str) -> bool:
-        return self._info(self.path("objects", _check_id("object id", object_id) + ".ply")).type == pafs.FileType.File
+        return self._info(self.path("objects", check_id("object id", object_id) + ".ply")).type == pafs.FileType.File
 
     def get_object(self, object_id: str) -> bytes:
-        p = self.path("objects", _check_id("object id", object_id) + ".ply")
+        p = self.path("objects", check_id("object id", object_id) + ".ply")
         try:
             return self._read(p)
         except FileNotFoundError:
             raise ChunkFileError(f"object {object_id} is not in the results store {self.display_uri}") from None
-
-    # ------------------------------------------------------------------ chunks
-
-    def write_chunk_table(self, job_id: str, table: pa.Table, meta: ChunkMeta) -> StoredChunk:
-        """Serialise ``table`` with ``meta`` as a chunk file (chunkio's format) and store it atomically."""
-        table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta.to_kv()})
-        sink = pa.BufferOutputStream()
-        pq.write_table(table, sink, compression="zstd", write_statistics=True)
-        return self.write_chunk_bytes(job_id, chunk_relpath(meta.object_id, meta.grid_hash, meta.chunk), sink.getvalue().to_pybytes(), meta.chunk)
-
-    def write_chunk_bytes(self, job_id: str, relpath: str, data: bytes, chunk: int | None = None) -> StoredChunk:
-        """Store a complete chunk file's bytes at ``relpath`` in the job's dataset, replacing any old one."""
-        if ".." in relpath.split("/") or relpath.startswith("/"):
-            raise ChunkFileError(f"bad chunk path {relpath!r}")
-        digest = hashlib.sha256(data).hexdigest()
-        self._write_atomic(self.dataset_dir(job_id) + "/" + relpath, data, chunk=chunk)
-        _fault("after_rename", chunk)
-        return StoredChunk(relpath=relpath, sha256=digest, bytes=len(data))
-
-    def read_chunk_bytes(self, job_id: str, relpath: str) -> bytes:
-        if ".." in relpath.split("/") or relpath.startswith("/"):
-            raise ChunkFileError(f"bad chunk path {relpath!r}")
-        return self._read(self.dataset_dir(job_id) + "/" + relpath)
-
-    def list_chunk_files(self, job_id: str) -> list[str]:
-        """Relative paths of every visible ``*.parquet`` file in the job's dataset (temporaries excluded)."""
-        base = self.dataset_dir(job_id)
-        try:
-            infos = self.fs.get_file_info(pafs.FileSelector(base, recursive=True, allow_not_found=True))
-        except OSError as e:
-            raise StoreUnavailableError(f"cannot list {base}: {e}") from e
-        out = []
-        for i in infos:
-            name = i.path.rsplit("/", 1)[-1]
-            if i.type == pafs.FileType.File and name.endswith(".parquet") and not name.startswith("."):
-                out.append(i.path[len(base) + 1 :])
-        return sorted(out)
-
-    def dataset(self, job_id: str):
-        """The job's results as a ``pyarrow.dataset.Dataset`` (Hive partitioning: object_id, grid_hash)."""
-        import pyarrow.dataset as ds
-
-        return ds.dataset(self.dataset_dir(job_id), filesystem=self.fs, format="parquet", partitioning="hive")
-
-    def mark_attempt(self, job_id: str, chunk: int) -> int:
-        """Record that an attempt at ``chunk`` started; returns how many attempts have started so far."""
-        d = self.job_dir(job_id) + f"/attempts/chunk-{int(chunk):08d}"
-        self._write_atomic(d + "/" + uuid.uuid4().hex, b"")
-        try:
-            infos = self.fs.get_file_info(pafs.FileSelector(d, allow_not_found=True))
-        except OSError as e:
-            raise StoreUnavailableError(f"cannot list {d}: {e}") from e
-        return sum(1 for i in infos if i.type == pafs.FileType.File and not i.path.rsplit("/", 1)[-1].startswith("."))
-
-    def sweep_temporaries(self, job_id: str) -> int:
-        """Delete hidden temporaries a crashed writer left in the job's dataset; returns how many."""
-        base = self.dataset_dir(job_id)
-        infos = self.fs.get_file_info(pafs.FileSelector(base, recursive=True, allow_not_found=True))
-        n = 0
-        for i in infos:
-            if i.type == pafs.FileType.File and ".tmp-" in i.path.rsplit("/", 1)[-1]:
-                self.fs.delete_file(i.path)
-                n += 1
-        return n
-
-    # ------------------------------------------------------------------ manifests
-
-    def write_manifest(self, job_id: str, manifest: dict) -> str:
-        p = self.job_dir(job_id) + "/manifest.json"
-        self._write_atomic(p, json.dumps(manifest, sort_keys=True, indent=1).encode())
-        return p
-
-    def read_manifest(self, job_id: str) -> dict:
-        return json.loads(self._read(self.job_dir(job_id) + "/manifest.json"))
-
-    # ------------------------------------------------------------------ evaluation files
-
-    def _eval_path(self, job_id: str, name: str) -> str:
-        if not (isinstance(name, str) and _NAME_RE.match(name)):
-            raise ChunkFileError(f"bad evaluation file name {name!r}")
-        return self.job_dir(job_id) + "/evaluation/" + name
-
-    def write_eval_file(self, job_id: str, name: str, data: bytes) -> StoredChunk:
-        """Store one result file of an evaluation job atomically (replacing it); returns its relpath and sha256."""
-        self._write_atomic(self._eval_path(job_id, name), data)
-        return StoredChunk(relpath="evaluation/" + name, sha256=hashlib.sha256(data).hexdigest(), bytes=len(data))
-
-    def read_eval_file(self, job_id: str, name: str) -> bytes:
-        """An evaluation job's result file; FileNotFoundError if it was not written (yet)."""
-        return self._read(self._eval_path(job_id, name))
 
     # ------------------------------------------------------------------ primitives
 
@@ -252,20 +117,20 @@ class ResultsStore:
                 raise FileNotFoundError(p) from None
             raise StoreUnavailableError(f"cannot read {p}: {e}") from e
 
+    def _at_write_point(self, point: str, chunk: int | None, out: BinaryIO | None = None, data: bytes = b"") -> None:
+        """Called at each of :data:`WRITE_POINTS` of a write (``out``/``data`` at "mid_write"); a no-op here."""
+
     def _write_atomic(self, p: str, data: bytes, *, chunk: int | None = None) -> None:
         if self.is_local:
             self._write_local(p, data, chunk)
             return
         try:
-            _fault("before_write", chunk)
+            self._at_write_point("before_write", chunk)
             # One upload request: the object becomes visible only when it completes.
             with self.fs.open_output_stream(p) as out:
-                if _fault_armed("mid_write", chunk):
-                    out.write(data[: len(data) // 2])
-                    out.flush()
-                    os._exit(FAULT_EXIT_CODE)
+                self._at_write_point("mid_write", chunk, out, data)
                 out.write(data)
-                _fault("before_rename", chunk)  # the upload is not complete until close()
+                self._at_write_point("before_rename", chunk)  # the upload is not complete until close()
         except OSError as e:
             raise StoreUnavailableError(f"cannot write {p} to {self.display_uri}: {e}") from e
 
@@ -274,17 +139,13 @@ class ResultsStore:
         tmp = f"{d}/.{name}.tmp-{uuid.uuid4().hex}"
         try:
             os.makedirs(d, exist_ok=True)
-            _fault("before_write", chunk)
+            self._at_write_point("before_write", chunk)
             with open(tmp, "wb") as fh:
-                if _fault_armed("mid_write", chunk):
-                    fh.write(data[: len(data) // 2])
-                    fh.flush()
-                    os.fsync(fh.fileno())
-                    os._exit(FAULT_EXIT_CODE)
+                self._at_write_point("mid_write", chunk, fh, data)
                 fh.write(data)
                 fh.flush()
                 os.fsync(fh.fileno())
-            _fault("before_rename", chunk)
+            self._at_write_point("before_rename", chunk)
             os.replace(tmp, p)
             fsync_dir(d)
         except OSError as e:
@@ -294,21 +155,15 @@ class ResultsStore:
                 os.unlink(tmp)
 
 
-def _fault_armed(point: str, chunk: int | None) -> bool:
-    if os.environ.get("GRASPGRID_FAULT_POINT") != point or chunk is None:
-        return False
-    want = os.environ.get("GRASPGRID_FAULT_CHUNK")
-    if want is not None and want != str(chunk):
-        return False
-    once = os.environ.get("GRASPGRID_FAULT_ONCE")  # a path: fire only for the process that creates it
-    if once:
-        try:
-            os.close(os.open(once, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-        except FileExistsError:
-            return False
-    return True
+def load_stored_object(store: ObjectStore, object_id: str):
+    """The object saved under ``object_id`` in the store, checked to reload as that id.
 
+    A copy that reloads with another content hash is not that object (ChunkFileError):
+    workers refuse to compute on it.
+    """
+    from .objects import load_object
 
-def _fault(point: str, chunk: int | None) -> None:
-    if _fault_armed(point, chunk):
-        os._exit(FAULT_EXIT_CODE)
+    obj = load_object(store.get_object(object_id), file_type="ply", name=object_id)
+    if obj.object_id != object_id:
+        raise ChunkFileError(f"stored object {object_id} reloads as {obj.object_id}: the store copy is not that object")
+    return obj

@@ -36,7 +36,7 @@ import ray
 from ray.exceptions import RayTaskError, TaskCancelledError
 
 from graspgrid.errors import DeterministicError, RetryableError
-from graspgrid.store import ResultsStore
+from scheduler.store import ResultsStore
 
 from .ledger import Ledger
 

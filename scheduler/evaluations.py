@@ -25,7 +25,7 @@ import math
 
 from graspgrid.errors import RetryableError, SpecError
 from graspgrid.evaluation import DEFAULT_EPS
-from graspgrid.store import ResultsStore
+from scheduler.store import ResultsStore
 
 from .jobs import IdempotencyConflictError, UnknownObjectError
 from .ledger import Ledger
@@ -63,7 +63,7 @@ def _canonical_params(store: ResultsStore, object_id: str, grid: dict, sampler: 
     """Build the sampler once on the stored object: checks its name and parameters, returns them canonical."""
     from graspgrid.gripper import get_gripper
     from graspgrid.samplers import make_sampler
-    from workers.chunk_task import load_stored_object
+    from graspgrid.store import load_stored_object
 
     obj = load_stored_object(store, object_id)
     return make_sampler(sampler, obj, get_gripper(grid["gripper"]), seed=0, params=params).params

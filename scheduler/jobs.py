@@ -19,8 +19,8 @@ import json
 from graspgrid.errors import SpecError
 from graspgrid.grid import GridPlan, GridSpec
 from graspgrid.objects import GraspObject
-from graspgrid.store import ResultsStore
-from workers.sim import build_sim_spec
+from scheduler.store import ResultsStore
+from graspgrid.simulation.spec import build_sim_spec
 
 from .ledger import Ledger
 

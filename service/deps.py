@@ -8,7 +8,7 @@ from typing import Annotated
 from fastapi import Depends, Header, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from graspgrid.store import ResultsStore
+from scheduler.store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
 

@@ -173,7 +173,7 @@ class MotoServer:
 def expected_feasible(grid: dict | None = None) -> int:
     """Feasible poses of the builtin box on a grid, computed in-process (no Ray)."""
     from graspgrid.catalog import resolve_object
-    from graspgrid.filters import FeasibilityFilter, Outcome
+    from graspgrid.filtering.exact import FeasibilityFilter, Outcome
     from graspgrid.grid import GridPlan, GridSpec
 
     g = grid or TINY

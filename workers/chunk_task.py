@@ -27,13 +27,12 @@ import pyarrow.parquet as pq
 import ray
 
 from graspgrid.grid import GridSpec
-from graspgrid.objects import load_object
 from graspgrid.pipeline import ChunkProcessor
-from graspgrid.errors import ChunkFileError
-from graspgrid.store import ResultsStore
+from graspgrid.store import load_stored_object
+from scheduler.store import ResultsStore
 
 from .cache import ProcessCache
-from .sim import build_sim_spec, sim_spec_hash
+from graspgrid.simulation.spec import build_sim_spec, sim_spec_hash
 
 CACHE_SIZE = 4  # processors per worker process (each holds one object's BVH + grid plan)
 
@@ -46,14 +45,6 @@ def _store(uri: str) -> ResultsStore:
     if uri not in _stores:
         _stores[uri] = ResultsStore(uri)
     return _stores[uri]
-
-
-def load_stored_object(store: ResultsStore, object_id: str):
-    """The object saved under ``object_id`` in the store, checked to reload as that id."""
-    obj = load_object(store.get_object(object_id), file_type="ply", name=object_id)
-    if obj.object_id != object_id:
-        raise ChunkFileError(f"stored object {object_id} reloads as {obj.object_id}: the store copy is not that object")
-    return obj
 
 
 def get_processor(store: ResultsStore, object_id: str, grid: dict, simulation: dict | None, include_rejected: bool):

@@ -36,9 +36,11 @@ from graspgrid.chunkio import read_chunk
 from graspgrid.errors import ChunkFileError
 from graspgrid.poses_io import sample_table, table_poses
 
-from .chunk_task import _store, load_stored_object
+from graspgrid.store import load_stored_object
+
+from .chunk_task import _store
 from .cache import ProcessCache
-from .sim import build_sim_spec, sim_spec_hash
+from graspgrid.simulation.spec import build_sim_spec, sim_spec_hash
 
 CONTEXTS: "ProcessCache[dict]" = ProcessCache(
     2, close=lambda ctx: ctx["simulator"].close() if ctx["simulator"] is not None else None)
@@ -48,7 +50,7 @@ def _context(store, object_id: str, simulation: dict | None) -> dict:
     """Cached {obj, gripper, filter, simulator} of (object, simulation spec) in this worker process."""
 
     def build() -> dict:
-        from graspgrid.cli.cmd_sample import make_filter
+        from graspgrid.filtering import make_filter
         from graspgrid.gripper import franka_panda
 
         obj = load_stored_object(store, object_id)
@@ -58,7 +60,7 @@ def _context(store, object_id: str, simulation: dict | None) -> dict:
             from graspgrid.simulation.rollout import GraspSimulator
 
             sim = GraspSimulator(obj, build_sim_spec(simulation))
-        return {"obj": obj, "gripper": gripper, "filter": make_filter(obj, gripper), "simulator": sim}
+        return {"obj": obj, "gripper": gripper, "filter": make_filter(obj, gripper, poses="scattered"), "simulator": sim}
 
     return CONTEXTS.get((object_id, sim_spec_hash(simulation)), build)
 

@@ -1,4 +1,4 @@
-"""The per-orientation 3-D integral image of :mod:`graspgrid.fastfilter` (see its docstring for the certificates).
+"""The per-orientation 3-D integral image of :mod:`graspgrid.filtering.fast` (see its docstring for the certificates).
 
 Float64 rounding in the cell coordinates and index computations here is below 1e-9 cells
 (~1e-12 m), far inside the filter's DELTA margins.

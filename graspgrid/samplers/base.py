@@ -120,7 +120,7 @@ def draw_feasible(sampler, feasibility, n: int, *, max_attempts: int | None = No
     candidates; default ``max(100_000, 20_000 * n)``. Samples are kept in draw order, the
     first n feasible ones, so the result depends only on the sampler's seed.
     """
-    from ..filters import Outcome
+    from ..filtering.exact import Outcome
 
     if n < 0:
         raise SpecError(f"n must be >= 0, got {n}")

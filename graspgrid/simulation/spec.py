@@ -276,3 +276,27 @@ def _check_int(name: str, v, lo: int, hi: int) -> None:
         raise SpecError(f"{name} must be an integer, got {v!r}")
     if not lo <= v <= hi:
         raise SpecError(f"{name} must be in [{lo}, {hi}], got {v}")
+
+
+def build_sim_spec(d: dict | None) -> SimulationSpec | None:
+    """A request's ``simulation`` object -> SimulationSpec (None stays None); SpecError if invalid.
+
+    The controller validates a submitted dict with this (a bad one is HTTP 422); workers
+    rebuild the spec from the same dict.
+    """
+    if d is None:
+        return None
+    if not isinstance(d, dict):
+        raise SpecError(f"simulation spec must be an object of fields, got {type(d).__name__}")
+    try:
+        return SimulationSpec.from_dict(d)
+    except SpecError:
+        raise
+    except (TypeError, ValueError, KeyError) as e:
+        raise SpecError(f"invalid simulation spec: {e}") from None
+
+
+def sim_spec_hash(d: dict | None) -> str:
+    """The spec's content hash ("none" for no simulation): equal physics, equal key."""
+    spec = build_sim_spec(d)
+    return "none" if spec is None else spec.content_hash()

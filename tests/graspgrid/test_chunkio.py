@@ -12,7 +12,7 @@ import pytest
 from graspgrid.catalog import resolve_object
 from graspgrid.chunkio import CHUNK_SCHEMA, SIM_COLUMNS, chunk_relpath, read_chunk
 from graspgrid.errors import ChunkFileError
-from graspgrid.filters import Outcome
+from graspgrid.filtering.exact import Outcome
 from graspgrid.grid import GridSpec
 from graspgrid.pipeline import ChunkProcessor, file_sha256
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.dataset as ds
 
-GRASPGRID = [sys.executable, "-m", "graspgrid.cli.main"]
+GRASPGRID = [sys.executable, "-m", "cli.main"]
 
 
 def _run(*args, cwd=None):

@@ -13,7 +13,7 @@ import pytest
 from graspgrid.errors import SpecError
 from graspgrid.poses_io import load_pose_set, load_poses, write_samples
 
-GRASPGRID = [sys.executable, "-m", "graspgrid.cli.main"]
+GRASPGRID = [sys.executable, "-m", "cli.main"]
 
 
 def _run(*args):
@@ -27,7 +27,7 @@ class _Result:
 
 def _main(capsys, *args):
     """The CLI in-process (imports once; the subprocess path is covered by the first test)."""
-    from graspgrid.cli.main import main
+    from cli.main import main
 
     capsys.readouterr()
     rc = main(list(args))

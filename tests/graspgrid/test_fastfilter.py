@@ -13,8 +13,8 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from graspgrid.catalog import resolve_object
-from graspgrid.fastfilter import COVER_FACTOR, MIN_GROUP, FastFeasibilityFilter
-from graspgrid.filters import FeasibilityFilter, Outcome, outcome_counts
+from graspgrid.filtering.fast import COVER_FACTOR, MIN_GROUP, FastFeasibilityFilter
+from graspgrid.filtering.exact import FeasibilityFilter, Outcome, outcome_counts
 from graspgrid.grid import GridPlan, GridSpec
 from graspgrid.gripper import franka_panda
 from graspgrid.objects import load_object

@@ -8,7 +8,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from graspgrid.catalog import resolve_object
-from graspgrid.filters import OUTCOME_NAMES, FeasibilityFilter, Outcome, outcome_counts
+from graspgrid.filtering.exact import OUTCOME_NAMES, FeasibilityFilter, Outcome, outcome_counts
 from graspgrid.gripper import franka_panda
 from graspgrid.objects import load_object
 from graspgrid.transforms import quat_to_matrix, xyzw_to_wxyz

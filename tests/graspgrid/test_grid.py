@@ -11,7 +11,7 @@ import pytest
 
 from graspgrid.catalog import resolve_object
 from graspgrid.errors import ChunkRangeError, SpecError
-from graspgrid.filters import FeasibilityFilter, Outcome
+from graspgrid.filtering.exact import FeasibilityFilter, Outcome
 from graspgrid.grid import GridPlan, GridSpec, position_bounds
 from graspgrid.gripper import franka_panda
 from graspgrid.so3 import so3_grid

@@ -9,7 +9,7 @@ import pytest
 
 from graspgrid.catalog import resolve_object
 from graspgrid.grid import GridSpec
-from graspgrid.store import ResultsStore
+from scheduler.store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger

@@ -16,7 +16,7 @@ from graspgrid.grid import GridSpec
 from graspgrid.poses_io import load_pose_set
 from graspgrid.reference import load_reference
 from graspgrid.simulation.spec import SimulationSpec
-from graspgrid.store import ResultsStore
+from scheduler.store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError, submit_evaluation
 from scheduler.jobs import register_object, submit_job

@@ -23,7 +23,7 @@ def _env():
 
 def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
     r = subprocess.run(
-        [sys.executable, "-m", "graspgrid.cli.main", "run", "--step", "0.02", "--level", "0", "--chunk-size", "2048"],
+        [sys.executable, "-m", "cli.main", "run", "--step", "0.02", "--level", "0", "--chunk-size", "2048"],
         cwd=tmp_path, env={**_env(), "PYTHONPATH": str(PROJECT_ROOT)}, capture_output=True, text=True, timeout=300,
     )
     assert r.returncode == 0, r.stderr[-3000:]
@@ -44,7 +44,7 @@ def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
     # graspgrid evaluate: a sampler scored against that job, through the same scheduler
     def evaluate(*extra):
         return subprocess.run(
-            [sys.executable, "-m", "graspgrid.cli.main", "evaluate", "--reference-job", summary["job_id"], *extra],
+            [sys.executable, "-m", "cli.main", "evaluate", "--reference-job", summary["job_id"], *extra],
             cwd=tmp_path, env={**_env(), "PYTHONPATH": str(PROJECT_ROOT)}, capture_output=True, text=True,
             timeout=300)
 
@@ -70,7 +70,7 @@ def test_graspgrid_serve_embedded_ray(tmp_path):
     port = free_port()
     env = {**_env(), "GRASPGRID_DEV_MODE": "1", "PYTHONPATH": str(PROJECT_ROOT)}
     with open(tmp_path / "serve.log", "wb") as log:
-        p = subprocess.Popen([sys.executable, "-m", "graspgrid.cli.main", "serve", "--port", str(port), "--workers", "2"],
+        p = subprocess.Popen([sys.executable, "-m", "cli.main", "serve", "--port", str(port), "--workers", "2"],
                              cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
     try:
         wait_http(f"http://127.0.0.1:{port}/readyz", 120, p)

@@ -16,9 +16,9 @@ import pytest
 from graspgrid.catalog import resolve_object
 from graspgrid.chunkio import ChunkMeta, chunk_table, read_chunk
 from graspgrid.errors import ChunkFileError
-from graspgrid.filters import FeasibilityFilter, outcome_counts
+from graspgrid.filtering.exact import FeasibilityFilter, outcome_counts
 from graspgrid.grid import GridPlan, GridSpec
-from graspgrid.store import FAULT_EXIT_CODE, FAULT_POINTS, ResultsStore, redact_uri
+from scheduler.store import FAULT_EXIT_CODE, FAULT_POINTS, ResultsStore, redact_uri
 from tests.ray_helpers import PROJECT_ROOT, TINY, MotoServer
 
 JOB = "0123456789abcdef0123456789abcdef"
@@ -94,7 +94,7 @@ def test_redact_uri():
 
 _WRITER = """
 import pickle, sys
-from graspgrid.store import ResultsStore
+from scheduler.store import ResultsStore
 table, meta, uri, job = pickle.load(open(sys.argv[1], "rb"))
 ResultsStore(uri).write_chunk_table(job, table, meta)
 """

@@ -108,9 +108,9 @@ def test_chunk_download_takes_numbers_not_paths(api, object_id):
 def test_refuses_to_start_without_token(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPGRID_")}
     env.update(GRASPGRID_LEDGER=str(tmp_path / "l.sqlite"), GRASPGRID_STORE=str(tmp_path / "s"))
-    r = subprocess.run([sys.executable, "-m", "graspgrid.cli.main", "serve", "--port", "0"], env=env, cwd=PROJECT_ROOT,
+    r = subprocess.run([sys.executable, "-m", "cli.main", "serve", "--port", "0"], env=env, cwd=PROJECT_ROOT,
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "GRASPGRID_TOKEN" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "graspgrid.cli.main", "serve"], cwd=PROJECT_ROOT,
+    r = subprocess.run([sys.executable, "-m", "cli.main", "serve"], cwd=PROJECT_ROOT,
                        env={**env, "GRASPGRID_TOKEN": "short"}, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and "16 characters" in r.stderr

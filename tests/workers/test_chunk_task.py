@@ -12,7 +12,7 @@ import ray
 from graspgrid.catalog import resolve_object
 from graspgrid.errors import ChunkFileError, DeterministicError
 from graspgrid.grid import GridSpec
-from graspgrid.store import ResultsStore
+from scheduler.store import ResultsStore
 from scheduler.jobs import register_object
 from scheduler.ledger import Ledger
 from tests.ray_helpers import TINY

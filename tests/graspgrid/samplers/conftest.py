@@ -19,7 +19,7 @@ def panda():
 
 @pytest.fixture(scope="module")
 def box_filter(box, panda):
-    from graspgrid.filters import FeasibilityFilter
+    from graspgrid.filtering.exact import FeasibilityFilter
 
     return FeasibilityFilter(box, panda)
 

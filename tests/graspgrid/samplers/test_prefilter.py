@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from graspgrid.filters import FeasibilityFilter
+from graspgrid.filtering.exact import FeasibilityFilter
 from graspgrid.samplers import CONFIGURATIONS, make_sampler
-from graspgrid.samplers.prefilter import DELTA, CertifiedFilter, inscribed_balls
+from graspgrid.filtering.prefilter import DELTA, CertifiedFilter, inscribed_balls
 from graspgrid.transforms import quat_to_matrix
 
 

@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from graspgrid.errors import SpecError
-from graspgrid.filters import Outcome
+from graspgrid.filtering.exact import Outcome
 from graspgrid.samplers import CONFIGURATIONS, draw_feasible, make_sampler
 from graspgrid.samplers.base import quat_from_uniform
 from graspgrid.transforms import quat_to_matrix

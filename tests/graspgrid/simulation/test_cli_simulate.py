@@ -6,7 +6,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from graspgrid.chunkio import read_chunk
-from graspgrid.cli.main import main
+from cli.main import main
 from graspgrid.simulation.spec import SimulationSpec
 
 from .conftest import BOX_ACROSS_5CM, TCP_Z, hand_pose, rot_y

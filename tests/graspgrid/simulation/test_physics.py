@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from graspgrid.filters import FeasibilityFilter, Outcome
+from graspgrid.filtering.exact import FeasibilityFilter, Outcome
 from graspgrid.gripper import franka_panda
 from graspgrid.simulation.rollout import GraspSimulator
 from graspgrid.simulation.spec import SimulationSpec

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from graspgrid.filters import FeasibilityFilter, Outcome
+from graspgrid.filtering.exact import FeasibilityFilter, Outcome
 from graspgrid.grid import GridPlan, GridSpec
 from graspgrid.simulation import GraspSimulator, SimulationSpec
 from graspgrid.transforms import poses_to_matrices

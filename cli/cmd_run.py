@@ -19,8 +19,8 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from ..catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
-from ..simulation.spec import SimulationSpec
+from graspgrid.catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
+from graspgrid.simulation.spec import SimulationSpec
 from .common import add_grid_args, add_object_args, object_from_args, print_json, spec_from_args
 
 DEFAULT_OUT = Path("results")
@@ -45,7 +45,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..store import ResultsStore
+    from scheduler.store import ResultsStore
 
     console = Console(stderr=True)
     obj = object_from_args(args)
@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_in_process(console: Console, obj, spec, out: Path, simulation: dict | None) -> int:
-    from ..pipeline import ChunkProcessor
+    from graspgrid.pipeline import ChunkProcessor
 
     proc = ChunkProcessor(obj, spec, sim_spec=None if simulation is None else SimulationSpec.from_dict(simulation))
     n = proc.plan.num_chunks
@@ -116,7 +116,7 @@ def _run_in_process(console: Console, obj, spec, out: Path, simulation: dict | N
 
 
 def run_fetch(args: argparse.Namespace) -> int:
-    from ..ycb import fetch_ycb
+    from graspgrid.ycb import fetch_ycb
 
     for name in args.names or YCB_VIDEO_OBJECTS:
         print(fetch_ycb(name, args.dest))

@@ -1,7 +1,7 @@
 """Exact collision certificates for scattered sampler poses, in front of the feasibility filter.
 
 Sampler poses are all different, so the per-orientation bulk certificates of
-:mod:`graspgrid.fastfilter` do not apply and every near-surface box goes to FCL.
+:mod:`graspgrid.filtering.fast` do not apply and every near-surface box goes to FCL.
 :class:`CertifiedFilter` proves many *collisions* first, vectorised: each solid part
 (palm, fingers) is covered by a few balls inscribed in the box shrunk by ``DELTA``; if a
 surface sample (a vertex of a midpoint subdivision of the mesh: a point of the surface)
@@ -25,10 +25,10 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from ..filters import Outcome
+from .exact import Outcome
 from ..transforms import quat_to_matrix
 
-DELTA = 2e-5  # m, same margin as graspgrid.fastfilter keeps from grazing contacts
+DELTA = 2e-5  # m, same margin as graspgrid.filtering.fast keeps from grazing contacts
 SAMPLE_EDGE = 0.003  # m, subdivision edge of the surface samples
 GRID = 0.002  # m, spacing of the distance grid that decides most ball tests without the KD-tree
 MAX_GRID_NODES = 8_000_000  # larger objects get a coarser grid (the test stays exact, only fewer are decided)

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomicfile import write_parquet_atomic
-from ..errors import ChunkFileError, SpecError
+from graspgrid.atomicfile import write_parquet_atomic
+from graspgrid.errors import ChunkFileError, SpecError
 from .common import add_object_args, object_from_args, print_json
 
 
@@ -43,7 +43,7 @@ def register(sub) -> None:
 
 
 def sim_spec_from_args(args):
-    from ..simulation.spec import SimulationSpec
+    from graspgrid.simulation.spec import SimulationSpec
 
     if args.spec is not None:
         try:
@@ -59,7 +59,7 @@ def sim_spec_from_args(args):
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..simulation.rollout import GraspSimulator
+    from graspgrid.simulation.rollout import GraspSimulator
 
     if args.poses is not None and args.out is None:
         raise SpecError("--poses needs --out FILE.parquet")
@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
             summary = {"poses": len(res), "succeeded": res.succeeded, "unstable": res.unstable, "out": str(args.out)}
             seconds = res.seconds
         else:
-            from ..pipeline import simulate_chunk_file
+            from graspgrid.pipeline import simulate_chunk_file
 
             n = ok = bad = 0
             seconds = 0.0
@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _load_poses(path: Path) -> np.ndarray:
     """(N,4,4) poses from a .npy array or a .parquet pose table (e.g. `graspgrid sample` output)."""
-    from ..poses_io import load_poses
+    from graspgrid.poses_io import load_poses
 
     return load_poses(path)
 
@@ -122,8 +122,8 @@ def _chunk_files(paths: list[Path]) -> list[Path]:
 def _write_poses_result(out: Path, obj, spec, T: np.ndarray, res) -> None:
     import pyarrow as pa
 
-    from ..chunkio import CHUNK_SCHEMA, SIM_COLUMNS
-    from ..transforms import matrices_to_poses
+    from graspgrid.chunkio import CHUNK_SCHEMA, SIM_COLUMNS
+    from graspgrid.transforms import matrices_to_poses
 
     pos, quat = matrices_to_poses(T) if len(T) else (np.zeros((0, 3)), np.zeros((0, 4)))
     cols = res.columns()

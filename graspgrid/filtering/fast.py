@@ -1,7 +1,7 @@
 """Fast exact feasibility filter: bulk certificates per orientation, FCL only on a thin band.
 
 :class:`FastFeasibilityFilter` returns, for every pose, exactly what
-:class:`graspgrid.filters.FeasibilityFilter` (the *reference*) returns. Equality holds by
+:class:`graspgrid.filtering.exact.FeasibilityFilter` (the *reference*) returns. Equality holds by
 construction: a box is decided in bulk only when a certificate proves what the
 reference will answer; every other box ("the band") gets the reference's own FCL call
 on the same FCL objects with bit-identical transforms.
@@ -64,11 +64,11 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
-from .filtering.sat import SummedAreaTable as _SummedAreaTable
-from .filters import FeasibilityFilter, Outcome
-from .gripper import Box, GripperDescription
-from .objects import GraspObject
-from .transforms import quat_to_matrix
+from .sat import SummedAreaTable as _SummedAreaTable
+from .exact import FeasibilityFilter, Outcome
+from ..gripper import Box, GripperDescription
+from ..objects import GraspObject
+from ..transforms import quat_to_matrix
 
 DELTA = 2e-5  # m, margin kept from every grazing contact (>> FCL's ~1e-6 m tolerance)
 DEFAULT_CELL = 0.0015  # m, summed-area-table cell edge a
@@ -146,7 +146,7 @@ class FastFeasibilityFilter:
         """Outcome per pose, identical to :meth:`FeasibilityFilter.classify`.
 
         positions (N,3) [m] and quats (N,4) (w,x,y,z): hand frame in the object frame.
-        Returns (N,) uint8 :class:`~graspgrid.filters.Outcome` codes.
+        Returns (N,) uint8 :class:`~graspgrid.filtering.exact.Outcome` codes.
         """
         positions = np.asarray(positions, np.float64).reshape(-1, 3)
         quats = np.asarray(quats, np.float64).reshape(-1, 4)
@@ -173,7 +173,7 @@ class FastFeasibilityFilter:
 
     def classify_matrices(self, T: np.ndarray) -> np.ndarray:
         """Like :meth:`classify` for (N,4,4) hand poses in the object frame."""
-        from .transforms import matrices_to_poses
+        from ..transforms import matrices_to_poses
 
         p, q = matrices_to_poses(np.asarray(T))
         return self.classify(p, q)
@@ -236,7 +236,7 @@ class FastFeasibilityFilter:
         for k, part, idx in band:
             idx = idx[out[idx] != Outcome.COLLISION]
             if len(idx):
-                idx = idx[self._reference(part, ref._part_cos[k], P[idx], R)]
+                idx = idx[self._reference(part, ref.part_objects[k], P[idx], R)]
                 out[idx] = Outcome.COLLISION
         # The closing region of the poses still undecided (collision-free so far: empty or feasible).
         live = live[out[live] != Outcome.COLLISION]
@@ -252,7 +252,7 @@ class FastFeasibilityFilter:
             out[cl[self._centre_inside(region, P[cl], R)]] = Outcome.FEASIBLE
             amb = live[~clear]
             if len(amb):
-                out[amb[self._reference(region, ref._region_co, P[amb], R)]] = Outcome.FEASIBLE
+                out[amb[self._reference(region, ref.region_object, P[amb], R)]] = Outcome.FEASIBLE
         return out
 
     def _reference(self, box: Box, co, P: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -269,7 +269,7 @@ class FastFeasibilityFilter:
         Rs = np.ascontiguousarray(np.broadcast_to(R, (len(P), 3, 3)))
         centers = P + (Rs @ np.asarray(box.center))
         ref = self.ref
-        obj_co, request = ref._obj_co, ref._request
+        obj_co, request = ref.scene.object_co, ref.scene.request
         # One rotation for the whole run: setting it once and then only the translation leaves
         # the object's transform bit-identical to setTransform(Transform(Rs[j], centers[j])).
         # collide's return value comes from a fresh C++ result, so one Python result is reused.
@@ -284,7 +284,7 @@ class FastFeasibilityFilter:
         free = np.flatnonzero(~result)
         if len(free):
             inside = self._labels.contains(centers[free])
-            v_local = np.einsum("nji,nj->ni", Rs[free], ref._probe_vertex - P[free])
+            v_local = np.einsum("nji,nj->ni", Rs[free], ref.scene.probe_vertex - P[free])
             result[free] = inside | box.contains(v_local)
         return result
 
@@ -320,7 +320,7 @@ class _LabelGrid:
         if ncomp:
             first = ndimage.minimum_position(comp, comp, index=np.arange(1, ncomp + 1))
             centres = self.origin + (np.asarray(first, np.float64).reshape(-1, 3) + 0.5) * a
-            inside = ref._contains(centres)
+            inside = ref.scene.contains(centres)
             label[1:] = np.where(inside, 1, -1)
         self.cell_label = label[comp]  # (n) int8: 1 inside, -1 outside, 0 unknown
 
@@ -335,5 +335,5 @@ class _LabelGrid:
         res[ok] = lab == 1
         unk = ok[lab == 0]
         if len(unk):
-            res[unk] = self.ref._contains(pts[unk])
+            res[unk] = self.ref.scene.contains(pts[unk])
         return res

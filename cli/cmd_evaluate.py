@@ -17,8 +17,8 @@ from pathlib import Path
 
 from rich.console import Console
 
-from ..errors import SpecError
-from ..evaluation import DEFAULT_EPS
+from graspgrid.errors import SpecError
+from graspgrid.evaluation import DEFAULT_EPS
 from .cmd_coverage import parse_eps
 from .cmd_run import DEFAULT_OUT
 from .cmd_sample import add_sampler_args, parse_params
@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from scheduler.evaluations import submit_evaluation
     from scheduler.ledger import Ledger
 
-    from ..store import ResultsStore
+    from scheduler.store import ResultsStore
     from .scheduled import run_scheduled
 
     ledger_path = Path(args.out) / "ledger.sqlite"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..errors import SpecError
+from graspgrid.errors import SpecError
 from .common import add_object_args, object_from_args, print_json
 
 
@@ -38,27 +38,11 @@ def parse_params(items: list[str]) -> dict[str, str]:
     return out
 
 
-def make_filter(obj, gripper):
-    """The filter for scattered sampler poses: vectorised collision certificates
-    (:class:`~graspgrid.samplers.prefilter.CertifiedFilter`) in front of the fast exact filter when
-    importable, else the reference filter. Outcomes equal the reference filter's."""
-    from ..samplers.prefilter import CertifiedFilter
-
-    try:
-        from ..fastfilter import FastFeasibilityFilter
-
-        inner = FastFeasibilityFilter(obj, gripper)
-    except ImportError:
-        from ..filters import FeasibilityFilter
-
-        inner = FeasibilityFilter(obj, gripper)
-    return CertifiedFilter(inner, obj, gripper)
-
-
 def run(args: argparse.Namespace) -> int:
-    from ..gripper import franka_panda
-    from ..poses_io import write_samples
-    from ..samplers import draw_feasible, make_sampler
+    from graspgrid.gripper import franka_panda
+    from graspgrid.filtering import make_filter
+    from graspgrid.poses_io import write_samples
+    from graspgrid.samplers import draw_feasible, make_sampler
 
     if args.n < 1:
         raise SpecError(f"--n must be >= 1, got {args.n}")
@@ -67,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     obj = object_from_args(args)
     gripper = franka_panda()
     sampler = make_sampler(args.sampler, obj, gripper, seed=args.seed, params=parse_params(args.param))
-    res = draw_feasible(sampler, make_filter(obj, gripper), args.n, max_attempts=args.max_attempts)
+    res = draw_feasible(sampler, make_filter(obj, gripper, poses="scattered"), args.n, max_attempts=args.max_attempts)
     meta = {"sampler": sampler.name, "params": sampler.params, "seed": args.seed, "n": args.n,
             "attempts": res.attempts, "object_id": obj.object_id, "object": obj.name}
     write_samples(args.out, res.positions, res.quats, meta)

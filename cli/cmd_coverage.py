@@ -11,8 +11,8 @@ import argparse
 import time
 from pathlib import Path
 
-from ..errors import SpecError
-from ..evaluation import json_safe
+from graspgrid.errors import SpecError
+from graspgrid.evaluation import json_safe
 from .common import print_json
 
 DEFAULT_EPS = ("5mm", "10mm", "20mm")
@@ -32,7 +32,7 @@ def register(sub) -> None:
 
 
 def parse_eps(text: str) -> float:
-    from ..metrics import mm_deg
+    from graspgrid.metrics import mm_deg
 
     t = str(text).strip().lower()
     try:
@@ -52,10 +52,10 @@ def parse_eps(text: str) -> float:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..metrics import GridCells, PoseIndex, coverage_report, cov1
-    from ..poses_io import load_pose_set
-    from ..reference import load_reference
-    from ..so3 import so3_grid
+    from graspgrid.metrics import GridCells, PoseIndex, coverage_report, cov1
+    from graspgrid.poses_io import load_pose_set
+    from graspgrid.reference import load_reference
+    from graspgrid.so3 import so3_grid
 
     eps = [parse_eps(e) for e in (args.eps or DEFAULT_EPS)]
     t0 = time.perf_counter()
@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     out.update({"reference": str(args.reference), "reference_labels": ref.labels, "object_id": ref.object_id,
                 "eps": eps, "samples_file": str(args.samples)})
     if args.robust_eps is not None:
-        from ..robustness import GridRobustness
+        from graspgrid.robustness import GridRobustness
 
         re = parse_eps(args.robust_eps)
         gr = GridRobustness(ref.spec.step, so3_grid(ref.spec.so3_level), (ref.orientation, ref.ijk))

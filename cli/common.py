@@ -6,10 +6,10 @@ import argparse
 import json
 import sys
 
-from ..catalog import resolve_object
-from ..errors import ChunkRangeError
-from ..grid import DEFAULT_CHUNK_SIZE, DEFAULT_LEVEL, DEFAULT_STEP, GridSpec
-from ..objects import DEFAULT_DENSITY, GraspObject
+from graspgrid.catalog import resolve_object
+from graspgrid.errors import ChunkRangeError
+from graspgrid.grid import DEFAULT_CHUNK_SIZE, DEFAULT_LEVEL, DEFAULT_STEP, GridSpec
+from graspgrid.objects import DEFAULT_DENSITY, GraspObject
 
 
 def add_object_args(p: argparse.ArgumentParser, required: bool = True) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..errors import DeterministicError, GraspGridError, RetryableError
+from graspgrid.errors import DeterministicError, GraspGridError, RetryableError
 from . import cmd_coverage, cmd_evaluate, cmd_filter, cmd_grid, cmd_run, cmd_sample, cmd_serve, cmd_simulate
 
 COMMANDS = [cmd_grid, cmd_filter, cmd_run, cmd_simulate, cmd_serve, cmd_sample, cmd_coverage, cmd_evaluate]

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..grid import GridPlan
-from ..so3 import nominal_resolution, so3_grid
+from graspgrid.grid import GridPlan
+from graspgrid.so3 import nominal_resolution, so3_grid
 from .common import add_grid_args, add_object_args, object_from_args, print_json, spec_from_args
 
 

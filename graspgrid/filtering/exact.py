@@ -33,9 +33,9 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from .gripper import Box, GripperDescription
-from .objects import GraspObject
-from .transforms import quat_to_matrix
+from ..gripper import Box, GripperDescription
+from ..objects import GraspObject
+from ..transforms import quat_to_matrix
 
 
 class Outcome(IntEnum):
@@ -49,32 +49,64 @@ OUTCOME_NAMES = tuple(o.name.lower() for o in Outcome)  # ("feasible", "empty", 
 SURFACE_SAMPLE_EDGE = 0.004  # m, max edge after subdivision (the h above)
 
 
-class FeasibilityFilter:
-    """Classifies hand poses against one object. Build once per object; not thread-safe."""
+class ObjectScene:
+    """The object as FCL and containment see it, shared by every filter of one object.
 
-    def __init__(self, obj: GraspObject, gripper: GripperDescription):
-        self.obj = obj
-        self.gripper = gripper
+    ``collides(box, R, centre)`` is the one FCL question the filters ask (a gripper box at a
+    pose against the surface triangles), ``contains(points)`` the one containment question
+    (points (N,3) in the object frame [m]); ``probe_vertex`` (3,) is the surface point used
+    to detect an object wholly inside a box. Build once per object; not thread-safe.
+    """
+
+    def __init__(self, obj: GraspObject):
         mesh = obj.mesh
-        self._mesh = mesh
-
+        self.mesh = mesh
         bvh = fcl.BVHModel()
         bvh.beginModel(len(mesh.vertices), len(mesh.faces))
         bvh.addSubModel(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int32))
         bvh.endModel()
-        self._obj_co = fcl.CollisionObject(bvh, fcl.Transform())
-        self._request = fcl.CollisionRequest()
+        self.object_co = fcl.CollisionObject(bvh, fcl.Transform())
+        self.request = fcl.CollisionRequest()
+        self.probe_vertex = np.asarray(mesh.vertices[0], np.float64)
+
+    def collides(self, box_co: fcl.CollisionObject, R: np.ndarray, centre: np.ndarray) -> bool:
+        """Does the FCL box ``box_co``, rotated by R (3,3) and centred at ``centre`` (3,) [m], touch the surface?"""
+        box_co.setTransform(fcl.Transform(R, centre))
+        return fcl.collide(box_co, self.object_co, self.request, fcl.CollisionResult()) > 0
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """(N,) bool: which points (N,3) [m] lie inside the solid (trimesh's ray-parity test)."""
+        lo, hi = self.mesh.bounds
+        maybe = np.all((points >= lo) & (points <= hi), axis=1)
+        res = np.zeros(len(points), dtype=bool)
+        if maybe.any():
+            res[maybe] = self.mesh.contains(points[maybe])
+        return res
+
+
+class FeasibilityFilter:
+    """Classifies hand poses against one object. Build once per object; not thread-safe.
+
+    ``scene`` is the object's :class:`ObjectScene`; ``part_objects`` / ``region_object`` are
+    the FCL boxes of the collision parts and the closing region (public so that faster
+    filters ask FCL exactly the same questions).
+    """
+
+    def __init__(self, obj: GraspObject, gripper: GripperDescription):
+        self.obj = obj
+        self.gripper = gripper
+        self.scene = ObjectScene(obj)
+        mesh = obj.mesh
 
         v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=SURFACE_SAMPLE_EDGE)
         edges = v[f[:, [1, 2, 0]]] - v[f]
         self._h = float(np.sqrt((edges**2).sum(-1)).max())
         self._tree = cKDTree(v)
-        self._probe_vertex = np.asarray(mesh.vertices[0], np.float64)  # for "object inside a box"
 
-        self._region = gripper.closing_region
-        self._parts = gripper.collision_parts
-        self._region_co = _box_object(self._region)
-        self._part_cos = [_box_object(b) for b in self._parts]
+        self.region = gripper.closing_region
+        self.parts = gripper.collision_parts
+        self.region_object = _box_object(self.region)
+        self.part_objects = [_box_object(b) for b in self.parts]
 
     # ------------------------------------------------------------------ api
 
@@ -93,7 +125,7 @@ class FeasibilityFilter:
         # Collision takes precedence: a pose that hits the object is `collision` whether
         # or not its closing region holds anything.
         colliding = np.zeros(n, dtype=bool)
-        for part, co in zip(self._parts, self._part_cos):
+        for part, co in zip(self.parts, self.part_objects):
             todo = np.flatnonzero(~colliding)
             if len(todo) == 0:
                 break
@@ -101,7 +133,7 @@ class FeasibilityFilter:
         out[colliding] = Outcome.COLLISION
         free = np.flatnonzero(~colliding)
         if len(free):
-            holds = self._intersects(self._region, self._region_co, positions, R, free)
+            holds = self._intersects(self.region, self.region_object, positions, R, free)
             out[free[holds]] = Outcome.FEASIBLE
         return out
 
@@ -109,11 +141,11 @@ class FeasibilityFilter:
         """(N,) bool: does object volume lie in the closing region (ignoring collisions)?"""
         positions = np.asarray(positions, np.float64).reshape(-1, 3)
         R = quat_to_matrix(np.asarray(quats, np.float64).reshape(-1, 4))
-        return self._intersects(self._region, self._region_co, positions, R, np.arange(len(positions)))
+        return self._intersects(self.region, self.region_object, positions, R, np.arange(len(positions)))
 
     def classify_matrices(self, T: np.ndarray) -> np.ndarray:
         """Like :meth:`classify` for (N,4,4) hand poses in the object frame."""
-        from .transforms import matrices_to_poses
+        from ..transforms import matrices_to_poses
 
         p, q = matrices_to_poses(np.asarray(T))
         return self.classify(p, q)
@@ -132,26 +164,17 @@ class FeasibilityFilter:
         near = np.flatnonzero(~far)
         for j in near:
             i = idx[j]
-            co.setTransform(fcl.Transform(R[i], centers[j]))
-            result[j] = fcl.collide(co, self._obj_co, self._request, fcl.CollisionResult()) > 0
+            result[j] = self.scene.collides(co, R[i], centers[j])
 
         # No surface contact: the box is wholly inside or wholly outside the solid
         # (or the solid is wholly inside the box).
         free = np.flatnonzero(~result)
         if len(free):
-            inside = self._contains(centers[free])
-            v_local = np.einsum("nji,nj->ni", R[idx[free]], self._probe_vertex - p[idx[free]])
+            inside = self.scene.contains(centers[free])
+            v_local = np.einsum("nji,nj->ni", R[idx[free]], self.scene.probe_vertex - p[idx[free]])
             swallowed = box.contains(v_local)
             result[free] = inside | swallowed
         return result
-
-    def _contains(self, points: np.ndarray) -> np.ndarray:
-        lo, hi = self._mesh.bounds
-        maybe = np.all((points >= lo) & (points <= hi), axis=1)
-        res = np.zeros(len(points), dtype=bool)
-        if maybe.any():
-            res[maybe] = self._mesh.contains(points[maybe])
-        return res
 
 
 def _box_object(box: Box) -> fcl.CollisionObject:
