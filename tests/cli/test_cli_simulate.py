@@ -5,11 +5,10 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 
-from graspgrid.chunkio import read_chunk
 from cli.main import main
+from graspgrid.chunkio import read_chunk
 from graspgrid.simulation.spec import SimulationSpec
-
-from .conftest import BOX_ACROSS_5CM, TCP_Z, hand_pose, rot_y
+from tests.graspgrid.simulation.conftest import BOX_ACROSS_5CM, TCP_Z, hand_pose, rot_y
 
 
 def test_simulate_poses_file(tmp_path, capsys, monkeypatch):
