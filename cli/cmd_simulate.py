@@ -6,12 +6,17 @@ Two forms:
   grasps: (N,4,4) hand poses (or a Parquet pose table, see :mod:`graspgrid.poses_io`) in the object frame (metres, the ACRONYM hand frame). The
   output has one row per pose (``pose_index``, position, quaternion w,x,y,z, and the
   simulation columns of the chunk schema); its metadata carries the simulation spec.
+* ``graspgrid simulate [--object REF] --poses FILE.h5 --out FILE.parquet`` — an ACRONYM grasp
+  file (:mod:`graspgrid.acronym`): its ``grasps/transforms``, with the density and friction of
+  its ``object/`` group unless ``--density`` / ``--friction`` are given. Without ``--object``
+  the mesh is the file's ``object/file`` (found beside the h5) scaled by ``object/scale``.
 * ``graspgrid simulate --object REF --chunks PATH [PATH ...]`` — fill the simulation
   columns of chunk files written by ``graspgrid filter`` (files, or directories searched
   for ``chunk-*.parquet``), in place and atomically.
 
 The simulation spec is the default :class:`~graspgrid.simulation.SimulationSpec`, with
-``--density`` and ``--timestep`` applied, or the JSON file given with ``--spec``.
+``--density``, ``--friction`` and ``--timestep`` applied, or the JSON file given with ``--spec``
+(then ``--density`` / ``--friction`` / the ACRONYM file's values still override it).
 """
 
 from __future__ import annotations
@@ -24,12 +29,14 @@ import numpy as np
 
 from graspgrid.atomicfile import write_parquet_atomic
 from graspgrid.errors import ChunkFileError, SpecError
-from .common import add_object_args, object_from_args, print_json
+from .common import add_object_args, print_json
 
 
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="simulate grasps in MuJoCo (poses file, or fill chunk files)")
-    add_object_args(p)
+    add_object_args(p, required=False)
+    p.set_defaults(density=None)  # None: the ACRONYM file's, else the spec's (150 kg/m^3)
+    p.add_argument("--friction", type=float, default=None, help="friction coefficient (default: the ACRONYM file's, else 1.0)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--poses", type=Path, help="hand poses in the object frame [m]: (N,4,4) .npy, or .parquet with the chunk schema's pose columns")
     src.add_argument("--chunks", type=Path, nargs="+", metavar="PATH", help="chunk files or result directories to fill")
@@ -42,7 +49,8 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def sim_spec_from_args(args):
+def sim_spec_from_args(args, acronym=None):
+    """The spec: --spec JSON or the defaults; then density / friction from the ACRONYM file, then from the command line."""
     from graspgrid.simulation.spec import SimulationSpec
 
     if args.spec is not None:
@@ -52,7 +60,16 @@ def sim_spec_from_args(args):
             raise SpecError(f"{args.spec}: not a readable JSON simulation spec ({e})") from None
         spec = SimulationSpec.from_dict(d)
     else:
-        spec = SimulationSpec(density=float(args.density))
+        spec = SimulationSpec()
+    over = {}
+    for name in ("density", "friction"):
+        v = getattr(args, name, None)
+        if v is None and acronym is not None:
+            v = getattr(acronym, name)
+        if v is not None:
+            over[name] = float(v)
+    if over:
+        spec = SimulationSpec.from_dict({**spec.to_dict(), **over})
     if args.timestep is not None:
         spec = spec.with_timestep(args.timestep)
     return spec
@@ -65,9 +82,14 @@ def run(args: argparse.Namespace) -> int:
         raise SpecError("--poses needs --out FILE.parquet")
     if args.threads < 1 or args.batch_size < 1:
         raise SpecError("--threads and --batch-size must be >= 1")
-    spec = sim_spec_from_args(args)
-    obj = object_from_args(args)
-    poses = _load_poses(args.poses) if args.poses is not None else None
+    acronym = None
+    if args.poses is not None:
+        from graspgrid.acronym import is_acronym_file, read_acronym
+
+        acronym = read_acronym(args.poses) if is_acronym_file(args.poses) else None
+    spec = sim_spec_from_args(args, acronym)
+    obj = _object(args, acronym, spec.density)
+    poses = (acronym.transforms if acronym is not None else _load_poses(args.poses)) if args.poses is not None else None
     files = _chunk_files(args.chunks) if args.chunks is not None else None
     with GraspSimulator(obj, spec, nthread=args.threads, batch_size=args.batch_size, cache_dir=args.cache_dir) as sim:
         if poses is not None:
@@ -96,6 +118,20 @@ def run(args: argparse.Namespace) -> int:
     )
     print_json(summary)
     return 0
+
+
+def _object(args, acronym, density: float):
+    """--object (with --scale), else the ACRONYM file's own mesh at its scale."""
+    from graspgrid.catalog import resolve_object
+
+    if args.object is not None:
+        return resolve_object(args.object, scale=args.scale, density=density)
+    if acronym is None:
+        raise SpecError("--object is required (it may be left out only with an ACRONYM .h5 --poses file)")
+    from graspgrid.acronym import acronym_mesh_path
+
+    scale = args.scale if args.scale is not None else acronym.scale
+    return resolve_object(str(acronym_mesh_path(acronym)), scale=scale, density=density)
 
 
 def _load_poses(path: Path) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Reading and writing sets of hand poses: ``.npy`` (N,4,4) and ``.parquet`` (the chunk schema).
+"""Reading and writing sets of hand poses: ``.npy`` (N,4,4), ``.parquet`` (the chunk schema), ACRONYM ``.h5`` (read only).
 
 Poses are the ACRONYM hand frame in the object frame, metres, quaternions (w, x, y, z).
 
@@ -11,6 +11,7 @@ Poses are the ACRONYM hand frame in the object frame, metres, quaternions (w, x,
   column for a sample index would let the two be confused; the sample index is the row
   number) and ``outcome = "feasible"``; sampler, parameters, seed and counts go into the
   file metadata under ``graspgrid.sampler``.
+* ``.h5`` / ``.hdf5``: an ACRONYM grasp file's ``grasps/transforms`` (see :mod:`graspgrid.acronym`).
 
 :func:`load_poses` is the one loader behind ``graspgrid simulate --poses``,
 ``graspgrid coverage --samples`` and the evaluation code.
@@ -84,7 +85,11 @@ def load_poses(path: str | os.PathLike) -> np.ndarray:
 
         p, q = table_poses(read_pose_table(path))
         return poses_to_matrices(p, q) if len(p) else np.zeros((0, 4, 4))
-    raise SpecError(f"{path}: poses must be a .npy (N,4,4) array or a .parquet pose table")
+    if suffix in (".h5", ".hdf5"):
+        from .acronym import read_acronym
+
+        return _check_matrices(read_acronym(path).transforms, str(path))
+    raise SpecError(f"{path}: poses must be a .npy (N,4,4) array, a .parquet pose table or an ACRONYM .h5 file")
 
 
 def load_pose_set(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
