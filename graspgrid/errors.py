@@ -84,3 +84,10 @@ class SimulationDivergedError(DeterministicError):
     Deterministic: the same grasp and spec diverge again. The simulator records the
     grasp as ``unstable`` instead of failing its chunk.
     """
+
+
+# --- job ledger -------------------------------------------------------------------
+
+
+class LedgerLockedError(DeterministicError):
+    """Another live process owns the job ledger (one dispatcher per ledger); the message names its pid."""

@@ -26,8 +26,16 @@ A *gated* job (an evaluation: sample chunks, then one final chunk that scores th
 its last chunk claimed only once every other chunk is committed; if one of them fails,
 the job fails without running the last chunk.
 
-One controller process owns a ledger at a time. On start it calls :meth:`recover`,
-which turns chunks left ``running`` by a dead controller back into ``pending``.
+One controller process owns a ledger at a time: a dispatcher opens it with
+``Ledger(path, owner=True)``, which takes an exclusive ``flock`` on ``<path>.lock`` (holding
+the owner's pid) for as long as the ledger is open, and a second owner is refused with
+:class:`~graspgrid.errors.LedgerLockedError`. The kernel drops the lock when the process
+dies, so a killed controller never blocks the next one. Readers (``owner=False``) take no
+lock. On start the owner calls :meth:`recover`, which turns chunks left ``running`` by a
+dead controller back into ``pending``.
+
+Rows come back as the frozen dataclasses of :mod:`scheduler.ledger_rows` (:class:`JobRow`,
+:class:`ChunkRow`, ...), readable by attribute or by column name.
 """
 
 from __future__ import annotations
@@ -37,6 +45,11 @@ import sqlite3
 import threading
 import time
 import uuid
+
+from graspgrid.errors import RetryableError
+
+from .ledger_lock import LedgerLock
+from .ledger_rows import AttemptStats, ChunkErrorRow, ChunkRow, ChunkSummary, JobRow
 
 ACTIVE = ("queued", "running")
 TERMINAL = ("succeeded", "failed", "cancelled")
@@ -67,26 +80,47 @@ CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs (state, created_at);
 _ADDED_JOB_COLUMNS = (("kind", "TEXT NOT NULL DEFAULT 'grid'"), ("gated", "INTEGER NOT NULL DEFAULT 0"))
 
 
-class Ledger:
-    """Thread-safe access to one SQLite ledger file (``":memory:"`` for a throwaway one)."""
+class ActiveJobLimitError(RetryableError):
+    """As many jobs as allowed are queued or running; submit again once one has finished."""
 
-    def __init__(self, path: str):
+    def __init__(self, active: int, limit: int):
+        super().__init__(f"{active} jobs are queued or running, the most this ledger accepts at once ({limit})")
+        self.active, self.limit = active, limit
+
+
+class Ledger:
+    """Thread-safe access to one SQLite ledger file (``":memory:"`` for a throwaway one).
+
+    ``owner=True`` (a dispatcher: the controller, ``graspgrid run`` / ``evaluate``) takes the
+    ledger's :class:`LedgerLock` first and raises :class:`~graspgrid.errors.LedgerLockedError`
+    while another process holds it; readers leave ``owner`` False.
+    """
+
+    def __init__(self, path: str, *, owner: bool = False):
         self.path = str(path)
-        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None, timeout=30)
-        self._db.row_factory = sqlite3.Row
-        self._lock = threading.RLock()
-        with self._lock:
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=FULL")
-            self._db.executescript(_SCHEMA)
-            cols = {r[1] for r in self._db.execute("PRAGMA table_info(jobs)")}
-            for name, decl in _ADDED_JOB_COLUMNS:  # ledgers written before these columns existed
-                if name not in cols:
-                    self._db.execute(f"ALTER TABLE jobs ADD COLUMN {name} {decl}")
+        self._owner_lock = LedgerLock(self.path).acquire() if owner and self.path != ":memory:" else None
+        try:
+            self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None, timeout=30)
+            self._db.row_factory = sqlite3.Row
+            self._lock = threading.RLock()
+            with self._lock:
+                self._db.execute("PRAGMA journal_mode=WAL")
+                self._db.execute("PRAGMA synchronous=FULL")
+                self._db.executescript(_SCHEMA)
+                cols = {r[1] for r in self._db.execute("PRAGMA table_info(jobs)")}
+                for name, decl in _ADDED_JOB_COLUMNS:  # ledgers written before these columns existed
+                    if name not in cols:
+                        self._db.execute(f"ALTER TABLE jobs ADD COLUMN {name} {decl}")
+        except BaseException:
+            if self._owner_lock is not None:
+                self._owner_lock.release()
+            raise
 
     def close(self) -> None:
         with self._lock:
             self._db.close()
+            if self._owner_lock is not None:
+                self._owner_lock.release()
 
     def _tx(self):
         return _Tx(self)
@@ -119,13 +153,21 @@ class Ledger:
 
     def create_job(self, *, object_id: str, spec: dict, grid_hash: str, num_chunks: int, total_poses: int,
                    idempotency_key: str | None = None, request_hash: str | None = None, kind: str = "grid",
-                   gated: bool = False) -> tuple[dict, bool]:
-        """Insert a queued job; with an idempotency key already used, return that job and False."""
+                   gated: bool = False, max_active: int | None = None) -> tuple[JobRow, bool]:
+        """Insert a queued job; with an idempotency key already used, return that job and False.
+
+        ``max_active``: refuse (:class:`ActiveJobLimitError`) while that many jobs are queued or
+        running; checked in the insert's transaction, so concurrent submissions cannot overshoot it.
+        """
         with self._tx() as db:
             if idempotency_key is not None:
                 r = db.execute("SELECT job_id FROM jobs WHERE idempotency_key=?", (idempotency_key,)).fetchone()
                 if r is not None:
                     return self.get_job(r[0]), False
+            if max_active is not None:
+                active = db.execute(f"SELECT count(*) FROM jobs WHERE state IN {ACTIVE}").fetchone()[0]
+                if active >= max_active:
+                    raise ActiveJobLimitError(active, max_active)
             job_id = uuid.uuid4().hex
             state = "queued" if num_chunks > 0 else "succeeded"
             now = time.time()
@@ -137,17 +179,23 @@ class Ledger:
             )
         return self.get_job(job_id), True
 
-    def get_job(self, job_id: str) -> dict | None:
+    def get_job(self, job_id: str) -> JobRow | None:
         with self._lock:
             r = self._db.execute("SELECT * FROM jobs WHERE job_id=?", (job_id,)).fetchone()
-        return _job(r) if r else None
+        return JobRow.from_sql(r) if r else None
 
-    def list_jobs_by_key(self, idempotency_key: str) -> list[dict]:
+    def list_jobs_by_key(self, idempotency_key: str) -> list[JobRow]:
         with self._lock:
-            return [_job(r) for r in self._db.execute("SELECT * FROM jobs WHERE idempotency_key=?", (idempotency_key,))]
+            return [JobRow.from_sql(r)
+                    for r in self._db.execute("SELECT * FROM jobs WHERE idempotency_key=?", (idempotency_key,))]
+
+    def count_active(self) -> int:
+        """Jobs (grid and evaluation) queued or running."""
+        with self._lock:
+            return self._db.execute(f"SELECT count(*) FROM jobs WHERE state IN {ACTIVE}").fetchone()[0]
 
     def list_jobs(self, *, limit: int = 50, offset: int = 0, state: str | None = None,
-                  kind: str | None = None) -> list[dict]:
+                  kind: str | None = None) -> list[JobRow]:
         where, args = [], []
         if state:
             where, args = where + ["state=?"], args + [state]
@@ -156,21 +204,35 @@ class Ledger:
         q = "SELECT * FROM jobs" + (" WHERE " + " AND ".join(where) if where else "")
         q += " ORDER BY created_at DESC, job_id LIMIT ? OFFSET ?"
         with self._lock:
-            return [_job(r) for r in self._db.execute(q, [*args, limit, offset])]
+            return [JobRow.from_sql(r) for r in self._db.execute(q, [*args, limit, offset])]
 
-    def job_errors(self, job_id: str, limit: int = 20) -> list[dict]:
-        with self._lock:
-            rows = self._db.execute(
-                "SELECT chunk, state, attempts, error FROM chunks WHERE job_id=? AND error IS NOT NULL"
-                " ORDER BY state='failed' DESC, chunk LIMIT ?", (job_id, limit)).fetchall()
-        return [dict(r) for r in rows]
+    def job_errors(self, job_id: str, limit: int = 20) -> list[ChunkErrorRow]:
+        """The job's chunks that recorded an error, failed ones first, then by chunk number."""
+        return list(self.chunk_summaries([job_id], errors_limit=limit)[job_id].errors)
 
-    def attempt_stats(self, job_id: str) -> dict:
+    def attempt_stats(self, job_id: str) -> AttemptStats:
+        return self.chunk_summaries([job_id], errors_limit=0)[job_id].attempts
+
+    def chunk_summaries(self, job_ids: list[str], *, errors_limit: int = 20) -> dict[str, ChunkSummary]:
+        """Attempt counts and up to ``errors_limit`` chunk errors of each job, in two queries for all of them."""
+        ids = list(dict.fromkeys(job_ids))
+        if not ids:
+            return {}
+        marks = ",".join("?" * len(ids))
         with self._lock:
-            r = self._db.execute(
-                "SELECT COALESCE(SUM(attempts),0), COALESCE(SUM(submissions),0), COALESCE(MAX(attempts),0),"
-                " COALESCE(SUM(attempts>1),0) FROM chunks WHERE job_id=?", (job_id,)).fetchone()
-        return {"attempts": r[0], "submissions": r[1], "max_attempts": r[2], "chunks_retried": r[3]}
+            stats = self._db.execute(
+                "SELECT job_id, SUM(attempts), SUM(submissions), MAX(attempts), SUM(attempts>1) FROM chunks"
+                f" WHERE job_id IN ({marks}) GROUP BY job_id", ids).fetchall()
+            errors = [] if errors_limit <= 0 else self._db.execute(
+                "SELECT job_id, chunk, state, attempts, error FROM (SELECT job_id, chunk, state, attempts, error,"
+                " ROW_NUMBER() OVER (PARTITION BY job_id ORDER BY state='failed' DESC, chunk) AS n FROM chunks"
+                f" WHERE job_id IN ({marks}) AND error IS NOT NULL) WHERE n <= ? ORDER BY job_id, n",
+                [*ids, errors_limit]).fetchall()
+        attempts = {r[0]: AttemptStats(*r[1:]) for r in stats}
+        errs: dict[str, list[ChunkErrorRow]] = {}
+        for r in errors:
+            errs.setdefault(r[0], []).append(ChunkErrorRow(*r[1:]))
+        return {j: ChunkSummary(attempts.get(j, AttemptStats()), tuple(errs.get(j, ()))) for j in ids}
 
     def unpublished(self, limit: int = 100) -> list[str]:
         """Ids of finished jobs whose manifest has not been written yet."""
@@ -182,7 +244,7 @@ class Ledger:
         with self._tx() as db:
             db.execute("UPDATE jobs SET manifest_at=? WHERE job_id=?", (time.time(), job_id))
 
-    def request_cancel(self, job_id: str) -> dict | None:
+    def request_cancel(self, job_id: str) -> JobRow | None:
         with self._tx() as db:
             db.execute("UPDATE jobs SET cancel_requested=1 WHERE job_id=?", (job_id,))
             db.execute(
@@ -285,10 +347,10 @@ class Ledger:
 
     # ------------------------------------------------------------------ results
 
-    def chunk(self, job_id: str, k: int) -> dict | None:
+    def chunk(self, job_id: str, k: int) -> ChunkRow | None:
         with self._lock:
             r = self._db.execute("SELECT * FROM chunks WHERE job_id=? AND chunk=?", (job_id, k)).fetchone()
-        return dict(r) if r else None
+        return ChunkRow.from_sql(r) if r else None
 
     def committed(self, job_id: str, *, limit: int | None = None, offset: int = 0) -> list[dict]:
         """Manifest entries of committed chunks, by chunk number."""
@@ -296,6 +358,20 @@ class Ledger:
         with self._lock:
             rows = self._db.execute(q, (job_id, -1 if limit is None else limit, offset)).fetchall()
         return [json.loads(r[0]) for r in rows]
+
+    def committed_by_job(self, job_ids: list[str]) -> dict[str, list[dict]]:
+        """:meth:`committed` of several jobs in one query (for listing evaluations, whose chunks are few)."""
+        ids = list(dict.fromkeys(job_ids))
+        out: dict[str, list[dict]] = {j: [] for j in ids}
+        if not ids:
+            return out
+        q = (f"SELECT job_id, manifest FROM chunks WHERE job_id IN ({','.join('?' * len(ids))})"
+             " AND state='committed' ORDER BY job_id, chunk")
+        with self._lock:
+            rows = self._db.execute(q, ids).fetchall()
+        for r in rows:
+            out[r[0]].append(json.loads(r[1]))
+        return out
 
 
 class _Tx:
@@ -314,10 +390,3 @@ class _Tx:
             self.ledger._lock.release()
         return False
 
-
-def _job(r: sqlite3.Row) -> dict:
-    d = dict(r)
-    d["spec"] = json.loads(d["spec"])
-    d["cancel_requested"] = bool(d["cancel_requested"])
-    d["gated"] = bool(d["gated"])
-    return d

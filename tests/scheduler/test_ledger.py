@@ -140,3 +140,99 @@ def test_ledger_of_an_older_schema_gains_the_new_columns(tmp_path):
     assert old["kind"] == "grid" and old["gated"] is False
     assert [k for _, k, _ in led.claim(5)] == [0, 1]
     led.close()
+
+
+def test_rows_are_typed_and_read_by_column_name(ledger):
+    from scheduler.ledger_rows import ChunkRow, JobRow
+
+    j = _job(ledger, n=2)
+    assert isinstance(j, JobRow) and j.state == j["state"] == "queued" and j.get("kind") == "grid"
+    assert dict(j)["total_poses"] == 20 and j.spec == {"object_id": OID}
+    with pytest.raises(Exception):
+        j.state = "running"  # frozen
+    ledger.claim(1)
+    ledger.commit_chunk(j.job_id, 0, _manifest(0))
+    c = ledger.chunk(j.job_id, 0)
+    assert isinstance(c, ChunkRow) and c.state == "committed" and c.manifest["relpath"] == "r/0" and c["rows"] == 2
+
+
+def test_chunk_summaries_of_many_jobs_match_the_per_job_queries(ledger):
+    jobs = [_job(ledger, n=3) for _ in range(4)]
+    ledger.claim(12)
+    a, b = jobs[0].job_id, jobs[1].job_id
+    ledger.fail_chunk(a, 1, "StoreUnavailableError: x", retry=True, max_submissions=3)
+    ledger.fail_chunk(a, 2, "MeshError: bad", retry=False, max_submissions=3)
+    ledger.claim(12)  # chunk 1 of job a again
+    ledger.commit_chunk(a, 1, {**_manifest(1), "attempt": 2})
+    ledger.fail_chunk(b, 0, "MeshError: worse", retry=False, max_submissions=3)
+    ids = [j.job_id for j in jobs] + ["f" * 32]
+    many = ledger.chunk_summaries(ids)
+    assert set(many) == set(ids)
+    for jid in ids:
+        assert many[jid].attempts == ledger.attempt_stats(jid)
+        assert list(many[jid].errors) == ledger.job_errors(jid)
+    assert [e.chunk for e in many[a].errors] == [2]  # chunk 1 committed: its error was cleared
+    assert many[a].attempts.as_dict() == {"attempts": 3, "submissions": 4, "max_attempts": 2, "chunks_retried": 1}
+    assert many[b].errors[0].error == "MeshError: worse" and many["f" * 32].attempts.attempts == 0
+    assert len(ledger.chunk_summaries([b], errors_limit=0)[b].errors) == 0
+
+
+def test_active_job_limit_counts_queued_and_running(ledger):
+    from scheduler.ledger import ActiveJobLimitError
+
+    kw = dict(object_id=OID, spec={}, grid_hash="g", num_chunks=2, total_poses=20, max_active=2)
+    first, _ = ledger.create_job(**kw)
+    ledger.create_job(**kw)
+    with pytest.raises(ActiveJobLimitError, match=r"2 jobs are queued or running.*\(2\)"):
+        ledger.create_job(**kw)
+    assert ledger.count_active() == 2
+    ledger.request_cancel(first.job_id)
+    assert ledger.create_job(**kw)[1]
+
+
+_HOLD_LOCK = """
+import sys, time
+from scheduler.ledger import Ledger
+Ledger(sys.argv[1], owner=True)
+print("locked", flush=True)
+time.sleep(600)
+"""
+
+
+def _lock_holder(path):
+    import subprocess
+    import sys
+
+    from tests.ray_helpers import PROJECT_ROOT
+
+    p = subprocess.Popen([sys.executable, "-c", _HOLD_LOCK, str(path)], cwd=PROJECT_ROOT, stdout=subprocess.PIPE,
+                         text=True)
+    assert p.stdout.readline().strip() == "locked"
+    return p
+
+
+def test_second_owner_is_refused_naming_the_holder_and_readers_are_not(tmp_path):
+    import signal
+
+    from graspgrid.errors import DeterministicError, LedgerLockedError
+
+    path = tmp_path / "owned.sqlite"
+    holder = _lock_holder(path)
+    try:
+        with pytest.raises(LedgerLockedError, match=f"pid {holder.pid}") as e:
+            Ledger(str(path), owner=True)
+        assert isinstance(e.value, DeterministicError)
+        reader = Ledger(str(path))  # a reader takes no lock
+        assert reader.ping()
+        reader.close()
+    finally:
+        holder.send_signal(signal.SIGKILL)  # by its pid
+        holder.wait(10)
+    owner = Ledger(str(path), owner=True)  # the kernel released the killed owner's lock
+    try:
+        assert (tmp_path / "owned.sqlite.lock").read_text().strip() == str(__import__("os").getpid())
+        with pytest.raises(LedgerLockedError, match=f"pid {__import__('os').getpid()}"):
+            Ledger(str(path), owner=True)  # a second owner in the same process too
+    finally:
+        owner.close()
+    Ledger(str(path), owner=True).close()  # close() released it
