@@ -51,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from scheduler.store import ResultsStore
     from .scheduled import run_scheduled
 
+    params = parse_params(args.param, args.sampler)  # before opening the ledger
     ledger_path = Path(args.out) / "ledger.sqlite"
     if not ledger_path.is_file():
         raise SpecError(f"{args.out} holds no ledger.sqlite: run the reference job there first (graspgrid run --out)")
@@ -59,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     eps = [parse_eps(e) for e in args.eps] if args.eps else list(DEFAULT_EPS)
     robust = None if args.robust_eps is None else {"eps": parse_eps(args.robust_eps), "gamma": args.gamma}
     job, _ = submit_evaluation(
-        ledger, store, args.reference_job, sampler=args.sampler, params=parse_params(args.param), n=args.n,
+        ledger, store, args.reference_job, sampler=args.sampler, params=params, n=args.n,
         chunk_samples=args.chunk_samples, seed=args.seed, eps=eps, robust=robust, missed_k=args.missed,
         simulate=False if args.no_simulate else None)
     spec = job["spec"]

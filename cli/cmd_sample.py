@@ -28,14 +28,17 @@ def add_sampler_args(p) -> None:
                         "spacing [m] (zhou), qmc=none|sobol|halton (repeatable)")
 
 
-def parse_params(items: list[str]) -> dict[str, str]:
+def parse_params(items: list[str], sampler: str) -> dict[str, float | str]:
+    """--param KEY=VALUE items -> parsed parameters of ``sampler`` (graspgrid.params grammar); SpecError if bad."""
+    from graspgrid.samplers import sampler_params
+
     out = {}
     for item in items:
         if "=" not in item:
             raise SpecError(f"--param takes KEY=VALUE, got {item!r}")
         k, v = item.split("=", 1)
         out[k.strip()] = v.strip()
-    return out
+    return sampler_params(sampler, out)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,13 +47,14 @@ def run(args: argparse.Namespace) -> int:
     from graspgrid.poses_io import write_samples
     from graspgrid.samplers import draw_feasible, make_sampler
 
+    params = parse_params(args.param, args.sampler)  # before loading the object
     if args.n < 1:
         raise SpecError(f"--n must be >= 1, got {args.n}")
     if args.out.suffix.lower() not in (".npy", ".parquet"):
         raise SpecError(f"{args.out}: --out must end in .npy or .parquet")
     obj = object_from_args(args)
     gripper = franka_panda()
-    sampler = make_sampler(args.sampler, obj, gripper, seed=args.seed, params=parse_params(args.param))
+    sampler = make_sampler(args.sampler, obj, gripper, seed=args.seed, params=params)
     res = draw_feasible(sampler, make_filter(obj, gripper, poses="scattered"), args.n, max_attempts=args.max_attempts)
     meta = {"sampler": sampler.name, "params": sampler.params, "seed": args.seed, "n": args.n,
             "attempts": res.attempts, "object_id": obj.object_id, "object": obj.name}

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, field_validator
 
+from graspgrid.errors import SpecError
 from graspgrid.evaluation import DEFAULT_EPS
 from graspgrid.grid import MAX_CHUNK, MAX_STEP, MIN_CHUNK, MIN_STEP
+from graspgrid.params import MAX_TEXT
+from graspgrid.samplers import PARAM_NAMES, sampler_params
 from graspgrid.so3 import MAX_LEVEL
 
 OBJECT_ID = r"^[0-9a-f]{16}$"
@@ -142,6 +145,8 @@ class Health(Strict):
 # ------------------------------------------------------------------ evaluations
 
 SamplerName = Literal["uniform", "zhou", "approach", "antipodal"]
+ParamName = Literal[PARAM_NAMES]  # the paper's names, every sampler's together
+ParamText = Annotated[str, StringConstraints(max_length=MAX_TEXT)]  # 'pi/6' (graspgrid.params grammar) or a qmc kind
 
 
 class RobustRequest(Strict):
@@ -152,10 +157,11 @@ class RobustRequest(Strict):
 class EvaluationRequest(Strict):
     reference_job_id: str = Field(pattern=JOB_ID, description="a succeeded grid job of the object (the dense reference)")
     sampler: SamplerName
-    params: dict[str, float | str] = Field(
+    params: dict[ParamName, float | ParamText] = Field(
         default_factory=dict, max_length=8,
-        description="sampler parameters by the paper's names: alpha, beta [rad] ('pi/6' allowed), s_min [m], "
-                    "spacing [m] (zhou), qmc = none | sobol | halton")
+        description="sampler parameters by the paper's names: alpha, beta [rad], s_min [m], spacing [m] (zhou), "
+                    "qmc = none | sobol | halton; a number, or a string of numbers, pi, + - * / and parentheses "
+                    "('pi/6'; at most 64 characters, |every value| <= 1e6)")
     n: int = Field(ge=1, le=10_000_000, description="budget: feasible samples to draw")
     chunk_samples: int = Field(1000, ge=1, le=1_000_000, description="feasible samples per chunk (one Ray task)")
     seed: int = Field(0, ge=0, le=2**63 - 1, description="chunk k draws from random stream (seed, k)")
@@ -175,10 +181,14 @@ class EvaluationRequest(Strict):
 
     @field_validator("params")
     @classmethod
-    def _short_values(cls, v):
-        if any(len(k) > 32 or (isinstance(x, str) and len(x) > 32) for k, x in v.items()):
-            raise ValueError("parameter names and values are at most 32 characters")
-        return v
+    def _parsed_params(cls, v, info: ValidationInfo):
+        """Parse the values here (bounded grammar, graspgrid.params), before any reference lookup."""
+        if "sampler" not in info.data:
+            return v  # the sampler name itself is invalid, and reported
+        try:
+            return sampler_params(info.data["sampler"], v)
+        except SpecError as e:
+            raise ValueError(str(e)) from None
 
 
 class EvaluationSummary(Strict):

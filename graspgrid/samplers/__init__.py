@@ -12,10 +12,12 @@ quaternions (w, x, y, z).
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
 from ..errors import SpecError
+from ..params import check_number, parse_number
 from .antipodal import AntipodalSampler
 from .approach import ApproachSampler
 from .base import DrawResult, draw_feasible
@@ -41,21 +43,40 @@ CONFIGURATIONS = {
 }
 
 
-def parse_value(text: str) -> float | str:
-    """'0.5', 'pi/6', '2*pi', 'sobol' -> float or str (angles may be written with pi)."""
-    t = str(text).strip()
-    try:
-        return float(t)
-    except ValueError:
-        pass
-    expr = t.replace("π", "pi")
-    allowed = set("0123456789.+-*/() epi")
-    if expr and set(expr) <= allowed and "pi" in expr:
-        try:
-            return float(eval(expr, {"__builtins__": {}}, {"pi": math.pi}))  # noqa: S307 - charset checked
-        except Exception:
-            raise SpecError(f"not a number: {text!r}") from None
-    return t
+# Parameters whose value is a word, not a number; every other parameter is numeric.
+TEXT_PARAMS = frozenset({"qmc"})
+PARAM_NAMES = tuple(sorted({p for cls in SAMPLERS.values() for p in cls.PARAMS}))
+
+
+def parse_param(name: str, value) -> float | str:
+    """One parameter value -> float (numeric parameters) or str (``qmc``).
+
+    Numeric parameters take a number or a string of the bounded grammar of
+    :func:`graspgrid.params.parse_number` ('pi/6', '-pi/4', '0.5'); raises SpecError naming
+    the parameter and the reason. Ranges are the sampler's to check.
+    """
+    if name in TEXT_PARAMS:
+        return value.strip() if isinstance(value, str) else value
+    if isinstance(value, str):
+        return parse_number(name, value)
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):  # numpy scalars are Real too
+        raise SpecError(f"parameter {name!r}: expected a number or an expression like 'pi/6', got {value!r}")
+    return check_number(name, value)
+
+
+def sampler_params(name: str, params: dict | None) -> dict[str, float | str]:
+    """Check sampler ``name`` and its parameter names, and parse every value (:func:`parse_param`).
+
+    Cheap (no object needed): the REST model and the CLI call it before any other work.
+    """
+    if name not in SAMPLERS:
+        raise SpecError(f"unknown sampler {name!r}; known: {sorted(SAMPLERS)}")
+    cls = SAMPLERS[name]
+    params = dict(params or {})
+    unknown = set(params) - set(cls.PARAMS)
+    if unknown:
+        raise SpecError(f"sampler {name!r} has no parameter(s) {sorted(unknown)}; it takes {sorted(cls.PARAMS)}")
+    return {k: parse_param(k, v) for k, v in params.items()}
 
 
 def make_sampler(name: str, obj, gripper, *, seed: int = 0, params: dict | None = None):
@@ -63,14 +84,9 @@ def make_sampler(name: str, obj, gripper, *, seed: int = 0, params: dict | None 
 
     Raises SpecError for an unknown sampler, an unknown parameter or a value out of range.
     """
-    if name not in SAMPLERS:
-        raise SpecError(f"unknown sampler {name!r}; known: {sorted(SAMPLERS)}")
-    cls = SAMPLERS[name]
-    params = {k: parse_value(v) if isinstance(v, str) else v for k, v in (params or {}).items()}
-    unknown = set(params) - set(cls.PARAMS)
-    if unknown:
-        raise SpecError(f"sampler {name!r} has no parameter(s) {sorted(unknown)}; it takes {sorted(cls.PARAMS)}")
-    return cls(obj, gripper, np.random.default_rng(seed), **params)
+    params = sampler_params(name, params)
+    return SAMPLERS[name](obj, gripper, np.random.default_rng(seed), **params)
 
 
-__all__ = ["CONFIGURATIONS", "SAMPLERS", "DrawResult", "draw_feasible", "make_sampler", "parse_value"]
+__all__ = ["CONFIGURATIONS", "PARAM_NAMES", "SAMPLERS", "TEXT_PARAMS", "DrawResult", "draw_feasible", "make_sampler",
+           "parse_param", "sampler_params"]
