@@ -22,21 +22,19 @@ import tempfile
 import time
 from pathlib import Path
 
-import pyarrow.compute as pc
-import pyarrow.parquet as pq
 import ray
 
 from graspgrid.grid import GridSpec
 from graspgrid.pipeline import ChunkProcessor
+from graspgrid.simulation.spec import build_sim_spec, sim_spec_hash
 from graspgrid.store import load_stored_object
 from scheduler.store import ResultsStore
 
 from .cache import ProcessCache
-from graspgrid.simulation.spec import build_sim_spec, sim_spec_hash
 
 CACHE_SIZE = 4  # processors per worker process (each holds one object's BVH + grid plan)
 
-PROCESSORS: "ProcessCache[ChunkProcessor]" = ProcessCache(CACHE_SIZE, close=lambda p: p.close())
+PROCESSORS: ProcessCache[ChunkProcessor] = ProcessCache(CACHE_SIZE, close=lambda p: p.close())
 _stores: dict[str, ResultsStore] = {}
 _scratch: str | None = None
 
@@ -76,14 +74,12 @@ def run_chunk(store_uri: str, job_id: str, object_id: str, grid: dict, simulatio
     local = Path(summary.path)
     try:
         data = local.read_bytes()
-        table = pq.read_table(local)
     finally:
         local.unlink(missing_ok=True)
     relpath = local.relative_to(_scratch).as_posix()
     t2 = time.perf_counter()
     stored = store.write_chunk_bytes(job_id, relpath, data, k)
     t3 = time.perf_counter()
-    simulated, succeeded = _sim_counts(summary, table)
     return {
         "chunk": int(k),
         "relpath": stored.relpath,
@@ -92,8 +88,8 @@ def run_chunk(store_uri: str, job_id: str, object_id: str, grid: dict, simulatio
         "rows": int(summary.rows),
         "poses": int(summary.poses),
         "counts": {key: int(v) for key, v in summary.counts.items()},
-        "simulated": simulated,
-        "sim_succeeded": succeeded,
+        "simulated": int(summary.simulated),
+        "sim_succeeded": int(summary.succeeded),
         "attempt": attempt,
         "pid": os.getpid(),
         "seconds": round(t3 - t0, 6),
@@ -101,17 +97,6 @@ def run_chunk(store_uri: str, job_id: str, object_id: str, grid: dict, simulatio
         "compute_seconds": round(t2 - t1, 6),
         "store_seconds": round(t3 - t2, 6),
     }
-
-
-def _sim_counts(summary, table) -> tuple[int, int]:
-    """(simulated, succeeded = object still in the gripper) from the summary, or from the table's columns."""
-    if hasattr(summary, "simulated"):
-        return int(summary.simulated), int(getattr(summary, "succeeded", 0))
-    if "sim_status" not in table.column_names:
-        return 0, 0
-    simulated = table.num_rows - int(table.column("sim_status").null_count)
-    held = pc.fill_null(table.column("object_in_gripper"), False)
-    return simulated, int(pc.sum(pc.cast(held, "int64")).as_py() or 0)
 
 
 def cleanup_scratch() -> None:
