@@ -4,13 +4,13 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup run test test-all bench clean experiment
+.PHONY: setup run test test-all lint bench clean experiment
 
 $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) (Python 3.11) on PATH, or run make PYTHON=/path/to/python3.11"; exit 1; }
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -c constraints.txt -e '.[test]'
+	$(PY) -m pip install --quiet -c constraints.txt -e '.[test,lint]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -24,6 +24,45 @@ test: $(STAMP)
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m ''
+
+# Settings in pyproject.toml ([tool.ruff], [tool.mypy]). All three run; any failure fails the target.
+lint: $(STAMP)
+	@rc=0; \
+	$(VENV)/bin/ruff check . || rc=1; \
+	$(VENV)/bin/ruff format --check . || rc=1; \
+	$(VENV)/bin/mypy || rc=1; \
+	exit $$rc
+
+# Every benchmark in bench/ with quick settings (the scripts' defaults are the full measurements that
+# README.md quotes). Each script prints one JSON object as its last line; `make bench` keeps each script's
+# output in $(BENCH_DIR)/<name>.log and one line per script, {"script", "args", "result"}, in $(BENCH_OUT),
+# and prints those lines at the end. bench/compare_samplers.py is the experiment (`make experiment`).
+BENCH_DIR ?= results/bench
+BENCH_OUT := $(BENCH_DIR)/bench.jsonl
+BENCHES   := grid_sizes outcome_rates filter metrics samplers sim fidelity pipeline
+BENCH_ARGS_grid_sizes    := --objects 025_mug 037_scissors
+BENCH_ARGS_outcome_rates := --step 0.02 --level 1 025_mug
+BENCH_ARGS_filter        := --objects 025_mug --orientations 3 --pure-every 0
+BENCH_ARGS_metrics       := --refs 20000 --samples 60000 --brute 50 --workers 1
+BENCH_ARGS_samplers      := --objects 025_mug --n 50 --qmc none
+BENCH_ARGS_sim           := --objects 025_mug --n 50 --threads 1
+BENCH_ARGS_fidelity      := --n 100
+BENCH_ARGS_pipeline      := --step 0.02 --level 0 --no-sim
+BENCH_RECORD = $(PY) -c 'import json, sys; n, a, p = sys.argv[1:]; last = open(p).read().splitlines()[-1]; \
+	print(json.dumps({"script": n, "args": a, "result": json.loads(last)}))'
+
+define bench_one
+echo "== bench/$(1).py $(BENCH_ARGS_$(1))"; \
+{ $(PY) bench/$(1).py $(BENCH_ARGS_$(1)); echo $$? > $(BENCH_DIR)/$(1).rc; } | tee $(BENCH_DIR)/$(1).log; \
+if [ "$$(cat $(BENCH_DIR)/$(1).rc)" = 0 ] && $(BENCH_RECORD) bench/$(1).py "$(BENCH_ARGS_$(1))" $(BENCH_DIR)/$(1).log >> $(BENCH_OUT); \
+then :; else echo "bench/$(1).py failed (or its last line is not JSON)" >&2; failed="$$failed $(1)"; fi;
+endef
+
+bench: $(STAMP)
+	@mkdir -p $(BENCH_DIR); : > $(BENCH_OUT); failed=""; \
+	$(foreach b,$(BENCHES),$(call bench_one,$(b))) \
+	echo "== $(BENCH_OUT)"; cat $(BENCH_OUT); \
+	if [ -n "$$failed" ]; then echo "failed:$$failed" >&2; exit 1; fi
 
 # Every sampler on the YCB mug, sugar box and banana against a 2 cm / L = 2 reference (docs/sampler_comparison.md).
 experiment: $(STAMP)
