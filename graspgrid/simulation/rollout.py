@@ -2,10 +2,24 @@
 
 :class:`GraspSimulator` holds one compiled :class:`~graspgrid.simulation.model.GraspModel`
 per object and simulates any number of grasps (hand poses in the object frame) in
-batches through :class:`mujoco.rollout.Rollout`. Every grasp starts from a fully
-specified state (``mjSTATE_FULLPHYSICS`` plus a zero solver warm start), so its result
-depends only on its pose and the spec: bit-identical for any thread count and any
-grouping of grasps into batches.
+batches through :class:`~graspgrid.simulation.episode.EpisodeRunner` (``mujoco.rollout``,
+phase by phase). Every grasp starts from a fully specified state (``mjSTATE_FULLPHYSICS``
+plus a zero solver warm start) and each phase continues exactly from the previous one's
+end, so its result depends only on its pose and the spec: bit-identical for any thread
+count, any grouping of grasps into batches, and with or without early stopping.
+
+Episodes and early stopping
+---------------------------
+A grasp's episode ends at the end of the first phase (close, linear shake; the last phase
+ends every episode anyway) after which :func:`episode_decided` holds: its record so far is
+unstable (:func:`check_trajectory` raises) or :func:`trajectory_labels` of its record so
+far says the object is not in the gripper. A lost object is lost for good: there is no
+gravity here, so shaking the hand further could at most bring a drifting object back
+between the fingers by chance, which no real grasp would do. Every label is computed from
+the record up to the episode's end, whether or not the grasp was simulated past it
+(``early_stop=False`` simulates every phase of every grasp and cuts the record at the same
+place; ``early_stop=True``, the default, stops simulating it), so the knob changes speed,
+never results, and is not part of the spec.
 
 Divergence
 ----------
@@ -15,12 +29,11 @@ infinite sensor values, a non-monotonic clock (a reset), an object more than 100
 the hand (MuJoCo's "huge value"), an object speed relative to the
 hand above the spec's ``max_linear_speed`` / ``max_angular_speed``, or a MuJoCo warning
 (arena full, bad positions or accelerations) raised while that grasp ran. Warnings are
-collected with a MuJoCo warning handler during each rollout call; when a batch raised any,
-it is rerun grasp by grasp (same results: deterministic) so each warning lands on its own
-grasp. MuJoCo's auto-reset is off in the model, so bad states also stay in the record as
+collected with a MuJoCo warning handler and attributed to the grasp whose step raised
+them (see :mod:`~graspgrid.simulation.episode`). MuJoCo's auto-reset is off in the model, so bad states also stay in the record as
 NaN or huge values for the value checks. :meth:`GraspSimulator.simulate`
 catches it per grasp and records ``sim_status = "unstable"`` (object_in_gripper False,
-numbers null); one bad grasp never fails a chunk.
+numbers null, the error message as its reason); one bad grasp never fails a chunk.
 
 Labels (per grasp; ACRONYM's field names)
 ------------------------------------------
@@ -28,8 +41,11 @@ object_in_gripper : the object touches both fingers at the end of the episode.
 object_motion_during_closing_linear / _angular : ∫|v| dt [m] and ∫|ω| dt [rad] of the
     object's centre of mass / orientation relative to the hand during closing,
     computed as sums of per-step displacements and rotation angles.
-object_motion_during_shaking_linear / _angular : the same over both shakes.
-final_opening : distance between the pads at the end [m].
+object_motion_during_shaking_linear / _angular : the same over the shaking steps of the
+    episode (over the linear shake only when the object was lost there); null when the
+    object was lost during closing (no shaking step in its episode).
+final_opening : distance between the pads at the end of the episode [m].
+sim_unstable_reason : why an unstable grasp is unstable (null when ok).
 in_gripper_after_closing : (diagnostic, not written to chunk files) the object touched both
     fingers at the end of the closing phase; with object_in_gripper it tells grasps lost
     while closing from grasps lost while shaking.
@@ -40,12 +56,11 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import mujoco
-import mujoco.rollout
 import numpy as np
 
 from ..errors import SimulationDivergedError, SpecError
 from ..objects import GraspObject
+from .episode import EpisodeRunner
 from .model import SENSOR_LAYOUT, GraspModel, build_model
 from .spec import SimulationSpec
 
@@ -68,6 +83,7 @@ class SimulationResult:
     in_gripper_after_closing: np.ndarray | None = None  # (N,) bool, diagnostic (not a chunk column)
     reasons: dict[int, str] = field(default_factory=dict)  # grasp index -> why unstable
     seconds: float = 0.0
+    episode_steps: np.ndarray | None = None  # (N,) int, steps in each grasp's episode (diagnostic)
 
     def __len__(self) -> int:
         return len(self.status)
@@ -76,7 +92,8 @@ class SimulationResult:
     def empty(cls, n: int) -> "SimulationResult":
         nan = np.full(n, np.nan)
         return cls(
-            np.full(n, STATUS_OK, object), np.zeros(n, bool), *(nan.copy() for _ in range(5)), np.zeros(n, bool)
+            np.full(n, STATUS_OK, object), np.zeros(n, bool), *(nan.copy() for _ in range(5)), np.zeros(n, bool),
+            episode_steps=np.zeros(n, np.int64),
         )
 
     @property
@@ -102,6 +119,7 @@ class SimulationResult:
             "object_motion_during_shaking_linear": opt(self.shaking_linear),
             "object_motion_during_shaking_angular": opt(self.shaking_angular),
             "final_opening": opt(np.where(ok, self.final_opening, np.nan)),
+            "sim_unstable_reason": [None if v else self.reasons.get(i) or "unstable" for i, v in enumerate(ok)],
         }
 
 
@@ -109,8 +127,10 @@ class GraspSimulator:
     """Simulates grasps of one object. Not thread-safe; one per worker.
 
     obj : the object. spec : the simulation spec. nthread : rollout threads (1 = run on
-    the calling thread). batch_size : grasps per rollout call (memory ~ batch_size x
-    steps x 35 doubles). model : a prebuilt model (else built, decomposing the object).
+    the calling thread). batch_size : grasps per batch (memory ~ batch_size x steps x
+    nsensor doubles). model : a prebuilt model (else built, decomposing the object).
+    early_stop : stop simulating a grasp once its episode is decided (see the module
+    docstring); results are identical either way.
     """
 
     def __init__(
@@ -122,6 +142,7 @@ class GraspSimulator:
         batch_size: int = DEFAULT_BATCH,
         cache_dir=None,
         model: GraspModel | None = None,
+        early_stop: bool = True,
     ):
         self.spec = spec or SimulationSpec()
         self.gm = model or build_model(obj, self.spec, cache_dir=cache_dir)
@@ -129,15 +150,13 @@ class GraspSimulator:
             raise ValueError("nthread and batch_size must be >= 1")
         self.nthread = int(nthread)
         self.batch_size = int(batch_size)
-        m = self.gm.model
-        self._datas = [mujoco.MjData(m) for _ in range(self.nthread)]
-        self._pool = mujoco.rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
-        self._control = self.gm.controls[None]  # (1, nstep, nu), tiled over the batch
+        self.early_stop = bool(early_stop)
+        self._episodes = EpisodeRunner(self.gm.model, self.gm.controls, self.spec.phase_steps, self.nthread)
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.close()
-            self._pool = None
+        if self._episodes is not None:
+            self._episodes.close()
+            self._episodes = None
 
     def __enter__(self):
         return self
@@ -161,43 +180,24 @@ class GraspSimulator:
             bad = int(np.argmax(~np.all(np.isfinite(T), axis=(1, 2))))
             raise SpecError(f"hand pose {bad} has NaN/inf entries")
         res = SimulationResult.empty(len(T))
+        max_opening = self.gm.gripper.max_opening
+
+        def decided(record: np.ndarray, warning: str | None) -> bool:
+            return episode_decided(record, self.spec, max_opening, warning)
+
         for a in range(0, len(T), self.batch_size):
             idx = np.arange(a, min(a + self.batch_size, len(T)))
-            sens, warned = self._rollout(self.gm.initial_states(T[idx]), self._datas, self._pool)
-            if warned:  # attribute MuJoCo warnings to grasps: rerun them one at a time
-                for i in idx:
-                    s1, w1 = self._rollout(self.gm.initial_states(T[i : i + 1]), self._datas[:1], None)
-                    self._label(res, i, s1[0], w1)
-            else:
-                for j, i in enumerate(idx):
-                    self._label(res, i, sens[j], None)
+            episodes = self._episodes.run(self.gm.initial_states(T[idx]), decided, early_stop=self.early_stop)
+            for i, ep in zip(idx, episodes):
+                self._label(res, i, ep.record, ep.warning)
         res.seconds = time.perf_counter() - t0
         return res
 
     # ----------------------------------------------------------------- private
 
-    def _rollout(self, states: np.ndarray, datas, pool) -> tuple[np.ndarray, str | None]:
-        """Roll out ``states``; returns (B, nstep, nsensor) sensor records and the MuJoCo warnings raised, if any.
-
-        MuJoCo's rollout resets each thread's data per trajectory, so the data's warning
-        counters only describe the last one; instead a warning handler collects every
-        warning raised during the call (it also keeps MuJoCo from writing MUJOCO_LOG.TXT).
-        The handler is process-wide while the call runs and is reset to MuJoCo's default after.
-        """
-        m = self.gm.model
-        warm = np.zeros((len(states), m.nv))
-        messages: list[str] = []
-        mujoco.set_mju_user_warning(messages.append)
-        try:
-            if pool is None:
-                _, sens = mujoco.rollout.rollout(m, datas[0], states, self._control, initial_warmstart=warm)
-            else:
-                _, sens = pool.rollout(m, datas, states, self._control, initial_warmstart=warm)
-        finally:
-            mujoco.set_mju_user_warning(None)
-        return sens, ("; ".join(sorted(set(messages))) or None)
-
     def _label(self, res: SimulationResult, i: int, sens: np.ndarray, warning: str | None) -> None:
+        """Labels of grasp ``i`` from its episode's record ``sens`` (T_i, nsensor) into ``res``."""
+        res.episode_steps[i] = len(sens)
         try:
             check_trajectory(sens, self.spec, warning)
         except SimulationDivergedError as e:
@@ -209,8 +209,9 @@ class GraspSimulator:
         res.object_in_gripper[i] = lab["object_in_gripper"]
         res.closing_linear[i] = lab["closing_linear"]
         res.closing_angular[i] = lab["closing_angular"]
-        res.shaking_linear[i] = lab["shaking_linear"]
-        res.shaking_angular[i] = lab["shaking_angular"]
+        shaken = len(sens) > self.spec.phase_steps[0] or len(sens) == self.spec.total_steps
+        res.shaking_linear[i] = lab["shaking_linear"] if shaken else np.nan
+        res.shaking_angular[i] = lab["shaking_angular"] if shaken else np.nan
         res.final_opening[i] = lab["final_opening"]
         res.in_gripper_after_closing[i] = lab["in_gripper_after_closing"]
 
@@ -271,6 +272,22 @@ def trajectory_labels(sens: np.ndarray, spec: SimulationSpec, max_opening: float
         "shaking_angular": float(dth[n_close:].sum()),
         "final_opening": float(max(0.0, max_opening - q.sum())),
     }
+
+
+def episode_decided(sens: np.ndarray, spec: SimulationSpec, max_opening: float, warning: str | None = None) -> bool:
+    """Whether a grasp's episode ends with the (T, nsensor) record so far (T = a phase end).
+
+    True when the record is unstable (:func:`check_trajectory` raises) or
+    :func:`trajectory_labels` of it says the object is not in the gripper: both stay so
+    for the rest of the episode by definition (see the module docstring), so the labels
+    are those of this record. ``trajectory_labels`` must therefore accept a record that
+    ends at any phase end.
+    """
+    try:
+        check_trajectory(sens, spec, warning)
+    except SimulationDivergedError:
+        return True
+    return not trajectory_labels(sens, spec, max_opening)["object_in_gripper"]
 
 
 def simulate_grasps(

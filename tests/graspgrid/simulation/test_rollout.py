@@ -47,9 +47,9 @@ def test_results_bit_identical_for_threads_and_batches(box, sim_cache):
     with GraspSimulator(box, spec, nthread=2, batch_size=5, cache_dir=sim_cache) as s3:
         alone = s3.simulate(T[3:4])
     for x, y in zip(_arrays(ref), _arrays(rev)):
-        assert np.array_equal(x, y[::-1])
+        assert np.array_equal(x, y[::-1], equal_nan=x.dtype.kind == "f")
     for x, y in zip(_arrays(ref), _arrays(alone)):
-        assert np.array_equal(x[3:4], y)
+        assert np.array_equal(x[3:4], y, equal_nan=x.dtype.kind == "f")
     # the mixture really mixes outcomes
     assert 0 < ref.object_in_gripper.sum() < len(T)
 
