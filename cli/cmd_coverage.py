@@ -55,13 +55,12 @@ def run(args: argparse.Namespace) -> int:
     from graspgrid.metrics import GridCells, PoseIndex, coverage_report, cov1
     from graspgrid.poses_io import load_pose_set
     from graspgrid.reference import load_reference
-    from graspgrid.so3 import so3_grid
 
     eps = [parse_eps(e) for e in (args.eps or DEFAULT_EPS)]
     t0 = time.perf_counter()
     ref = load_reference(args.reference)
     st, sq, success = load_pose_set(args.samples)
-    grid = GridCells(ref.spec.step, so3_grid(ref.spec.so3_level))
+    grid = GridCells(ref.spec.step, ref.spec.orientations())
     out = coverage_report(ref.positions, ref.quats, st, sq, eps, grid=grid, sample_success=success,
                           workers=args.workers)
     out.update({"reference": str(args.reference), "reference_labels": ref.labels, "object_id": ref.object_id,
@@ -70,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         from graspgrid.robustness import GridRobustness
 
         re = parse_eps(args.robust_eps)
-        gr = GridRobustness(ref.spec.step, so3_grid(ref.spec.so3_level), (ref.orientation, ref.ijk))
+        gr = GridRobustness(ref.spec.step, ref.spec.orientations(), (ref.orientation, ref.ijk))
         keep = gr.robust_set(re, args.gamma)
         d = PoseIndex(st, sq, workers=args.workers).nearest(ref.positions[keep], ref.quats[keep], max_distance=max(eps))[0]
         out["robust"] = {"eps": re, "gamma": args.gamma, "size": int(len(keep)),

@@ -43,7 +43,7 @@ import numpy as np
 
 from .errors import ChunkRangeError, SpecError
 from .gripper import GripperDescription, get_gripper
-from .so3 import MAX_LEVEL, so3_grid
+from .so3 import CONVENTIONS, LEGACY, MAX_LEVEL, YERSHOVA, so3_grid
 from .transforms import quat_to_matrix
 
 GRID_SCHEMA_VERSION = 1
@@ -63,12 +63,16 @@ class GridSpec:
     so3_level : Hopf grid level L (72 * 8^L orientations; L = 3 is 7.5°).
     chunk_size : grasp ids per chunk.
     gripper : name of the gripper description the bound and filters use.
+    so3_convention : component order of the Hopf grid (:mod:`graspgrid.so3`): "yershova"
+        (default, the paper's rotations) or "legacy" (specs stored without the field; their
+        hashes are unchanged, so older results stay readable under their own hash).
     """
 
     step: float = DEFAULT_STEP
     so3_level: int = DEFAULT_LEVEL
     chunk_size: int = DEFAULT_CHUNK_SIZE
     gripper: str = "franka_panda"
+    so3_convention: str = YERSHOVA
 
     def __post_init__(self) -> None:
         if not (isinstance(self.step, (int, float)) and math.isfinite(self.step)):
@@ -83,14 +87,20 @@ class GridSpec:
             raise SpecError(f"chunk_size must be an integer, got {self.chunk_size!r}")
         if not MIN_CHUNK <= self.chunk_size <= MAX_CHUNK:
             raise SpecError(f"chunk_size must be in [{MIN_CHUNK}, {MAX_CHUNK}], got {self.chunk_size}")
+        if self.so3_convention not in CONVENTIONS:
+            raise SpecError(f"so3_convention must be one of {CONVENTIONS}, got {self.so3_convention!r}")
         object.__setattr__(self, "step", float(self.step))
         get_gripper(self.gripper)  # validates the name
 
     def gripper_description(self) -> GripperDescription:
         return get_gripper(self.gripper)
 
+    def orientations(self) -> np.ndarray:
+        """(72 * 8^L, 4) read-only quaternions (w,x,y,z): orientation index -> rotation."""
+        return so3_grid(self.so3_level, self.so3_convention)
+
     def to_dict(self) -> dict:
-        return {
+        d = {
             "schema": GRID_SCHEMA_VERSION,
             "step": self.step,
             "so3_level": self.so3_level,
@@ -98,10 +108,17 @@ class GridSpec:
             "gripper": self.gripper,
             "gripper_hash": self.gripper_description().content_hash(),
         }
+        if self.so3_convention != LEGACY:  # legacy specs keep the dict, hence the hash, they always had
+            d["so3_convention"] = self.so3_convention
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "GridSpec":
-        return cls(step=d["step"], so3_level=d["so3_level"], chunk_size=d["chunk_size"], gripper=d["gripper"])
+        """Inverse of :meth:`to_dict`; a stored dict without ``so3_convention`` is a legacy grid."""
+        return cls(
+            step=d["step"], so3_level=d["so3_level"], chunk_size=d["chunk_size"], gripper=d["gripper"],
+            so3_convention=d.get("so3_convention", LEGACY),
+        )
 
     def content_hash(self) -> str:
         """Stable 16-hex-digit hash; changes when the grid, chunking or gripper geometry changes."""
@@ -140,7 +157,7 @@ class GridPlan:
     @classmethod
     def build(cls, object_bounds: np.ndarray, spec: GridSpec) -> "GridPlan":
         bounds = np.asarray(object_bounds, dtype=np.float64).reshape(2, 3)
-        quats = so3_grid(spec.so3_level)
+        quats = spec.orientations()
         lo_w, hi_w = position_bounds(bounds, quats, spec.gripper_description())
         lo = np.ceil(lo_w / spec.step).astype(np.int64)
         hi = np.floor(hi_w / spec.step).astype(np.int64)
@@ -202,7 +219,7 @@ class GridPlan:
     def poses(self, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Grasp ids -> (orientation (N,), positions (N,3) [m], quats (N,4) w,x,y,z)."""
         o, ijk = self.decode(ids)
-        return o, ijk * self.spec.step, so3_grid(self.spec.so3_level)[o]
+        return o, ijk * self.spec.step, self.spec.orientations()[o]
 
     # --------------------------------------------------------------- chunks
 

@@ -46,7 +46,8 @@ def test_spec_hash_is_stable_and_sensitive():
 def test_spec_hash_is_pinned():
     """The hash is part of every results path: it must not drift between releases unless the schema bumps."""
     assert GridSpec().to_dict() == {"schema": 1, "step": 0.005, "so3_level": 3, "chunk_size": 131072,
-                                    "gripper": "franka_panda", "gripper_hash": franka_panda().content_hash()}
+                                    "gripper": "franka_panda", "gripper_hash": franka_panda().content_hash(),
+                                    "so3_convention": "yershova"}
 
 
 @pytest.mark.parametrize(

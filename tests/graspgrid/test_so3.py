@@ -90,3 +90,55 @@ def test_hopf_coordinates_give_rotations():
 def test_bad_levels_are_rejected(bad):
     with pytest.raises(SpecError):
         so3_grid(bad)
+
+
+# Level 0 of the paper's grid, from the formula alone: the 12 HEALPix base pixels at N_side = 1
+# in nested order (cos θ, φ in degrees: faces 0-3 north, 4-7 equator, 8-11 south), times
+# ψ_k = (k + 1/2) 2π/6, the Hopf tuple read as (x, y, z, w) as Yershova's reference files store it.
+LEVEL0_PIXELS = [
+    (2 / 3, 45), (2 / 3, 135), (2 / 3, 225), (2 / 3, 315),
+    (0.0, 0), (0.0, 90), (0.0, 180), (0.0, 270),
+    (-2 / 3, 45), (-2 / 3, 135), (-2 / 3, 225), (-2 / 3, 315),
+]
+
+
+def _paper_level0() -> np.ndarray:
+    rows = []
+    for cos_theta, phi_deg in LEVEL0_PIXELS:
+        theta, phi = math.acos(cos_theta), math.radians(phi_deg)
+        for k in range(6):
+            psi = (k + 0.5) * 2 * math.pi / 6
+            x = math.cos(theta / 2) * math.cos(psi / 2)
+            y = math.cos(theta / 2) * math.sin(psi / 2)
+            z = math.sin(theta / 2) * math.cos(phi + psi / 2)
+            w = math.sin(theta / 2) * math.sin(phi + psi / 2)
+            rows.append((w, x, y, z))
+    return np.array(rows)
+
+
+def test_level0_is_the_papers_grid_row_by_row():
+    q = so3_grid(0)
+    ref = _paper_level0()
+    # the same rotation in the same row (q and -q are one rotation)
+    assert np.allclose(np.abs(np.sum(q * ref, axis=1)), 1.0, atol=1e-12)
+
+
+def test_legacy_convention_is_a_different_set_of_the_same_size():
+    new, old = so3_grid(1), so3_grid(1, "legacy")
+    assert new.shape == old.shape == (576, 4)
+    nearest = np.degrees(2 * np.arccos(np.clip(np.abs(new @ old.T).max(axis=1), 0, 1)))
+    assert nearest.max() > 20  # up to 23.9° apart at L = 1
+    with pytest.raises(SpecError):
+        so3_grid(0, "xyzw")
+
+
+def test_grid_spec_convention_and_hash_compatibility():
+    from graspgrid.grid import GridSpec
+
+    legacy = GridSpec(step=0.01, so3_level=1, chunk_size=4096, so3_convention="legacy")
+    assert "so3_convention" not in legacy.to_dict()  # legacy specs keep their old dict, hence their old hash
+    assert GridSpec.from_dict(legacy.to_dict()) == legacy
+    new = GridSpec(step=0.01, so3_level=1, chunk_size=4096)
+    assert new.so3_convention == "yershova" and new.content_hash() != legacy.content_hash()
+    assert GridSpec.from_dict(new.to_dict()) == new
+    assert np.array_equal(new.orientations(), so3_grid(1))
