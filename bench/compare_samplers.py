@@ -1,4 +1,4 @@
-"""Compare every sampler configuration on several YCB objects against a coarse dense reference (issue 6 part 4).
+"""Compare every sampler configuration on several YCB objects against a coarse dense reference.
 
 Per object:
 

@@ -1,4 +1,4 @@
-"""Benchmark of the grasp simulation on YCB objects (issue 3).
+"""Benchmark of the grasp simulation on YCB objects.
 
 For each object: draw random grasp ids of its default grid (5 mm, SO(3) level 3), keep
 the first ``--n`` feasible ones (the collision filter), simulate them with the default

@@ -1,4 +1,4 @@
-"""Evaluating one sampler against one dense reference (Eppner et al. 2019, Sec. 4; issue 6 parts 3–4).
+"""Evaluating one sampler against one dense reference (Eppner et al. 2019, Sec. 4).
 
 Two pure steps, so the same code runs in one process and as a distributed job
 (``workers/eval_task.py`` runs step 1 per chunk on Ray and step 2 once at the end):

@@ -49,7 +49,7 @@ Metrics (R = successful reference grasps, S = samples; all poses hand-in-object)
 * ``precision``: share of samples that succeeded (their simulation labels); without
   labels, ``grid_precision`` estimates it as the share of samples whose grid cell is a
   successful grid grasp.
-The issue restates only cov1's definition; cov2/cov3 are defined here as the two
+cov1 is the paper's coverage; cov2/cov3 are defined here as the two
 ε-free coverages a dense *grid* reference supports, and documented as such.
 Robustness is in :mod:`graspgrid.robustness`.
 """

@@ -1,4 +1,4 @@
-"""Planning sampler-evaluation jobs (issue 6 part 3; no Ray here).
+"""Planning sampler-evaluation jobs (no Ray here).
 
 An evaluation runs sampler S with paper-named parameters up to a budget of ``n``
 feasible samples for the object of a *finished* grid job (the dense reference), in

@@ -31,7 +31,7 @@ SAMPLERS = {
     "antipodal": AntipodalSampler,
 }
 
-# The configurations the paper evaluates (and the issue requires), pseudo-random; `+qmc=sobol` variants in bench.
+# The configurations the paper evaluates, pseudo-random; `+qmc=sobol` variants in bench.
 CONFIGURATIONS = {
     "uniform": ("uniform", {}),
     "zhou": ("zhou", {}),

@@ -1,4 +1,4 @@
-"""Grasp simulation in MuJoCo (issue 3): label feasible grasps the way the paper did with FleX.
+"""Grasp simulation in MuJoCo: label feasible grasps the way the paper did with FleX.
 
 * :mod:`.spec` — :class:`SimulationSpec`, every number that decides a label (stored with results).
 * :mod:`.decomposition` — CoACD convex decomposition, cached by mesh hash and settings.
