@@ -1,0 +1,127 @@
+"""``graspgrid export``: a finished job's grasps as an ACRONYM h5, a GraspGen JSON or an npz file.
+
+``graspgrid export JOB --format acronym|graspgen|npz --out PATH [--store DIR]`` reads the
+job's manifest (``jobs/<JOB>/manifest.json``, written when the job finishes) and its
+committed chunk files from the results store, and writes the file atomically (refusing
+an existing one unless ``--force``). Selection: ``--successes-only`` (held through
+shaking), ``--include-unsimulated`` (also feasible poses with no simulation, labels -1),
+``--max N --seed S`` (a deterministic subsample). One progress line per chunk file on
+stderr (``--quiet``: none); a JSON summary on stdout. Formats: :mod:`graspgrid.export`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from graspgrid.errors import SpecError
+from graspgrid.export import FORMATS, QUALITY_SOURCE, ExportOptions
+from .common import print_json
+
+
+class UnknownJobError(SpecError):
+    """No job of that id in the results store."""
+
+
+def register(sub) -> None:
+    p = sub.add_parser("export", help="export a job's grasps (ACRONYM h5, GraspGen JSON, npz)")
+    p.add_argument("job", metavar="JOB", help="job id (32 hex digits)")
+    p.add_argument("--format", required=True, choices=sorted(FORMATS), help="output format")
+    p.add_argument("--out", type=Path, required=True, help="output file")
+    p.add_argument("--store", default="results", help="results store: directory or pyarrow.fs URI (default ./results)")
+    p.add_argument("--successes-only", action="store_true", help="only grasps held through shaking")
+    p.add_argument("--include-unsimulated", action="store_true",
+                   help="also feasible poses that were not simulated (label -1, motions NaN)")
+    p.add_argument("--max", type=int, default=None, metavar="N", help="at most N grasps, drawn at random (see --seed)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the --max subsample (default 0)")
+    p.add_argument("--quality-source", default=QUALITY_SOURCE,
+                   help=f"ACRONYM grasps/qualities/<source> group name (default {QUALITY_SOURCE})")
+    p.add_argument("--no-flex-alias", action="store_true",
+                   help="ACRONYM: do not also link the labels as grasps/qualities/flex (what ACRONYM tools read)")
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=run)
+
+
+def job_manifest(store, job_id: str) -> dict:
+    """The finished job's manifest; UnknownJobError / SpecError (not finished, not a grid job) otherwise."""
+    from graspgrid.errors import ChunkFileError
+    from graspgrid.store import check_id
+
+    try:
+        check_id("job id", job_id)
+    except ChunkFileError:
+        raise UnknownJobError(f"unknown job {job_id!r}: not a job id") from None
+    try:
+        m = store.read_manifest(job_id)
+    except FileNotFoundError:
+        state = _ledger_state(store, job_id)
+        if state is None and store.list_chunk_files(job_id):
+            state = "running"
+        if state is not None:
+            raise SpecError(f"job {job_id} has not finished ({state}): export it when it is done") from None
+        raise UnknownJobError(f"unknown job {job_id!r}: not in the results store {store.display_uri}") from None
+    if (m.get("spec") or {}).get("kind") == "evaluation" or "grid" not in (m.get("spec") or {}):
+        raise SpecError(f"{job_id} is an evaluation, not a grid job: its samples are in its dataset and missed.parquet")
+    return m
+
+
+def _ledger_state(store, job_id: str) -> str | None:
+    """The job's state in the store's own ledger (``<store>/ledger.sqlite``, local stores), or None."""
+    path = Path(store.root) / "ledger.sqlite"
+    if not (store.is_local and path.is_file()):
+        return None
+    from scheduler.ledger import Ledger
+
+    ledger = Ledger(str(path))
+    try:
+        job = ledger.get_job(job_id)
+    finally:
+        ledger.close()
+    return None if job is None else job["state"]
+
+
+def options_from_args(args) -> ExportOptions:
+    return ExportOptions(successes_only=args.successes_only, include_unsimulated=args.include_unsimulated,
+                         max_grasps=args.max, seed=args.seed, quality_source=args.quality_source,
+                         flex_alias=not args.no_flex_alias)
+
+
+def run(args: argparse.Namespace) -> int:
+    from graspgrid.export import ExportObject, chunk_dataset, export_grasps
+    from graspgrid.store import load_stored_object
+    from scheduler.store import ResultsStore
+
+    options = options_from_args(args)
+    store = ResultsStore(args.store)
+    m = job_manifest(store, args.job)
+    spec = m["spec"]
+    if spec.get("simulation") is None and args.successes_only:
+        raise SpecError(f"job {args.job} was not simulated, so it has no successes to export (drop --successes-only)")
+    if m["state"] != "succeeded":
+        print(f"graspgrid export: warning: job {args.job} ended {m['state']}: exporting its "
+              f"{m['chunks_committed']} of {m['num_chunks']} committed chunks", file=sys.stderr)
+    obj = ExportObject.from_object(load_stored_object(store, spec["object_id"]), spec.get("simulation"))
+    base = store.dataset_dir(args.job)
+    dataset = chunk_dataset(store.fs, [f"{base}/{c['relpath']}" for c in m["chunks"]])
+    summary = export_grasps(dataset, args.format, args.out, obj, simulation_spec=spec.get("simulation"),
+                            grid_spec=spec["grid"], job_id=args.job, options=options, overwrite=args.force,
+                            progress=None if args.quiet else _progress_printer(sys.stderr))
+    print_json({**summary.to_dict(), "job_id": args.job, "job_state": m["state"]})
+    return 0
+
+
+def _progress_printer(stream):
+    """progress(done, total, rows): one line per chunk; on a terminal the line is rewritten in place."""
+    tty = stream.isatty()
+
+    def progress(done: int, total: int, rows: int) -> None:
+        line = f"export: chunk {done}/{total}, {rows:,} grasps"
+        if tty:
+            stream.write("\r" + line + ("\n" if done == total else ""))
+        else:
+            stream.write(line + "\n")
+        stream.flush()
+
+    return progress
