@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 from graspgrid.errors import SpecError
 from graspgrid.params import MAX_ABS, MAX_DEPTH, MAX_TEXT, check_number, parse_number
 
-FAST = settings(deadline=timedelta(milliseconds=500), max_examples=300,
+# deadline: a value that took long to parse fails the example; database=None: no .hypothesis/ in the checkout
+FAST = settings(deadline=timedelta(milliseconds=500), max_examples=300, database=None,
                 suppress_health_check=[HealthCheck.too_slow])
 
 
