@@ -11,6 +11,15 @@ object is a free body whose initial pose is the object's pose *in the hand frame
 ``inv(T_grasp)``. With no gravity this is physically the same as placing the hand at
 ``T_grasp`` in the object frame, and it makes the grasp pure state.
 
+The object body's frame is the object's centre of mass with the object frame's axes
+(the hull vertices are shifted by ``-com``), not the mesh's own origin. A mesh may lie
+metres from its origin (ACRONYM's meshes do); a body frame there would put the free
+joint's reference point metres from the solid, so every small rotation is a large
+translation of that point: MuJoCo's free-joint velocities become ill-conditioned and
+the position sensor would report the motion of a far point instead of the object's.
+With the body frame at the centre of mass the physics does not depend on where the
+mesh's origin is.
+
 Bodies, joints and actuators
 ----------------------------
 * ``hand`` — the palm boxes of :class:`~graspgrid.gripper.GripperDescription`, mass
@@ -74,8 +83,10 @@ class GraspModel:
     gripper: GripperDescription
     decomposition: Decomposition
     xml: str
+    com: np.ndarray  # (3,) object centre of mass in the object frame [m]: the object body's origin
 
     def __post_init__(self) -> None:
+        self.com = np.asarray(self.com, np.float64).reshape(3)
         m = self.model
         self.nstate = mujoco.mj_stateSize(m, STATE_SPEC)
         d = mujoco.MjData(m)
@@ -93,7 +104,8 @@ class GraspModel:
             raise ValueError(f"hand poses must be (N,4,4), got {T.shape}")
         R, t = T[:, :3, :3], T[:, :3, 3]
         Rinv = np.transpose(R, (0, 2, 1))
-        p = -np.einsum("nij,nj->ni", Rinv, t)
+        # the body origin is the centre of mass: its hand-frame position is inv(T) @ com
+        p = np.einsum("nij,nj->ni", Rinv, self.com[None, :] - t)
         q = matrix_to_quat(Rinv) if len(T) else np.zeros((0, 4))
         states = np.repeat(self.base_state[None, :], len(T), axis=0)
         states[:, self.object_state_slice] = np.concatenate([p, q], axis=1)
@@ -125,7 +137,8 @@ def build_model(
         model = mujoco.MjModel.from_xml_string(xml)
     except ValueError as e:
         raise MeshError(f"MuJoCo cannot compile the object model: {e}") from e
-    return GraspModel(model=model, spec=spec, gripper=gripper, decomposition=dec, xml=xml)
+    com = np.asarray(obj.mass_properties.center_of_mass, np.float64)
+    return GraspModel(model=model, spec=spec, gripper=gripper, decomposition=dec, xml=xml, com=com)
 
 
 # --------------------------------------------------------------------------- MJCF
@@ -152,8 +165,8 @@ def _object_inertial(obj: GraspObject, density: float) -> str:
     I = np.asarray(mp.inertia) * s
     # keep the tensor positive definite after rounding (thin objects)
     I = 0.5 * (I + I.T)
-    return (
-        f'<inertial pos="{_f(*mp.center_of_mass)}" mass="{_f(mass)}" '
+    return (  # at the body origin: the body frame is the centre of mass (module docstring)
+        f'<inertial pos="0 0 0" mass="{_f(mass)}" '
         f'fullinertia="{_f(I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])}"/>'
     )
 
@@ -181,9 +194,10 @@ def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescriptio
     travel = gripper.finger_travel
 
     meshes, geoms = [], []
+    com = np.asarray(obj.mass_properties.center_of_mass, np.float64)
     for i, (v, f) in enumerate(dec.hulls):
         meshes.append(
-            f'<mesh name="hull{i}" inertia="convex" vertex="{_f(*v.ravel())}" '
+            f'<mesh name="hull{i}" inertia="convex" vertex="{_f(*(v - com).ravel())}" '
             f'face="{" ".join(str(int(x)) for x in f.ravel())}"/>'
         )
         geoms.append(f'<geom name="object_hull{i}" type="mesh" mesh="hull{i}" class="object"/>')
