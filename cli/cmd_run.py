@@ -60,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
 
     from .scheduled import run_scheduled
 
-    ledger = Ledger(str(Path(args.out) / "ledger.sqlite"))
+    ledger = Ledger(str(Path(args.out) / "ledger.sqlite"), owner=True)  # one dispatcher per ledger
     register_object(ledger, store, obj)
     job, _ = submit_job(ledger, obj.object_id, spec, simulation)
     j, info, wall = run_scheduled(

@@ -23,6 +23,7 @@ from scheduler.store import ResultsStore
 from graspgrid.simulation.spec import build_sim_spec
 
 from .ledger import Ledger
+from .ledger_rows import JobRow
 
 MAX_JOB_POSES = 10**12  # a billion-grasp job is fine; a trillion is a typo
 
@@ -33,6 +34,14 @@ class UnknownObjectError(SpecError):
 
 class IdempotencyConflictError(SpecError):
     """An Idempotency-Key was reused with a different request body."""
+
+
+class JobTooLargeError(SpecError):
+    """The job's grid has more poses than the limit it was submitted under."""
+
+    def __init__(self, poses: int, limit: int):
+        super().__init__(f"the grid has {poses:,} poses, more than this service's limit of {limit:,}")
+        self.poses, self.limit = poses, limit
 
 
 def register_object(ledger: Ledger, store: ResultsStore, obj: GraspObject) -> dict:
@@ -56,8 +65,13 @@ def submit_job(
     include_rejected: bool = False,
     idempotency_key: str | None = None,
     max_poses: int = MAX_JOB_POSES,
-) -> tuple[dict, bool]:
-    """Plan and enqueue a job; returns (job row, created). Raises SpecError subclasses on bad input."""
+    max_active: int | None = None,
+) -> tuple[JobRow, bool]:
+    """Plan and enqueue a job; returns (job row, created).
+
+    Raises SpecError subclasses on bad input (:class:`JobTooLargeError` over ``max_poses``) and
+    :class:`~scheduler.ledger.ActiveJobLimitError` while ``max_active`` jobs are queued or running.
+    """
     meta = ledger.get_object(object_id)
     if meta is None:
         raise UnknownObjectError(f"unknown object id {object_id!r}: upload the mesh first (POST /v1/objects)")
@@ -70,15 +84,15 @@ def submit_job(
             return _same_request(j, request_hash), False
     plan = GridPlan.build(meta["bounds"], grid)
     if plan.total > max_poses:
-        raise SpecError(f"the grid has {plan.total:,} poses, more than this service's limit of {max_poses:,}")
+        raise JobTooLargeError(plan.total, max_poses)
     job, created = ledger.create_job(
         object_id=object_id, spec=spec, grid_hash=grid.content_hash(), num_chunks=plan.num_chunks,
-        total_poses=plan.total, idempotency_key=idempotency_key, request_hash=request_hash,
+        total_poses=plan.total, idempotency_key=idempotency_key, request_hash=request_hash, max_active=max_active,
     )
     return (job if created else _same_request(job, request_hash)), created
 
 
-def _same_request(job: dict, request_hash: str) -> dict:
+def _same_request(job: JobRow, request_hash: str) -> JobRow:
     if job["request_hash"] != request_hash:
         raise IdempotencyConflictError("this Idempotency-Key was already used for a different job request")
     return job

@@ -7,7 +7,10 @@ token required) objects, jobs and sampler evaluations (:mod:`service.routes_obje
 Error mapping: a core :class:`~graspgrid.errors.DeterministicError` (bad mesh, spec out of
 bounds) is 422 with its message; an unknown object or job 404; a reference job not finished yet 409; a reused Idempotency-Key
 with another body 409; a :class:`~graspgrid.errors.RetryableError` 503; a body over the
-limit 413.
+limit 413. Operator limits (:mod:`service.settings`) answer with the setting that raises them:
+a grid over ``GRASPGRID_MAX_JOB_POSES`` 422; ``GRASPGRID_MAX_ACTIVE_JOBS`` jobs already queued
+or running, or every CPU slot (``GRASPGRID_MAX_CPU_REQUESTS``) busy for ``GRASPGRID_CPU_WAIT_S``,
+429 with ``Retry-After``.
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ from fastapi.responses import JSONResponse
 
 from graspgrid.errors import DeterministicError, RetryableError
 from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError
-from scheduler.jobs import IdempotencyConflictError, UnknownObjectError
+from scheduler.jobs import IdempotencyConflictError, JobTooLargeError, UnknownObjectError
+from scheduler.ledger import ActiveJobLimitError
 
 from . import routes_evaluations, routes_jobs, routes_objects
 from .deps import Authorized, ControllerDep
@@ -105,6 +109,18 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     @app.exception_handler(DeterministicError)
     async def _bad_input(request: Request, exc: DeterministicError):
         return JSONResponse({"detail": f"{type(exc).__name__}: {exc}"}, status_code=422)
+    @app.exception_handler(JobTooLargeError)
+    async def _too_large(request: Request, exc: JobTooLargeError):
+        return JSONResponse({"detail": f"{type(exc).__name__}: {exc} (GRASPGRID_MAX_JOB_POSES): use a coarser step "
+                             "or a lower so3_level, or ask the operator to raise GRASPGRID_MAX_JOB_POSES"},
+                            status_code=422)
+
+    @app.exception_handler(ActiveJobLimitError)
+    async def _too_many(request: Request, exc: ActiveJobLimitError):
+        return JSONResponse({"detail": f"{type(exc).__name__}: {exc} (GRASPGRID_MAX_ACTIVE_JOBS): retry once one has "
+                             "finished, or ask the operator to raise GRASPGRID_MAX_ACTIVE_JOBS"},
+                            status_code=429, headers={"Retry-After": "30"})
+
 
     @app.exception_handler(RetryableError)
     async def _transient(request: Request, exc: RetryableError):
@@ -118,6 +134,8 @@ def serve(settings: Settings | None = None) -> None:
     import uvicorn
 
     settings = settings or Settings()
-    app = create_app(settings)
+    controller = Controller(settings)
+    controller.claim_ledger()  # refuse to start (LedgerLockedError, naming the holder's pid) before binding the port
+    app = create_app(settings, controller)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level="info", access_log=False,
                 timeout_graceful_shutdown=10)

@@ -12,6 +12,7 @@ from scheduler.store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
 
+from .cpu_slots import CpuSlots
 from .runtime import Controller
 from .settings import Settings
 
@@ -38,6 +39,10 @@ def get_scheduler(c: Annotated[Controller, Depends(get_controller)]) -> Schedule
     return c.scheduler
 
 
+def get_cpu_slots(c: Annotated[Controller, Depends(get_controller)]) -> CpuSlots:
+    return c.cpu
+
+
 def require_token(
     settings: Annotated[Settings, Depends(get_settings)],
     creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
@@ -56,6 +61,7 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 LedgerDep = Annotated[Ledger, Depends(get_ledger)]
 StoreDep = Annotated[ResultsStore, Depends(get_store)]
 SchedulerDep = Annotated[Scheduler, Depends(get_scheduler)]
+CpuSlotsDep = Annotated[CpuSlots, Depends(get_cpu_slots)]
 Authorized = Depends(require_token)
 IdempotencyKey = Annotated[str | None, Header(min_length=1, max_length=128, pattern=r"^[!-~]+$",
                                               description="retrying with the same key returns the first submission")]

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, field_validator, model_validator
 
 from graspgrid.errors import SpecError
 from graspgrid.evaluation import DEFAULT_EPS
 from graspgrid.grid import MAX_CHUNK, MAX_STEP, MIN_CHUNK, MIN_STEP
+from graspgrid.simulation.spec import SimulationSpec
 from graspgrid.params import MAX_TEXT
 from graspgrid.samplers import PARAM_NAMES, sampler_params
 from graspgrid.so3 import MAX_LEVEL
@@ -37,13 +38,21 @@ class GridRequest(Strict):
     gripper: Literal["franka_panda"] = "franka_panda"
 
 
+def _default_simulation() -> dict[str, Any]:
+    return SimulationSpec().to_dict()
+
+
 class JobRequest(Strict):
     object_id: str = Field(pattern=OBJECT_ID, description="id returned by POST /v1/objects")
     grid: GridRequest = Field(default_factory=GridRequest)
     chunk_size: int = Field(1 << 17, ge=MIN_CHUNK, le=MAX_CHUNK, description="grasp ids (poses) per chunk")
     simulation: dict[str, Any] | None = Field(
-        None, description="MuJoCo simulation spec (graspgrid.simulation.SimulationSpec fields); null: filter only"
+        default_factory=_default_simulation,
+        description="MuJoCo simulation spec (graspgrid.simulation.SimulationSpec fields). Omitted: the default "
+                    "SimulationSpec, as `graspgrid run` does; null: filter only, no simulation",
     )
+    simulate: bool = Field(True, description="simulate the feasible poses (default); false: filter only, like "
+                                             "`graspgrid run --no-simulate` (then leave `simulation` out or null)")
     include_rejected: bool = Field(False, description="also write collision/empty poses (default: feasible only)")
 
     @field_validator("simulation")
@@ -52,6 +61,14 @@ class JobRequest(Strict):
         if v is not None and len(v) > 64:
             raise ValueError("simulation spec has more than 64 fields")
         return v
+
+    @model_validator(mode="after")
+    def _simulate_or_not(self) -> "JobRequest":
+        if not self.simulate:
+            if "simulation" in self.model_fields_set and self.simulation is not None:
+                raise ValueError("simulate is false but a simulation spec was given: drop one of them")
+            self.simulation = None
+        return self
 
 
 class ChunkCounts(Strict):

@@ -12,6 +12,7 @@ from graspgrid.grid import GridSpec
 from scheduler.dispatch import manifest
 from scheduler.jobs import submit_job
 from scheduler.ledger import Ledger
+from scheduler.ledger_rows import ChunkSummary, JobRow
 
 from .deps import Authorized, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
 from .models import JobList, JobRequest, JobState, JobStatus, Manifest
@@ -21,7 +22,10 @@ JobId = Annotated[str, Path(max_length=64, description="job id (32 hex digits)")
 NOT_FOUND = {404: {"description": "unknown job"}}
 
 
-def job_status(ledger: Ledger, job: dict) -> JobStatus:
+def job_status(ledger: Ledger, job: JobRow, summary: ChunkSummary | None = None) -> JobStatus:
+    """The API view of a ledger row; ``summary`` (from :meth:`Ledger.chunk_summaries`) saves its two queries."""
+    if summary is None:
+        summary = ledger.chunk_summaries([job["job_id"]])[job["job_id"]]
     now = time.time()
     elapsed = ((job["finished_at"] or now) - job["started_at"]) if job["started_at"] else 0.0
     rate = job["poses_done"] / elapsed if elapsed > 0 else 0.0
@@ -36,11 +40,11 @@ def job_status(ledger: Ledger, job: dict) -> JobStatus:
                "empty": job["empty"], "collision": job["collision"], "simulated": job["simulated"],
                "succeeded": job["sim_succeeded"]},
         rows=job["rows"], throughput=round(rate, 3), eta_s=None if eta is None else round(eta, 3),
-        attempts=ledger.attempt_stats(job["job_id"]), error=job["error"], errors=ledger.job_errors(job["job_id"]),
+        attempts=summary.attempts.as_dict(), error=job["error"], errors=[e.as_dict() for e in summary.errors],
     )
 
 
-def _job_or_404(ledger: Ledger, job_id: str) -> dict:
+def _job_or_404(ledger: Ledger, job_id: str) -> JobRow:
     job = ledger.get_job(job_id)
     if job is None:
         raise HTTPException(404, f"unknown job {job_id!r}")
@@ -52,7 +56,8 @@ def _job_or_404(ledger: Ledger, job_id: str) -> dict:
 @router.post("", response_model=JobStatus, status_code=201,
              responses={200: {"description": "an earlier submission with this Idempotency-Key"},
                         404: {"description": "unknown object"}, 409: {"description": "Idempotency-Key reused"},
-                        422: {"description": "spec out of bounds (reason given)"}})
+                        422: {"description": "spec out of bounds, or a grid over GRASPGRID_MAX_JOB_POSES (reason given)"},
+                        429: {"description": "GRASPGRID_MAX_ACTIVE_JOBS jobs already queued or running (see Retry-After)"}})
 def create_job(
     req: JobRequest,
     response: Response,
@@ -61,10 +66,15 @@ def create_job(
     settings: SettingsDep,
     idempotency_key: IdempotencyKey = None,
 ) -> JobStatus:
-    """Plan a job (object, grid spec, chunk size, optional simulation) into chunks and queue it."""
+    """Plan a job (object, grid spec, chunk size, simulation) into chunks and queue it.
+
+    Without a `simulation` field the feasible poses are simulated with the default SimulationSpec, as
+    `graspgrid run` does; `"simulate": false` (or `"simulation": null`) filters only.
+    """
     grid = GridSpec(step=req.grid.step, so3_level=req.grid.so3_level, chunk_size=req.chunk_size, gripper=req.grid.gripper)
     job, created = submit_job(ledger, req.object_id, grid, req.simulation, include_rejected=req.include_rejected,
-                              idempotency_key=idempotency_key, max_poses=settings.max_job_poses)
+                              idempotency_key=idempotency_key, max_poses=settings.max_job_poses,
+                              max_active=settings.max_active_jobs)
     if created:
         scheduler.wake()
     else:
@@ -79,8 +89,10 @@ def list_jobs(
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
     state: JobState | None = None,
 ) -> JobList:
+    """A page of grid jobs, newest first (a constant number of ledger queries per page)."""
     jobs = ledger.list_jobs(limit=limit, offset=offset, state=state, kind="grid")
-    return JobList(jobs=[job_status(ledger, j) for j in jobs], limit=limit, offset=offset)
+    summaries = ledger.chunk_summaries([j.job_id for j in jobs])
+    return JobList(jobs=[job_status(ledger, j, summaries[j.job_id]) for j in jobs], limit=limit, offset=offset)
 
 
 @router.get("/{job_id}", response_model=JobStatus, responses=NOT_FOUND)

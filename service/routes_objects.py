@@ -5,13 +5,12 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Path, Query, Request
-from fastapi.concurrency import run_in_threadpool
 
 from graspgrid.errors import EmptyMeshError
 from graspgrid.objects import load_object
 from scheduler.jobs import register_object
 
-from .deps import Authorized, LedgerDep, StoreDep
+from .deps import Authorized, CpuSlotsDep, LedgerDep, StoreDep
 from .models import OBJECT_ID, MeshFormat, ObjectInfo
 
 router = APIRouter(prefix="/v1/objects", tags=["objects"], dependencies=[Authorized])
@@ -26,22 +25,33 @@ _MESH_BODY = {
 
 
 @router.post("", status_code=201, response_model=ObjectInfo, openapi_extra=_MESH_BODY,
-             responses={413: {"description": "body too large"}, 422: {"description": "not a usable mesh (reason given)"}})
+             responses={413: {"description": "body too large"}, 422: {"description": "not a usable mesh (reason given)"},
+                        429: {"description": "every CPU slot stayed busy (see Retry-After)"}})
 async def upload_object(
     request: Request,
     ledger: LedgerDep,
     store: StoreDep,
+    cpu: CpuSlotsDep,
     format: Annotated[MeshFormat, Query(description="mesh file format")],
     scale: Annotated[float | None, Query(gt=0, le=1000, description="multiply coordinates by this to get metres")] = None,
     name: Annotated[str | None, Query(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")] = None,
 ) -> ObjectInfo:
-    """Upload a mesh; it is repaired/validated into a closed solid and stored. Returns its content-hash id."""
+    """Upload a mesh; it is repaired/validated into a closed solid and stored. Returns its content-hash id.
+
+    The repair runs on a worker thread under the controller's CPU slots (GRASPGRID_MAX_CPU_REQUESTS): with
+    every slot busy the upload waits up to GRASPGRID_CPU_WAIT_S, then gets 429.
+    """
     body = await request.body()
     if not body:
         raise EmptyMeshError("the request body is empty: send the mesh file's bytes")
-    obj = await run_in_threadpool(load_object, body, file_type=format, scale=scale, name=name or "object")
-    meta = await run_in_threadpool(register_object, ledger, store, obj)
+    meta = await cpu.run(_load_and_register, ledger, store, body, format, scale, name or "object")
     return ObjectInfo(**{k: meta[k] for k in ObjectInfo.model_fields})
+
+
+def _load_and_register(ledger, store, body: bytes, file_type: str, scale: float | None, name: str) -> dict:
+    """Parse, repair and validate the mesh, store it and record it (CPU-heavy: on a worker thread)."""
+    obj = load_object(body, file_type=file_type, scale=scale, name=name)
+    return register_object(ledger, store, obj)
 
 
 @router.get("/{object_id}", response_model=ObjectInfo, responses={404: {"description": "unknown object"}})

@@ -12,6 +12,7 @@ from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
 from scheduler.raycluster import connect_ray
 
+from .cpu_slots import CpuSlots
 from .settings import Settings
 
 log = logging.getLogger("graspgrid.service")
@@ -26,13 +27,21 @@ class Controller:
         self.ledger: Ledger | None = None
         self.store: ResultsStore | None = None
         self.scheduler: Scheduler | None = None
+        self.cpu = CpuSlots(settings.max_cpu_requests, settings.cpu_wait_s)
+
+    def claim_ledger(self) -> Ledger:
+        """Open the ledger as its one owner (raises :class:`~graspgrid.errors.LedgerLockedError`
+        while another controller or dispatcher holds it); idempotent."""
+        if self.ledger is None:
+            d = os.path.dirname(os.path.abspath(self.settings.ledger))
+            os.makedirs(d, exist_ok=True)
+            self.ledger = Ledger(self.settings.ledger, owner=True)
+        return self.ledger
 
     def start(self) -> "Controller":
         s = self.settings
+        self.claim_ledger()  # first: a second controller on this ledger stops here, before touching Ray
         self.store = ResultsStore(s.store)
-        d = os.path.dirname(os.path.abspath(s.ledger))
-        os.makedirs(d, exist_ok=True)
-        self.ledger = Ledger(s.ledger)
         # ray.init installs its own SIGTERM handler (exit at once); keep the server's graceful one.
         prev = signal.getsignal(signal.SIGTERM) if threading.current_thread() is threading.main_thread() else None
         self.ray_info = connect_ray(s.ray_address, num_workers=s.local_workers, node_ip=s.node_ip)
@@ -49,4 +58,5 @@ class Controller:
         if self.scheduler:
             self.scheduler.stop()
         if self.ledger:
-            self.ledger.close()
+            self.ledger.close()  # releases the ledger lock
+            self.ledger = None

@@ -29,7 +29,16 @@ class Settings(BaseSettings):
     max_retries: int = Field(4, ge=0, le=100, description="Ray retries per chunk task (worker death, RetryableError)")
     max_submissions: int = Field(3, ge=1, le=100, description="controller resubmissions of a chunk after Ray gave up")
     max_body_bytes: int = Field(64 * MiB, ge=1024, le=4096 * MiB, description="largest request body [bytes]; larger: 413")
-    max_job_poses: int = Field(10**12, ge=1, description="largest grid a job may have [poses]")
+    # 2e10: five times the largest paper-resolution grid (5 mm / L = 3 on a YCB object, ~3.7e9 poses),
+    # room for a 5 mm / L = 4 grid of a mid-sized object; a 5 mm / L = 5 grid (~3e10 on a 10 cm box)
+    # is refused until the operator raises it.
+    max_job_poses: int = Field(20_000_000_000, ge=1, le=10**12,
+                               description="largest grid a job may have [poses]; larger: 422")
+    max_active_jobs: int = Field(16, ge=1, le=100_000,
+                                 description="jobs + evaluations queued or running at once; more: 429")
+    max_cpu_requests: int = Field(2, ge=1, le=256, description="requests doing CPU-heavy work (mesh upload, "
+                                  "evaluation planning) at once, each on a worker thread; others wait")
+    cpu_wait_s: float = Field(30.0, ge=0, le=3600, description="longest wait for a free CPU slot [s]; longer: 429")
     max_evaluation_samples: int = Field(10_000_000, ge=1, le=10_000_000,
                                         description="largest sample budget n an evaluation may ask for")
     public_docs: bool = Field(False, description="serve /docs and /openapi.json without the token")

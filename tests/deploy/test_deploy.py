@@ -199,7 +199,7 @@ def test_entrypoints_run_as_plain_processes(tmp_path):
             ply = trimesh.exchange.ply.export_ply(trimesh.creation.box(extents=(0.05, 0.05, 0.1)), encoding="binary")
             oid = api.post("/v1/objects", params={"format": "ply"}, content=ply).json()["object_id"]
             job = api.post("/v1/jobs", json={"object_id": oid, "grid": {"step": 0.02, "so3_level": 0},
-                                             "chunk_size": 4096}).json()
+                                             "chunk_size": 4096, "simulate": False}).json()
             deadline = time.monotonic() + 120
             while (j := api.get(f"/v1/jobs/{job['job_id']}").json())["state"] in ("queued", "running"):
                 assert time.monotonic() < deadline

@@ -124,7 +124,7 @@ def test_controller_sigkill_and_restart_resumes(ray_cluster, tmp_path, chaos_fea
             ply = trimesh.exchange.ply.export_ply(trimesh.creation.box(extents=(0.05, 0.05, 0.10)), encoding="binary")
             oid = api.post("/v1/objects", params={"format": "ply"}, content=ply).json()["object_id"]
             grid = {"step": CHAOS_GRID["step"], "so3_level": CHAOS_GRID["so3_level"]}
-            job_id = api.post("/v1/jobs", json={"object_id": oid, "grid": grid,
+            job_id = api.post("/v1/jobs", json={"object_id": oid, "grid": grid, "simulate": False,
                                                 "chunk_size": CHAOS_GRID["chunk_size"]}).json()["job_id"]
             seen = []
             while True:

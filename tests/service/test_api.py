@@ -50,7 +50,7 @@ def object_id(api):
 
 def _job_body(object_id, **over):
     body = {"object_id": object_id, "grid": {"step": TINY["step"], "so3_level": TINY["so3_level"]},
-            "chunk_size": TINY["chunk_size"]}
+            "chunk_size": TINY["chunk_size"], "simulate": False}  # filter only, unless a test asks to simulate
     body.update(over)
     return body
 
@@ -135,7 +135,7 @@ def simulated_job(api, object_id):
     """A finished filter + MuJoCo job of the box (4 chunks), the reference of the evaluation tests."""
     from graspgrid.simulation.spec import SimulationSpec
 
-    body = _job_body(object_id, chunk_size=4096, simulation=SimulationSpec().to_dict())
+    body = _job_body(object_id, chunk_size=4096, simulate=True, simulation=SimulationSpec().to_dict())
     r = api.post("/v1/jobs", json=body)
     assert r.status_code == 201, r.text
     j, _ = _poll(api, r.json()["job_id"], timeout=300)

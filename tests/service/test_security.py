@@ -64,7 +64,7 @@ def test_grid_beyond_limits_is_422(api, object_id, grid, chunk, needle):
 
 
 def test_simulation_spec_is_validated(api, object_id):
-    r = api.post("/v1/jobs", json=_job_body(object_id, simulation={"no_such_field": 1}))
+    r = api.post("/v1/jobs", json=_job_body(object_id, simulate=True, simulation={"no_such_field": 1}))
     assert r.status_code == 422 and "simulation" in r.text.lower()
 
 
