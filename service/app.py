@@ -28,7 +28,7 @@ from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError
 from scheduler.jobs import IdempotencyConflictError, JobTooLargeError, UnknownObjectError
 from scheduler.ledger import ActiveJobLimitError
 
-from . import routes_evaluations, routes_jobs, routes_objects
+from . import routes_evaluations, routes_export, routes_jobs, routes_objects
 from .deps import Authorized, ControllerDep
 from .middleware import BodySizeLimit
 from .models import Health
@@ -63,6 +63,7 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     app.include_router(routes_objects.router)
     app.include_router(routes_jobs.router)
     app.include_router(routes_evaluations.router)
+    app.include_router(routes_export.router)
 
     if not settings.public_docs:  # the schema and docs need the token too
         @app.get("/openapi.json", include_in_schema=False, dependencies=[Authorized])
