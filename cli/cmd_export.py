@@ -17,6 +17,7 @@ from pathlib import Path
 
 from graspgrid.errors import SpecError
 from graspgrid.export import FORMATS, QUALITY_SOURCE, ExportOptions
+
 from .common import print_json
 
 

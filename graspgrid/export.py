@@ -50,9 +50,10 @@ import os
 import re
 import time
 import zipfile
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable
+from typing import ClassVar
 
 import numpy as np
 import pyarrow as pa
@@ -122,7 +123,7 @@ class ExportObject:
     inertia: tuple[tuple[float, float, float], ...]
 
     @classmethod
-    def from_object(cls, obj, simulation_spec: dict | None, file: str | None = None) -> "ExportObject":
+    def from_object(cls, obj, simulation_spec: dict | None, file: str | None = None) -> ExportObject:
         """From a :class:`~graspgrid.objects.GraspObject` and the job's spec dict (None: the default spec's physics)."""
         from .simulation.spec import SimulationSpec
 
@@ -186,7 +187,6 @@ def export_grasps(dataset, fmt: str, out: str | os.PathLike, obj: ExportObject, 
     errors.
     """
     from .grid import GridSpec
-
     from .simulation.spec import build_sim_spec, sim_spec_hash
 
     if fmt not in FORMATS:
@@ -243,7 +243,7 @@ def export_grasps(dataset, fmt: str, out: str | os.PathLike, obj: ExportObject, 
         writer.cleanup()
         tmp.unlink(missing_ok=True)
     return ExportSummary(format=fmt, path=str(out), rows=rows, successes=successes, unsimulated=unsimulated,
-                         eligible=eligible, chunks=len(fragments), bytes=out.stat().st_size,
+                         eligible=seen if eligible is None else eligible, chunks=len(fragments), bytes=out.stat().st_size,
                          seconds=round(time.perf_counter() - t0, 3), sim_hash=sim_hash, flex_alias=alias)
 
 
@@ -265,11 +265,13 @@ def _eligible(batch: pa.RecordBatch, options: ExportOptions) -> np.ndarray:
     return np.asarray(pc.fill_null(keep, False).to_numpy(zero_copy_only=False), bool)
 
 
-def _choose_rows(fragments, options: ExportOptions) -> tuple[np.ndarray | None, int]:
-    """(sorted eligible-row numbers to keep, or None for all; the number of eligible rows)."""
+def _choose_rows(fragments, options: ExportOptions) -> tuple[np.ndarray | None, int | None]:
+    """(sorted eligible-row numbers to keep, or None for all; the number of eligible rows, None if not counted)."""
+    if options.max_grasps is None:
+        return None, None  # no subsample: no counting pass
     cols = ["outcome", "sim_status", "object_in_gripper"]
     n = sum(int(_eligible(b, options).sum()) for f in fragments for b in f.to_batches(columns=cols, batch_size=BATCH_ROWS))
-    if options.max_grasps is None or n <= options.max_grasps:
+    if n <= options.max_grasps:
         return None, n
     rng = np.random.default_rng(options.seed)
     return np.sort(rng.choice(n, size=options.max_grasps, replace=False)), n
@@ -399,7 +401,7 @@ def _json_values(a: np.ndarray) -> str:
 
 
 class _GraspGenWriter(_Writer):
-    ARRAYS = ("transforms", "object_in_gripper", "grasp_ids", "final_opening", *MOTION_FIELDS, "sim_status")
+    ARRAYS: ClassVar[tuple[str, ...]] = ("transforms", "object_in_gripper", "grasp_ids", "final_opening", *MOTION_FIELDS, "sim_status")
 
     def open(self) -> None:
         self.fh = {name: self._spool(name) for name in self.ARRAYS}
@@ -433,7 +435,7 @@ class _GraspGenWriter(_Writer):
 
 
 class _NpzWriter(_Writer):
-    ARRAYS = {"transforms": ((4, 4), "<f8"), "labels": ((), "|i1"), "motions": ((4,), "<f8"), "ids": ((), "<i8"),
+    ARRAYS: ClassVar[dict[str, tuple[tuple, str]]] = {"transforms": ((4, 4), "<f8"), "labels": ((), "|i1"), "motions": ((4,), "<f8"), "ids": ((), "<i8"),
               "final_opening": ((), "<f8"), "sim_status": ((), "|i1")}
 
     def open(self) -> None:
