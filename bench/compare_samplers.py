@@ -11,7 +11,7 @@ Per object:
 2. The successful grid grasps R are read with :func:`graspgrid.reference.load_reference`.
 3. Every configuration of :data:`graspgrid.samplers.CONFIGURATIONS` (plus Sobol variants of
    ``uniform`` and ``antipodal(pi/6,0)``, ``--no-sobol`` to skip) is evaluated with
-   :func:`graspgrid.evaluation.evaluate_sampler` (``simulate=True``, the default
+   :func:`graspgrid.evaluation.evaluate_sampler` (an ``EvaluationSpec`` with ``simulate=True``; the default
    :class:`~graspgrid.simulation.SimulationSpec`, the one the reference job used) on ``--n``
    feasible samples. Configurations run in up to ``--jobs`` (default 2) processes, one
    thread each; each finished evaluation is cached under ``<work>/<name>/eval/``
@@ -197,12 +197,13 @@ def _load(ref: str, dataset: str):
 def evaluate_one(task: dict) -> dict:
     """Run one (object, configuration) through evaluate_sampler with simulation; a JSON-able dict."""
     from graspgrid.evaluation import evaluate_sampler
+    from graspgrid.evaluation_spec import EvaluationSpec, RobustSpec
 
     t0 = time.perf_counter()
     obj, reference = _load(task["ref"], task["dataset"])
-    ev = evaluate_sampler(obj, reference, task["sampler"], task["params"], n=task["n"], seed=task["seed"],
-                          eps=task["eps"], simulate=True, robust_eps=task["robust_eps"], gamma=task["gamma"],
-                          workers=1)
+    spec = EvaluationSpec(sampler=task["sampler"], params=task["params"], n=task["n"], seed=task["seed"],
+                          eps=task["eps"], simulate=True, robust=RobustSpec(eps=task["robust_eps"], gamma=task["gamma"]))
+    ev = evaluate_sampler(obj, reference, spec, workers=1)
     d = ev.to_dict()
     total_cpu = float(d["cpu_seconds"][-1])  # the last checkpoint is n: sampling + filtering + simulation
     samp = d.get("sampling_cpu_seconds")

@@ -19,6 +19,7 @@ from rich.console import Console
 
 from graspgrid.errors import SpecError
 from graspgrid.evaluation import DEFAULT_EPS
+from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
 from .cmd_coverage import parse_eps
 from .cmd_run import DEFAULT_OUT
 from .cmd_sample import add_sampler_args, parse_params
@@ -38,6 +39,7 @@ def register(sub) -> None:
     p.add_argument("--gamma", type=float, default=0.5, help="robust set threshold γ (default 0.5)")
     p.add_argument("--missed", type=int, default=20, help="list this many farthest reference grasps (default 20)")
     p.add_argument("--no-simulate", action="store_true", help="do not simulate the samples (no precision)")
+    p.add_argument("--gripper", default="franka_panda", help="gripper of the samples: the reference's (default franka_panda)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results directory holding the reference job")
     p.add_argument("--workers", type=int, default=2, help="Ray workers of the embedded local Ray (default 2)")
     p.add_argument("--ray-address", default=None, help="run on this Ray cluster instead of an embedded one")
@@ -52,26 +54,26 @@ def run(args: argparse.Namespace) -> int:
     from .scheduled import run_scheduled
 
     params = parse_params(args.param, args.sampler)  # before opening the ledger
+    eps = [parse_eps(e) for e in args.eps] if args.eps else list(DEFAULT_EPS)
+    robust = None if args.robust_eps is None else {"eps": parse_eps(args.robust_eps), "gamma": args.gamma}
+    spec = EvaluationSpec(sampler=args.sampler, params=params, n=args.n, chunk_samples=args.chunk_samples,
+                          seed=args.seed, eps=eps, robust=robust, missed_k=args.missed,
+                          simulate=False if args.no_simulate else None, gripper=args.gripper)
     ledger_path = Path(args.out) / "ledger.sqlite"
     if not ledger_path.is_file():
         raise SpecError(f"{args.out} holds no ledger.sqlite: run the reference job there first (graspgrid run --out)")
     console = Console(stderr=True)
-    ledger, store = Ledger(str(ledger_path)), ResultsStore(args.out)
-    eps = [parse_eps(e) for e in args.eps] if args.eps else list(DEFAULT_EPS)
-    robust = None if args.robust_eps is None else {"eps": parse_eps(args.robust_eps), "gamma": args.gamma}
-    job, _ = submit_evaluation(
-        ledger, store, args.reference_job, sampler=args.sampler, params=params, n=args.n,
-        chunk_samples=args.chunk_samples, seed=args.seed, eps=eps, robust=robust, missed_k=args.missed,
-        simulate=False if args.no_simulate else None)
-    spec = job["spec"]
+    ledger, store = Ledger(str(ledger_path), owner=True), ResultsStore(args.out)  # one dispatcher per ledger
+    job, _ = submit_evaluation(ledger, store, args.reference_job, spec)
+    ev = EvaluationJobSpec.from_dict(job["spec"]).evaluation  # canonical params, simulate resolved
     j, info, wall = run_scheduled(
         ledger, store, job["job_id"], console, ray_address=args.ray_address, workers=args.workers,
-        headline=lambda info: f"[bold]graspgrid evaluate[/]: {args.sampler} {spec['params']} × {args.n:,} samples in "
-        f"{spec['num_sample_chunks']} chunks vs reference {args.reference_job} on Ray ({info['mode']}, "
+        headline=lambda info: f"[bold]graspgrid evaluate[/]: {ev.sampler} {dict(ev.params)} × {ev.n:,} samples in "
+        f"{ev.num_sample_chunks} chunks vs reference {args.reference_job} on Ray ({info['mode']}, "
         f"{info['cpus']} CPUs), evaluation {job['job_id']}")
     out = {"evaluation_id": j["job_id"], "state": j["state"], "reference_job_id": args.reference_job,
-           "sampler": args.sampler, "params": spec["params"], "n": args.n, "seconds": round(wall, 3),
-           "error": j["error"]}
+           "sampler": ev.sampler, "params": dict(ev.params), "n": ev.n, "spec_hash": ev.content_hash(),
+           "seconds": round(wall, 3), "error": j["error"]}
     if j["state"] == "succeeded":
         curves = json.loads(store.read_eval_file(j["job_id"], "curves.json"))
         base = Path(store.job_dir(j["job_id"]))

@@ -18,6 +18,8 @@ Two pure steps, so the same code runs in one process and as a distributed job
    grasp), robust coverage (cov1 against robust_{ε,γ}(R), :mod:`graspgrid.robustness`),
    and the reference grasps farthest from the final sample set ("missed grasps").
 
+What to compute is one :class:`~graspgrid.evaluation_spec.EvaluationSpec` (sampler, params,
+budget, seed, ε, robust set, gripper, ...), the same for both steps and both paths.
 :func:`evaluate_sampler` runs both in-process; :func:`plot_curves` draws Fig. 4-style
 PNGs (matplotlib Agg). ρ and ε in rad (1 mm ≙ 1°, :data:`graspgrid.metrics.RHO_UNIT`);
 positions [m], quaternions (w, x, y, z) of the ACRONYM hand frame in the object frame.
@@ -28,13 +30,18 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .errors import SpecError
 from .metrics import RHO_UNIT, GridCells, PoseIndex, cell_keys, cov1, grid_precision, missed_grasps
 from .reference import ReferenceSet
-from .so3 import so3_grid
+
+if TYPE_CHECKING:  # evaluation_spec imports DEFAULT_EPS from here
+    from .evaluation_spec import EvaluationSpec
 
 DEFAULT_EPS = (math.radians(5.0), math.radians(10.0))  # cov1 radii [rad]: 5 and 10 mm-deg
 
@@ -46,11 +53,6 @@ def log_checkpoints(n: int, count: int = 12, first: int = 10) -> list[int]:
     lo = min(first, n)
     pts = np.unique(np.round(np.logspace(np.log10(lo), np.log10(n), count)).astype(int))
     return [int(v) for v in pts]
-
-
-def chunk_sizes(n: int, chunk: int) -> list[int]:
-    """Feasible samples per chunk for a budget of ``n`` in chunks of ``chunk`` (the last may be smaller)."""
-    return [min(chunk, n - s) for s in range(0, n, chunk)]
 
 
 @dataclass
@@ -66,14 +68,20 @@ class SampleChunk:
     sim_columns: dict | None = None  # the chunk schema's simulation columns, when simulated
 
 
-def draw_sample_chunk(obj, gripper, sampler: str, params: dict | None, *, n: int, seed: int, chunk: int,
-                      feasibility, simulator=None, max_attempts: int | None = None) -> SampleChunk:
-    """Chunk ``chunk`` of ``n`` feasible samples from stream SeedSequence([seed, chunk]) (see the module docstring)."""
+def draw_sample_chunk(obj, spec: EvaluationSpec, chunk: int, *, feasibility, simulator=None,
+                      max_attempts: int | None = None) -> SampleChunk:
+    """Sample chunk ``chunk`` of ``spec``: its feasible samples from stream SeedSequence([spec.seed, chunk]).
+
+    ``spec.params`` should be canonical (:meth:`EvaluationSpec.with_canonical_params`); the
+    sampler and the gripper are the spec's. ``feasibility`` is the filter of ``obj`` and the
+    spec's gripper; ``simulator`` labels the samples when given. See the module docstring.
+    """
     from .samplers import draw_feasible, make_sampler
 
     c0 = time.process_time()
-    s = make_sampler(sampler, obj, gripper, seed=np.random.SeedSequence([int(seed), int(chunk)]), params=params)
-    r = draw_feasible(s, feasibility, n, max_attempts=max_attempts)
+    s = make_sampler(spec.sampler, obj, spec.gripper_description(),
+                     seed=np.random.SeedSequence([spec.seed, int(chunk)]), params=spec.params)
+    r = draw_feasible(s, feasibility, spec.samples_in_chunk(int(chunk)), max_attempts=max_attempts)
     c1 = time.process_time()
     success = cols = None
     if simulator is not None:
@@ -106,12 +114,13 @@ class Evaluation:
     robust: dict | None = None  # {"eps": rad, "gamma": share} of the robust set, if computed
     reference_labels: str = "simulated"
     sampling_cpu_seconds: list[float] | None = None  # cumulative, sampling + filtering only
+    spec_hash: str | None = None  # EvaluationSpec.content_hash() of the spec the curves were computed for
 
     def to_dict(self) -> dict:
         d = {k: getattr(self, k) for k in ("sampler", "params", "seed", "eps", "checkpoints", "cpu_seconds",
                                            "coverage", "robust_coverage", "precision", "grid_precision",
                                            "missed", "attempts", "robust_set_size", "references", "robust",
-                                           "reference_labels", "sampling_cpu_seconds")}
+                                           "reference_labels", "sampling_cpu_seconds", "spec_hash")}
         d["rho_unit"] = RHO_UNIT
         d["samples"] = int(len(self.positions))
         return json_safe(d)
@@ -128,48 +137,45 @@ def json_safe(x):
     return x
 
 
-def coverage_curves(reference: ReferenceSet, positions: np.ndarray, quats: np.ndarray, *, chunk_counts, chunk_cpu,
-                    sampler: str, params: dict, seed: int, success: np.ndarray | None = None, eps=DEFAULT_EPS,
-                    robust_eps: float | None = None, gamma: float = 0.5, checkpoints: list[int] | None = None,
-                    checkpoint_count: int = 12, missed_k: int = 20, attempts: int = 0,
-                    chunk_sampling_cpu=None, workers: int = -1) -> Evaluation:
-    """Curves of samples (positions (N,3) [m], quats (N,4)) against ``reference``; see the module docstring.
+def coverage_curves(reference: ReferenceSet, chunks: Sequence[SampleChunk], spec: EvaluationSpec, *,
+                    workers: int = -1) -> Evaluation:
+    """Curves of the sample ``chunks`` (in chunk order) against ``reference``, as ``spec`` asks; see the module docstring.
 
-    chunk_counts, chunk_cpu : samples and CPU-seconds of each chunk, in order (sum = N);
-    chunk_sampling_cpu : the sampling + filtering part of chunk_cpu (optional).
-    success : (N,) simulation labels, or None (then precision is None).
+    Each chunk brings its poses, candidate count and CPU-seconds; precision needs every
+    chunk's simulation labels (else it is None). ``spec.params`` are reported as given
+    (canonical in both callers). workers : threads of the nearest-neighbour queries (-1: all).
     """
-    P = np.asarray(positions, np.float64).reshape(-1, 3)
-    Q = np.asarray(quats, np.float64).reshape(-1, 4)
-    S = None if success is None else np.asarray(success, bool)
+    chunks = list(chunks)
+    P = np.concatenate([c.positions for c in chunks]).reshape(-1, 3) if chunks else np.zeros((0, 3))
+    Q = np.concatenate([c.quats for c in chunks]).reshape(-1, 4) if chunks else np.zeros((0, 4))
+    P, Q = np.asarray(P, np.float64), np.asarray(Q, np.float64)
+    labelled = bool(chunks) and all(c.success is not None for c in chunks)
+    S = np.concatenate([np.asarray(c.success, bool) for c in chunks]) if labelled else None
     n = len(P)
-    cum_n = np.concatenate([[0], np.cumsum(chunk_counts)]).astype(np.float64)
-    cum_cpu = np.concatenate([[0.0], np.cumsum(chunk_cpu)])
-    if int(cum_n[-1]) != n:
-        raise ValueError(f"chunk counts sum to {int(cum_n[-1])}, not to the {n} samples")
-    eps = [float(e) for e in np.atleast_1d(eps)]
-    cps = [c for c in (checkpoints or log_checkpoints(n, checkpoint_count)) if 1 <= c <= n]
+    cum_n = np.concatenate([[0], np.cumsum([len(c.positions) for c in chunks])]).astype(np.float64)
+    cum_cpu = np.concatenate([[0.0], np.cumsum([c.cpu_seconds for c in chunks])])
+    cum_s = np.concatenate([[0.0], np.cumsum([c.sampling_cpu_seconds for c in chunks])])
+    eps = list(spec.eps)
+    cps = [c for c in log_checkpoints(n, spec.checkpoints) if 1 <= c <= n]
     cpu_at = [float(np.interp(c, cum_n, cum_cpu)) for c in cps]
-    samp_at = None
-    if chunk_sampling_cpu is not None:
-        cum_s = np.concatenate([[0.0], np.cumsum(chunk_sampling_cpu)])
-        samp_at = [float(np.interp(c, cum_n, cum_s)) for c in cps]
+    samp_at = [float(np.interp(c, cum_n, cum_s)) for c in cps]
+    robust = spec.robust
 
-    grid_q = so3_grid(reference.spec.so3_level)
+    grid_q = reference.spec.orientations()
     cells = GridCells(reference.spec.step, grid_q)
     ref_keys = cell_keys(reference.orientation, reference.ijk, len(grid_q))
     samp_keys = cells.keys(P, Q) if n else np.zeros(0, np.int64)
     robust_pos = robust_q = robust_size = None
-    if robust_eps is not None:
+    if robust is not None:
         from .robustness import GridRobustness
 
         gr = GridRobustness(reference.spec.step, grid_q, (reference.orientation, reference.ijk))
-        keep = gr.robust_set(robust_eps, gamma)
+        keep = gr.robust_set(robust.eps, robust.gamma)
         robust_pos, robust_q = gr.ijk[keep] * reference.spec.step, gr.quats[gr.o[keep]]
         robust_size = int(len(keep))
 
     cov = {f"{e:.6g}": [] for e in eps}
-    rcov = {f"{e:.6g}": [] for e in eps} if robust_eps is not None else None
+    rcov = {f"{e:.6g}": [] for e in eps} if robust is not None else None
     prec, gprec, d_final = ([] if S is not None else None), [], None
     for c in cps:
         idx = PoseIndex(P[:c], Q[:c], workers=workers)
@@ -188,55 +194,47 @@ def coverage_curves(reference: ReferenceSet, positions: np.ndarray, quats: np.nd
         d_final = d
     missed = []
     if d_final is not None and len(d_final):
-        for i in missed_grasps(d_final, missed_k):
+        for i in missed_grasps(d_final, spec.missed_k):
             missed.append({"index": int(i), "distance": float(d_final[i]),
                            "position": reference.positions[i].tolist(), "quat": reference.quats[i].tolist()})
-    return Evaluation(sampler=sampler, params=dict(params), seed=int(seed), eps=eps, checkpoints=cps,
+    return Evaluation(sampler=spec.sampler, params=dict(spec.params), seed=spec.seed, eps=eps, checkpoints=cps,
                       cpu_seconds=cpu_at, coverage=cov, robust_coverage=rcov, precision=prec, grid_precision=gprec,
-                      missed=missed, positions=P, quats=Q, success=S, attempts=int(attempts),
+                      missed=missed, positions=P, quats=Q, success=S, attempts=int(sum(c.attempts for c in chunks)),
                       robust_set_size=robust_size, references=len(reference),
-                      robust=None if robust_eps is None else {"eps": float(robust_eps), "gamma": float(gamma)},
-                      reference_labels=reference.labels, sampling_cpu_seconds=samp_at)
+                      robust=None if robust is None else robust.to_dict(),
+                      reference_labels=reference.labels, sampling_cpu_seconds=samp_at, spec_hash=spec.content_hash())
 
 
-def evaluate_sampler(obj, reference: ReferenceSet, sampler: str, params: dict | None = None, *, n: int, seed: int = 0,
-                     eps=DEFAULT_EPS, chunk: int = 1000, simulate: bool = False, sim_spec=None,
-                     robust_eps: float | None = None, gamma: float = 0.5, checkpoints: list[int] | None = None,
-                     missed_k: int = 20, feasibility=None, workers: int = -1) -> Evaluation:
-    """Evaluate ``sampler`` (name and paper-named params) on ``obj`` against ``reference``, in this process.
+def evaluate_sampler(obj, reference: ReferenceSet, spec: EvaluationSpec, *, sim_spec=None, feasibility=None,
+                     workers: int = -1) -> Evaluation:
+    """Evaluate the sampler of ``spec`` on ``obj`` against ``reference``, in this process.
 
-    n : budget of feasible samples, drawn in chunks of ``chunk`` (chunk k from stream
-    (seed, k), as the distributed job draws them: same arguments, same samples).
-    simulate : label the samples in MuJoCo with ``sim_spec``.
+    Chunk k of ``spec.n`` feasible samples is drawn from stream (seed, k), as the
+    distributed job draws it: same spec, same samples, same curves. ``spec.simulate``
+    None simulates when the reference's labels are simulated; the samples are labelled
+    with ``sim_spec`` (default :class:`~graspgrid.simulation.spec.SimulationSpec`).
+    The gripper is the spec's; it must be the one the reference was computed with.
     """
     from .filtering import make_filter
-    from .gripper import get_gripper
-    from .samplers import make_sampler
 
-    gripper = get_gripper(reference.spec.gripper)
-    canonical = make_sampler(sampler, obj, gripper, seed=seed, params=params).params  # validates params
-    filt = feasibility if feasibility is not None else make_filter(obj, gripper, poses="scattered")
+    if spec.gripper != reference.spec.gripper:
+        raise SpecError(f"gripper: the evaluation names {spec.gripper!r}, but the reference was computed with "
+                        f"{reference.spec.gripper!r}")
+    simulate = spec.simulate if spec.simulate is not None else reference.labels == "simulated"
+    spec = replace(spec.with_canonical_params(obj), simulate=simulate)
+    filt = feasibility if feasibility is not None else make_filter(obj, spec.gripper_description(), poses="scattered")
     sim = None
     if simulate:
         from .simulation.rollout import GraspSimulator
 
         sim = GraspSimulator(obj, sim_spec)
-    parts: list[SampleChunk] = []
     try:
-        for k, m in enumerate(chunk_sizes(n, chunk)):
-            parts.append(draw_sample_chunk(obj, gripper, sampler, params, n=m, seed=seed, chunk=k,
-                                           feasibility=filt, simulator=sim))
+        parts = [draw_sample_chunk(obj, spec, k, feasibility=filt, simulator=sim)
+                 for k in range(spec.num_sample_chunks)]
     finally:
         if sim is not None:
             sim.close()
-    P = np.concatenate([p.positions for p in parts]) if parts else np.zeros((0, 3))
-    Q = np.concatenate([p.quats for p in parts]) if parts else np.zeros((0, 4))
-    S = np.concatenate([p.success for p in parts]) if parts and simulate else None
-    return coverage_curves(reference, P, Q, chunk_counts=[len(p.positions) for p in parts],
-                           chunk_cpu=[p.cpu_seconds for p in parts], sampler=sampler, params=canonical, seed=seed,
-                           success=S, eps=eps, robust_eps=robust_eps, gamma=gamma, checkpoints=checkpoints,
-                           missed_k=missed_k, attempts=sum(p.attempts for p in parts),
-                           chunk_sampling_cpu=[p.sampling_cpu_seconds for p in parts], workers=workers)
+    return coverage_curves(reference, parts, spec, workers=workers)
 
 
 def sampler_label(sampler: str, params: dict) -> str:

@@ -35,7 +35,8 @@ import time
 import ray
 from ray.exceptions import RayTaskError, TaskCancelledError
 
-from graspgrid.errors import DeterministicError, RetryableError
+from graspgrid.errors import DeterministicError, RetryableError, SpecError
+from graspgrid.evaluation_spec import EvaluationJobSpec
 from scheduler.store import ResultsStore
 
 from .ledger import Ledger
@@ -149,10 +150,16 @@ class Scheduler:
         if spec.get("kind") == "evaluation":
             from workers.eval_task import final_task, sample_chunk_task
 
-            if k == spec["num_sample_chunks"]:  # the gated last chunk: score what the ledger says is committed
-                ref = final_task.options(**opts).remote(self.store.uri, job_id, spec, k, self.ledger.committed(job_id))
+            try:
+                job = EvaluationJobSpec.from_dict(spec)
+            except SpecError as e:  # a stored spec this version cannot read: no task can run it
+                self.ledger.fail_chunk(job_id, k, f"{type(e).__name__}: {e}", retry=False,
+                                       max_submissions=self.max_submissions)
+                return
+            if k == job.num_sample_chunks:  # the gated last chunk: score what the ledger says is committed
+                ref = final_task.options(**opts).remote(self.store.uri, job_id, job, k, self.ledger.committed(job_id))
             else:
-                ref = sample_chunk_task.options(**opts).remote(self.store.uri, job_id, spec, k)
+                ref = sample_chunk_task.options(**opts).remote(self.store.uri, job_id, job, k)
         else:
             from workers.chunk_task import process_chunk
 

@@ -7,6 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Path, Query, Response
 from fastapi.concurrency import run_in_threadpool
 
+from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
 from scheduler.evaluations import submit_evaluation
 from scheduler.ledger import Ledger
 
@@ -22,6 +23,7 @@ FILES = {"curves": ("curves.json", "application/json"), "plot": ("coverage.png",
 
 def evaluation_status(ledger: Ledger, job: dict) -> EvaluationStatus:
     spec, eid = job["spec"], job["job_id"]
+    ev = EvaluationJobSpec.from_dict(spec)
     committed = ledger.committed(eid)
     samples = [m for m in committed if m.get("kind") != "final"]
     final = next((m for m in committed if m.get("kind") == "final"), None)
@@ -30,17 +32,26 @@ def evaluation_status(ledger: Ledger, job: dict) -> EvaluationStatus:
         links.update({k: f"/v1/evaluations/{eid}/{k}" for k in FILES})
     links["samples"] = f"/v1/evaluations/{eid}/samples/{{chunk}}"
     return EvaluationStatus(
-        evaluation_id=eid, state=job["state"], reference_job_id=spec["reference_job_id"], object_id=job["object_id"],
-        sampler=spec["sampler"], params=spec["params"], spec=spec, cancel_requested=job["cancel_requested"],
+        evaluation_id=eid, state=job["state"], reference_job_id=ev.reference_job_id, object_id=job["object_id"],
+        sampler=ev.evaluation.sampler, params=dict(ev.evaluation.params), spec=spec,
+        cancel_requested=job["cancel_requested"],
         created_at=job["created_at"], started_at=job["started_at"], finished_at=job["finished_at"],
         chunks={"total": job["num_chunks"], "done": job["chunks_done"], "failed": job["chunks_failed"]},
-        samples={"budget": spec["n"], "drawn": job["rows"],  # the final chunk adds no rows
+        samples={"budget": ev.evaluation.n, "drawn": job["rows"],  # the final chunk adds no rows
                  "candidates": sum(m.get("attempts_drawn", 0) for m in samples), "simulated": job["simulated"],
                  "succeeded": job["sim_succeeded"]},
         cpu_seconds=round(sum(m.get("cpu_seconds", 0.0) for m in samples), 6),
         result=final["summary"] if final is not None else None, links=links,
         error=job["error"], errors=ledger.job_errors(eid),
     )
+
+
+def evaluation_spec(req: EvaluationRequest) -> EvaluationSpec:
+    """The request's EvaluationSpec; SpecError (HTTP 422, the reason named) for a value the spec rejects."""
+    return EvaluationSpec(
+        sampler=req.sampler, params=req.params, n=req.n, chunk_samples=req.chunk_samples, seed=req.seed, eps=req.eps,
+        robust=req.robust.model_dump() if req.robust else None, missed_k=req.missed_k, checkpoints=req.checkpoints,
+        simulate=req.simulate, gripper=req.gripper)
 
 
 def _evaluation_or_404(ledger: Ledger, eid: str) -> dict:
@@ -61,11 +72,8 @@ def create_evaluation(
     idempotency_key: IdempotencyKey = None,
 ) -> EvaluationStatus:
     """Run sampler S up to n feasible samples on the workers, simulate them, and score them against the reference."""
-    job, created = submit_evaluation(
-        ledger, store, req.reference_job_id, sampler=req.sampler, params=req.params, n=req.n,
-        chunk_samples=req.chunk_samples, seed=req.seed, eps=req.eps,
-        robust=req.robust.model_dump() if req.robust else None, missed_k=req.missed_k, checkpoints=req.checkpoints,
-        simulate=req.simulate, idempotency_key=idempotency_key, max_samples=settings.max_evaluation_samples)
+    job, created = submit_evaluation(ledger, store, req.reference_job_id, evaluation_spec(req),
+                                     idempotency_key=idempotency_key, max_samples=settings.max_evaluation_samples)
     if created:
         scheduler.wake()
     else:
@@ -139,7 +147,8 @@ async def evaluation_samples(
     """Download one committed sample chunk (positions [m], quaternions w,x,y,z, simulation labels)."""
     job = _evaluation_or_404(ledger, evaluation_id)
     row = ledger.chunk(evaluation_id, chunk)
-    if chunk >= job["spec"]["num_sample_chunks"] or row is None or row["state"] != "committed":
+    sample_chunks = EvaluationJobSpec.from_dict(job["spec"]).num_sample_chunks
+    if chunk >= sample_chunks or row is None or row["state"] != "committed":
         raise HTTPException(404, f"sample chunk {chunk} of evaluation {evaluation_id} is not committed")
     data = await run_in_threadpool(store.read_chunk_bytes, evaluation_id, row["relpath"])
     return Response(data, media_type="application/vnd.apache.parquet", headers={

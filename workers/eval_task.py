@@ -16,8 +16,10 @@ committed (a *gated* job). Both tasks are thin adapters around
   ``evaluation/coverage.png`` (Fig. 4 style) and ``evaluation/missed.parquet`` (the
   reference grasps farthest from the samples, a pose table with their distance ρ [rad]).
 
-Each worker process caches the object, its feasibility filter and simulator per
-(object, simulation spec), like :mod:`workers.chunk_task`.
+Both take the job's :class:`~graspgrid.evaluation_spec.EvaluationJobSpec` (or the ledger's
+stored dict of it); the sampler, its parameters and the gripper come from its evaluation
+spec. Each worker process caches the object, its feasibility filter and simulator per
+(object, gripper, simulation spec), like :mod:`workers.chunk_task`.
 """
 
 from __future__ import annotations
@@ -34,62 +36,67 @@ import ray
 
 from graspgrid.chunkio import read_chunk
 from graspgrid.errors import ChunkFileError
+from graspgrid.evaluation import SampleChunk
+from graspgrid.evaluation_spec import EvaluationJobSpec
 from graspgrid.poses_io import sample_table, table_poses
-
 from graspgrid.store import load_stored_object
 
-from .chunk_task import _store
 from .cache import ProcessCache
-from graspgrid.simulation.spec import build_sim_spec, sim_spec_hash
+from .chunk_task import _store
 
 CONTEXTS: "ProcessCache[dict]" = ProcessCache(
     2, close=lambda ctx: ctx["simulator"].close() if ctx["simulator"] is not None else None)
 
 
-def _context(store, object_id: str, simulation: dict | None) -> dict:
-    """Cached {obj, gripper, filter, simulator} of (object, simulation spec) in this worker process."""
+def _context(store, job: EvaluationJobSpec) -> dict:
+    """Cached {obj, filter, simulator} of (object, gripper, simulation spec) in this worker process."""
 
     def build() -> dict:
         from graspgrid.filtering import make_filter
-        from graspgrid.gripper import franka_panda
 
-        obj = load_stored_object(store, object_id)
-        gripper = franka_panda()
+        obj = load_stored_object(store, job.object_id)
         sim = None
-        if simulation is not None:
+        if job.simulation is not None:
             from graspgrid.simulation.rollout import GraspSimulator
 
-            sim = GraspSimulator(obj, build_sim_spec(simulation))
-        return {"obj": obj, "gripper": gripper, "filter": make_filter(obj, gripper, poses="scattered"), "simulator": sim}
+            sim = GraspSimulator(obj, job.simulation)
+        feasibility = make_filter(obj, job.evaluation.gripper_description(), poses="scattered")
+        return {"obj": obj, "filter": feasibility, "simulator": sim}
 
-    return CONTEXTS.get((object_id, sim_spec_hash(simulation)), build)
+    sim_key = "none" if job.simulation is None else job.simulation.content_hash()
+    return CONTEXTS.get((job.object_id, job.evaluation.gripper, sim_key), build)
 
 
 def sample_relpath(object_id: str, k: int) -> str:
     return f"object_id={object_id}/chunk-{int(k):08d}.parquet"
 
 
-def run_sample_chunk(store_uri: str, job_id: str, spec: dict, k: int) -> dict:
-    """Draw, simulate and store sample chunk ``k`` of evaluation ``job_id``; returns its manifest entry."""
+def run_sample_chunk(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: int) -> dict:
+    """Draw, simulate and store sample chunk ``k`` of evaluation ``job_id``; returns its manifest entry.
+
+    ``spec`` : the job's spec (an EvaluationJobSpec, or the ledger's stored dict of it).
+    """
     from graspgrid.evaluation import draw_sample_chunk
 
     t0 = time.perf_counter()
+    job = EvaluationJobSpec.from_dict(spec)
+    ev = job.evaluation
+    if not 0 <= k < job.num_sample_chunks:
+        raise ChunkFileError(f"evaluation {job_id} has no sample chunk {k}")
     store = _store(store_uri)
     attempt = store.mark_attempt(job_id, k)
-    ctx = _context(store, spec["object_id"], spec.get("simulation"))
-    n = min(spec["chunk_samples"], spec["n"] - k * spec["chunk_samples"])
-    if n <= 0:
-        raise ChunkFileError(f"evaluation {job_id} has no sample chunk {k}")
-    part = draw_sample_chunk(ctx["obj"], ctx["gripper"], spec["sampler"], spec["params"], n=n, seed=spec["seed"],
-                             chunk=k, feasibility=ctx["filter"], simulator=ctx["simulator"])
-    meta = {"evaluation": job_id, "sampler": spec["sampler"], "params": spec["params"], "seed": spec["seed"],
-            "chunk": k, "first_sample": k * spec["chunk_samples"], "n": n, "attempts": part.attempts,
-            "object_id": spec["object_id"], "simulation": spec.get("simulation")}
+    ctx = _context(store, job)
+    part = draw_sample_chunk(ctx["obj"], ev, k, feasibility=ctx["filter"], simulator=ctx["simulator"])
+    n = len(part.positions)
+    meta = {"evaluation": job_id, "sampler": ev.sampler, "params": dict(ev.params), "seed": ev.seed,
+            "chunk": k, "first_sample": k * ev.chunk_samples, "n": n, "attempts": part.attempts,
+            "object_id": job.object_id, "gripper": ev.gripper, "spec_hash": ev.content_hash(),
+            "simulation": None if job.simulation is None else job.simulation.to_dict()}
     # no CPU times in the file (they go to the manifest): a rerun must write the same bytes
     table = sample_table(part.positions, part.quats, meta, part.sim_columns)
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd")
-    stored = store.write_chunk_bytes(job_id, sample_relpath(spec["object_id"], k), sink.getvalue().to_pybytes(), k)
+    stored = store.write_chunk_bytes(job_id, sample_relpath(job.object_id, k), sink.getvalue().to_pybytes(), k)
     succeeded = int(part.success.sum()) if part.success is not None else 0
     return {
         "chunk": int(k), "relpath": stored.relpath, "sha256": stored.sha256, "bytes": stored.bytes,
@@ -118,43 +125,38 @@ def load_reference_from_store(store, reference_job_id: str):
     return reference_from_chunks(chunks(), f"reference job {reference_job_id}")
 
 
-def run_final(store_uri: str, job_id: str, spec: dict, k: int, committed: list[dict]) -> dict:
+def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: int, committed: list[dict]) -> dict:
     """Score the committed sample chunks against the reference; store curves, plot and missed grasps."""
-    from graspgrid.evaluation import json_safe, coverage_curves, plot_curves, sampler_label
+    from graspgrid.evaluation import coverage_curves, json_safe, plot_curves, sampler_label
 
     t0, c0 = time.perf_counter(), time.process_time()
+    job = EvaluationJobSpec.from_dict(spec)
     store = _store(store_uri)
     attempt = store.mark_attempt(job_id, k)
     parts = sorted((m for m in committed if m["chunk"] != k), key=lambda m: m["chunk"])
-    if [m["chunk"] for m in parts] != list(range(spec["num_sample_chunks"])):
+    if [m["chunk"] for m in parts] != list(range(job.num_sample_chunks)):
         raise ChunkFileError(f"evaluation {job_id}: sample chunks {[m['chunk'] for m in parts]} are not all committed")
-    pos, qua, succ = [], [], []
+    chunks = []
     for m in parts:
         table = pq.read_table(pa.BufferReader(store.read_chunk_bytes(job_id, m["relpath"])))
         p, q = table_poses(table)
-        pos.append(p)
-        qua.append(q)
-        if spec.get("simulation") is not None:
-            succ.append(table.column("object_in_gripper").to_numpy(zero_copy_only=False).astype(bool))
-    ref = load_reference_from_store(store, spec["reference_job_id"])
-    robust = spec.get("robust") or {}
-    ev = coverage_curves(
-        ref, np.concatenate(pos), np.concatenate(qua), chunk_counts=[m["rows"] for m in parts],
-        chunk_cpu=[m["cpu_seconds"] for m in parts], chunk_sampling_cpu=[m["sampling_cpu_seconds"] for m in parts],
-        sampler=spec["sampler"], params=spec["params"], seed=spec["seed"],
-        success=np.concatenate(succ) if succ else None, eps=spec["eps"], robust_eps=robust.get("eps"),
-        gamma=robust.get("gamma", 0.5), checkpoint_count=spec.get("checkpoints", 12), missed_k=spec["missed_k"],
-        attempts=sum(m["attempts_drawn"] for m in parts), workers=1)
-    result = {**ev.to_dict(), "evaluation_id": job_id, "reference_job_id": spec["reference_job_id"],
-              "object_id": spec["object_id"], "label": sampler_label(ev.sampler, ev.params),
-              "simulated": spec.get("simulation") is not None,
+        success = None
+        if job.simulation is not None:
+            success = table.column("object_in_gripper").to_numpy(zero_copy_only=False).astype(bool)
+        chunks.append(SampleChunk(positions=p, quats=q, attempts=m["attempts_drawn"], cpu_seconds=m["cpu_seconds"],
+                                  sampling_cpu_seconds=m["sampling_cpu_seconds"], success=success))
+    ref = load_reference_from_store(store, job.reference_job_id)
+    ev = coverage_curves(ref, chunks, job.evaluation, workers=1)
+    result = {**ev.to_dict(), "evaluation_id": job_id, "reference_job_id": job.reference_job_id,
+              "object_id": job.object_id, "label": sampler_label(ev.sampler, ev.params),
+              "simulated": job.simulation is not None, "spec": job.evaluation.to_dict(),
               "chunks": [{"chunk": m["chunk"], "samples": m["rows"], "attempts": m["attempts_drawn"],
                           "cpu_seconds": m["cpu_seconds"], "sampling_cpu_seconds": m["sampling_cpu_seconds"]}
                          for m in parts]}
     curves = store.write_eval_file(job_id, "curves.json", json.dumps(result, sort_keys=True, indent=1).encode())
     with tempfile.TemporaryDirectory(prefix="graspgrid-eval-") as d:
         png = os.path.join(d, "coverage.png")
-        plot_curves([ev], png, title=f"{result['label']} vs reference {spec['reference_job_id'][:8]}")
+        plot_curves([ev], png, title=f"{result['label']} vs reference {job.reference_job_id[:8]}")
         with open(png, "rb") as fh:
             store.write_eval_file(job_id, "coverage.png", fh.read())
     store.write_eval_file(job_id, "missed.parquet", missed_table_bytes(ev.missed))

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from graspgrid.errors import SpecError
 from graspgrid.evaluation import evaluate_sampler, log_checkpoints, plot_curves
+from graspgrid.evaluation_spec import EvaluationSpec, RobustSpec
 
 
 def test_log_checkpoints():
@@ -33,16 +36,31 @@ def box_reference(tmp_path_factory):
 
 def test_evaluate_sampler_curves(box_reference, tmp_path):
     obj, ref = box_reference
-    ev = evaluate_sampler(obj, ref, "antipodal", {"alpha": np.pi / 6}, n=300, seed=1, chunk=100,
-                          eps=(0.2, 0.6), robust_eps=0.7, gamma=0.05, missed_k=5)
+    spec = EvaluationSpec(sampler="antipodal", params={"alpha": np.pi / 6}, n=300, seed=1, chunk_samples=100,
+                          eps=(0.2, 0.6), robust=RobustSpec(eps=0.7, gamma=0.05), missed_k=5)
+    ev = evaluate_sampler(obj, ref, spec)
     assert ev.checkpoints[-1] == 300 and len(ev.positions) == 300
     for curve in ev.coverage.values():
         assert np.all(np.diff(curve) >= 0) and 0 <= curve[0] <= curve[-1] <= 1
     assert ev.coverage["0.6"][-1] >= ev.coverage["0.2"][-1]
     assert np.all(np.diff(ev.cpu_seconds) >= 0) and ev.cpu_seconds[-1] > 0
-    assert ev.robust_set_size is not None and ev.precision is None
+    assert ev.robust_set_size is not None and ev.precision is None  # a feasible-only reference: not simulated
+    assert ev.params == {"alpha": np.pi / 6, "s_min": 0.0, "qmc": "none"}  # canonical on the object
+    assert ev.spec_hash == replace(spec.with_canonical_params(obj), simulate=False).content_hash()
     assert len(ev.missed) == 5 and ev.missed[0]["distance"] >= ev.missed[-1]["distance"]
     json.dumps(ev.to_dict())
     png = tmp_path / "fig4.png"
     plot_curves([ev], png, title="box")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_evaluation_uses_its_specs_gripper(box_reference, monkeypatch):
+    """A spec naming a gripper other than the reference's is refused before any sample is drawn."""
+    from graspgrid import gripper as grippers
+
+    obj, ref = box_reference
+    monkeypatch.setitem(grippers.GRIPPERS, "panda_copy", grippers.franka_panda)
+    spec = EvaluationSpec(sampler="uniform", n=10, gripper="panda_copy")
+    assert spec.gripper_description().name == "franka_panda"
+    with pytest.raises(SpecError, match="gripper: the evaluation names 'panda_copy'"):
+        evaluate_sampler(obj, ref, spec)

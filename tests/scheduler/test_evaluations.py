@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import replace
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -12,15 +13,16 @@ import pytest
 from graspgrid.catalog import resolve_object
 from graspgrid.errors import SpecError
 from graspgrid.evaluation import evaluate_sampler
+from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec, RobustSpec
 from graspgrid.grid import GridSpec
 from graspgrid.poses_io import load_pose_set
 from graspgrid.reference import load_reference
 from graspgrid.simulation.spec import SimulationSpec
-from scheduler.store import ResultsStore
 from scheduler.dispatch import Scheduler
-from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError, submit_evaluation
-from scheduler.jobs import register_object, submit_job
+from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError, bind_to_reference, submit_evaluation
+from scheduler.jobs import IdempotencyConflictError, register_object, submit_job
 from scheduler.ledger import Ledger
+from scheduler.store import ResultsStore
 
 pytestmark = pytest.mark.cluster
 REF_GRID = GridSpec(step=0.02, so3_level=0, chunk_size=4096)  # builtin box: 15,312 poses, 1,152 feasible
@@ -43,21 +45,23 @@ def reference(ray_cluster, tmp_path_factory):
 
 def test_evaluation_job_equals_the_in_process_evaluation(reference):
     ledger, store, sched, ref = reference["ledger"], reference["store"], reference["sched"], reference["job"]
-    kw = dict(n=300, seed=3, eps=[0.2, 0.4])
-    ev, created = submit_evaluation(ledger, store, ref["job_id"], sampler="antipodal", params={"alpha": "pi/6"},
-                                    chunk_samples=100, robust={"eps": 0.5, "gamma": 0.05}, missed_k=5, **kw)
+    spec = EvaluationSpec(sampler="antipodal", params={"alpha": "pi/6"}, n=300, seed=3, eps=[0.2, 0.4],
+                          chunk_samples=100, robust=RobustSpec(eps=0.5, gamma=0.05), missed_k=5)
+    ev, created = submit_evaluation(ledger, store, ref["job_id"], spec)
     assert created and ev["kind"] == "evaluation" and ev["num_chunks"] == 4
+    stored = EvaluationJobSpec.from_dict(ev["spec"])  # canonical params, simulate resolved from the reference
+    assert stored.evaluation == replace(spec, params={"alpha": np.pi / 6, "s_min": 0.0, "qmc": "none"}, simulate=True)
+    assert stored.reference_job_id == ref["job_id"] and stored.simulation == SimulationSpec()
     sched.wake()
     done = sched.wait_job(ev["job_id"], timeout=300)
     assert done["state"] == "succeeded", ledger.job_errors(ev["job_id"])
     assert done["rows"] == 300 and done["simulated"] == 300
 
     curves = json.loads(store.read_eval_file(ev["job_id"], "curves.json"))
-    local = evaluate_sampler(reference["obj"], load_reference(store.dataset_dir(ref["job_id"])), "antipodal",
-                             {"alpha": np.pi / 6}, chunk=100, simulate=True, sim_spec=SimulationSpec(),
-                             robust_eps=0.5, gamma=0.05, missed_k=5, **kw).to_dict()
+    local = evaluate_sampler(reference["obj"], load_reference(store.dataset_dir(ref["job_id"])),
+                             replace(spec, params={"alpha": np.pi / 6}, simulate=True), sim_spec=SimulationSpec()).to_dict()
     for key in ("checkpoints", "coverage", "robust_coverage", "precision", "grid_precision", "missed", "attempts",
-                "robust_set_size", "references", "params", "samples"):
+                "robust_set_size", "references", "params", "samples", "spec_hash"):
         assert curves[key] == local[key], key
     assert 0 < curves["precision"][-1] < 1 and curves["references"] == ref["sim_succeeded"]
     cpu = np.array(curves["cpu_seconds"])
@@ -90,37 +94,74 @@ def test_evaluation_job_equals_the_in_process_evaluation(reference):
     assert d.tolist() == [g["distance"] for g in curves["missed"]]
 
     # idempotent submission with a key
-    again1, c1 = submit_evaluation(ledger, store, ref["job_id"], sampler="uniform", n=10, idempotency_key="k-1")
-    again2, c2 = submit_evaluation(ledger, store, ref["job_id"], sampler="uniform", n=10, idempotency_key="k-1")
+    uniform = EvaluationSpec(sampler="uniform", n=10)
+    again1, c1 = submit_evaluation(ledger, store, ref["job_id"], uniform, idempotency_key="k-1")
+    again2, c2 = submit_evaluation(ledger, store, ref["job_id"], uniform, idempotency_key="k-1")
     assert c1 and not c2 and again1["job_id"] == again2["job_id"]
+    with pytest.raises(IdempotencyConflictError):
+        submit_evaluation(ledger, store, ref["job_id"], replace(uniform, seed=1), idempotency_key="k-1")
     ledger.request_cancel(again1["job_id"])
 
 
 def test_evaluation_bad_input_is_a_typed_error(reference, tmp_path):
     ledger, store, ref = reference["ledger"], reference["store"], reference["job"]
+    uniform = EvaluationSpec(sampler="uniform", n=10)
     with pytest.raises(UnknownJobError, match="unknown reference job"):
-        submit_evaluation(ledger, store, "0" * 32, sampler="uniform", n=10)
-    with pytest.raises(SpecError, match="unknown sampler"):
-        submit_evaluation(ledger, store, ref["job_id"], sampler="gaussian", n=10)
-    with pytest.raises(SpecError, match="alpha"):
-        submit_evaluation(ledger, store, ref["job_id"], sampler="antipodal", params={"alpha": 3.0}, n=10)
-    with pytest.raises(SpecError, match="no parameter"):
-        submit_evaluation(ledger, store, ref["job_id"], sampler="uniform", params={"beta": 0}, n=10)
-    with pytest.raises(SpecError, match="n \\(feasible samples\\)"):
-        submit_evaluation(ledger, store, ref["job_id"], sampler="uniform", n=0)
-    with pytest.raises(SpecError, match="gamma"):
-        submit_evaluation(ledger, store, ref["job_id"], sampler="uniform", n=5, robust={"eps": 0.1, "gamma": 2})
+        submit_evaluation(ledger, store, "0" * 32, uniform)
+    with pytest.raises(SpecError, match="alpha"):  # its range is checked on the reference's object
+        submit_evaluation(ledger, store, ref["job_id"], EvaluationSpec(sampler="antipodal", params={"alpha": 3.0}, n=10))
+    with pytest.raises(SpecError, match=r"n \(feasible samples\) must be in \[1, 50\]"):
+        submit_evaluation(ledger, store, ref["job_id"], replace(uniform, n=51), max_samples=50)
+    with pytest.raises(SpecError, match="submitted as an EvaluationSpec"):
+        submit_evaluation(ledger, store, ref["job_id"], uniform.to_dict())
+    with pytest.raises(SpecError, match="unknown gripper"):  # before any submission
+        submit_evaluation(ledger, store, ref["job_id"], replace(uniform, gripper="robotiq_2f85"))
+    # the gripper is the spec's: a known gripper other than the reference's is refused at submission
+    from graspgrid import gripper as grippers
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setitem(grippers.GRIPPERS, "panda_copy", grippers.franka_panda)
+        with pytest.raises(SpecError, match="gripper: the evaluation names 'panda_copy', but reference job"):
+            submit_evaluation(ledger, store, ref["job_id"], replace(uniform, gripper="panda_copy"))
+    with pytest.raises(SpecError, match="simulate: reference job"):  # a feasible-only reference has no physics
+        unsimulated = dict(ref, spec={**ref["spec"], "simulation": None})
+        bind_to_reference(unsimulated, replace(uniform, simulate=True))
+    assert bind_to_reference(dict(ref, spec={**ref["spec"], "simulation": None}), uniform).evaluation.simulate is False
     # references not finished: a ledger with no dispatch loop, so its jobs stay as created
     idle = Ledger(str(tmp_path / "idle.sqlite"))
     register_object(idle, store, reference["obj"])
     queued, _ = submit_job(idle, ref["object_id"], REF_GRID)
     with pytest.raises(ReferenceNotReadyError, match="still queued"):
-        submit_evaluation(idle, store, queued["job_id"], sampler="uniform", n=10)
+        submit_evaluation(idle, store, queued["job_id"], uniform)
     idle.request_cancel(queued["job_id"])
     with pytest.raises(SpecError, match="ended cancelled"):
-        submit_evaluation(idle, store, queued["job_id"], sampler="uniform", n=10)
+        submit_evaluation(idle, store, queued["job_id"], uniform)
     assert idle.list_jobs(kind="evaluation") == []
     idle.close()
+
+
+def test_a_stored_version_1_evaluation_runs_as_before(reference):
+    """A job stored in the flat form of version 1 (a ledger written before the spec was versioned) runs unchanged."""
+    ledger, store, sched, ref = reference["ledger"], reference["store"], reference["sched"], reference["job"]
+    spec = EvaluationSpec(sampler="approach", params={"alpha": 0.2, "beta": 0.1}, n=60, chunk_samples=30, seed=5,
+                          eps=[0.3], missed_k=3)
+    new, _ = submit_evaluation(ledger, store, ref["job_id"], spec)
+    job = EvaluationJobSpec.from_dict(new["spec"])
+    ev = job.evaluation
+    flat = {"kind": "evaluation", "object_id": job.object_id, "reference_job_id": job.reference_job_id,
+            "grid": job.grid.to_dict(), "sampler": ev.sampler, "params": dict(ev.params), "seed": ev.seed, "n": ev.n,
+            "chunk_samples": ev.chunk_samples, "num_sample_chunks": ev.num_sample_chunks, "eps": list(ev.eps),
+            "robust": None, "missed_k": ev.missed_k, "checkpoints": ev.checkpoints,
+            "simulation": job.simulation.to_dict()}
+    assert EvaluationJobSpec.from_dict(flat) == job
+    old, _ = ledger.create_job(object_id=job.object_id, spec=flat, grid_hash=ref["grid_hash"],
+                               num_chunks=ev.num_sample_chunks + 1, total_poses=ev.n, kind="evaluation", gated=True)
+    sched.wake()
+    done = [sched.wait_job(j["job_id"], timeout=300) for j in (new, old)]
+    assert [d["state"] for d in done] == ["succeeded", "succeeded"], [ledger.job_errors(d["job_id"]) for d in done]
+    a, b = (json.loads(store.read_eval_file(d["job_id"], "curves.json")) for d in done)
+    for key in ("coverage", "precision", "grid_precision", "missed", "attempts", "params", "spec_hash", "spec"):
+        assert a[key] == b[key], key
 
 
 @pytest.mark.chaos
@@ -136,9 +177,10 @@ def test_worker_crash_mid_sample_write_changes_nothing(reference, tmp_path):
     env = {"GRASPGRID_FAULT_POINT": "mid_write", "GRASPGRID_FAULT_CHUNK": "1",
            "GRASPGRID_FAULT_ONCE": str(tmp_path / "fired")}
     sched = Scheduler(ledger, store, max_in_flight=2, task_options={"runtime_env": {"env_vars": env}}).start()
-    kw = dict(sampler="approach", params={"alpha": 0.3, "beta": 0.2}, n=240, chunk_samples=80, seed=11, eps=[0.3])
+    spec = EvaluationSpec(sampler="approach", params={"alpha": 0.3, "beta": 0.2}, n=240, chunk_samples=80, seed=11,
+                          eps=[0.3])
     try:
-        ev, _ = submit_evaluation(ledger, store, ref["job_id"], **kw)
+        ev, _ = submit_evaluation(ledger, store, ref["job_id"], spec)
         sched.wake()
         done = sched.wait_job(ev["job_id"], timeout=300)
     finally:
@@ -148,8 +190,7 @@ def test_worker_crash_mid_sample_write_changes_nothing(reference, tmp_path):
     assert len(store.list_chunk_files(ev["job_id"])) == 3
     assert store.sweep_temporaries(ev["job_id"]) == 1  # the half-written temporary, never a visible chunk file
     curves = json.loads(store.read_eval_file(ev["job_id"], "curves.json"))
-    local = evaluate_sampler(reference["obj"], load_reference(store.dataset_dir(ref["job_id"])), kw["sampler"],
-                             kw["params"], n=240, chunk=80, seed=11, eps=[0.3], simulate=True,
+    local = evaluate_sampler(reference["obj"], load_reference(store.dataset_dir(ref["job_id"])), spec,
                              sim_spec=SimulationSpec()).to_dict()
     assert curves["coverage"] == local["coverage"] and curves["precision"] == local["precision"]
     ledger.close()

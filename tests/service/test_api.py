@@ -171,6 +171,9 @@ def test_evaluation_over_http(api, simulated_job):
     assert r.status_code == 201, r.text
     eid = r.json()["evaluation_id"]
     assert r.json()["chunks"]["total"] == 4 and r.json()["params"] == {"alpha": 0.0, "beta": 0.0, "qmc": "none"}
+    stored = r.json()["spec"]  # the EvaluationJobSpec of the job: the evaluation spec, canonical, simulate resolved
+    assert stored["version"] == 2 and stored["reference_job_id"] == ref
+    assert stored["evaluation"]["simulate"] is True and stored["evaluation"]["gripper"] == "franka_panda"
     again = api.post("/v1/evaluations", json=body, headers={"Idempotency-Key": "eval-1"})
     assert again.status_code == 200 and again.json()["evaluation_id"] == eid
     e = _poll_eval(api, eid)
@@ -217,6 +220,10 @@ def test_evaluation_bad_requests(api, object_id, simulated_job):
     assert api.post("/v1/evaluations", json={**base, "sampler": "gaussian"}).status_code == 422
     assert api.post("/v1/evaluations", json={**base, "n": 0}).status_code == 422
     assert api.post("/v1/evaluations", json={**base, "eps": [-1]}).status_code == 422
+    gripper = api.post("/v1/evaluations", json={**base, "gripper": "robotiq_2f85"})  # the EvaluationSpec's check
+    assert gripper.status_code == 422 and "unknown gripper 'robotiq_2f85'" in gripper.json()["detail"]
+    robust = api.post("/v1/evaluations", json={**base, "robust": {"eps": 10}})  # the model allows 10, the spec not
+    assert robust.status_code == 422 and "robust.eps must be in [0, 10)" in robust.json()["detail"]
     running = api.post("/v1/jobs", json=_job_body(object_id, chunk_size=8)).json()["job_id"]
     try:
         r = api.post("/v1/evaluations", json={**base, "reference_job_id": running})

@@ -1,0 +1,324 @@
+"""The evaluation spec: every input that decides a sampler evaluation's result, in one place.
+
+An :class:`EvaluationSpec` says what to compute against a dense reference: the sampler
+and its parameters (the paper's names, canonical: angles in rad, lengths in m), the
+budget ``n`` of feasible samples drawn in chunks of ``chunk_samples`` (chunk k from
+random stream ``SeedSequence([seed, k])``), the cov1 radii ``eps``, the robust set
+``robust = {eps, gamma}``, how many missed grasps and curve checkpoints, whether the
+samples are simulated, and the gripper. Its :meth:`~EvaluationSpec.content_hash` names
+the evaluation: the in-process :func:`graspgrid.evaluation.evaluate_sampler` and the
+distributed job compute the same curves from the same spec and reference.
+
+An :class:`EvaluationJobSpec` binds a spec to a finished reference grid job; it is what
+the job ledger stores for an evaluation job (:data:`EVAL_JOB_VERSION`; a stored spec
+without a version is the flat form of version 1, read by
+:meth:`EvaluationJobSpec.from_dict` too).
+
+ε and robust ε are ρ distances in rad (1 mm ≙ 1°, :data:`graspgrid.metrics.RHO_UNIT`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import numbers
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+
+from .errors import ChunkRangeError, SpecError
+from .evaluation import DEFAULT_EPS
+from .grid import GridSpec
+from .gripper import GripperDescription, get_gripper
+from .simulation.spec import SimulationSpec, build_sim_spec
+
+EVAL_SPEC_VERSION = 1
+EVAL_JOB_VERSION = 2  # version 1: the flat job spec (sampler, params, ... next to object_id, grid)
+MAX_SAMPLES = 10_000_000
+MAX_CHUNK_SAMPLES = 1_000_000
+MAX_EPS = 16  # cov1 radii per evaluation
+MAX_RADIUS = 10.0  # rad of ρ, exclusive
+MAX_MISSED = 10_000
+MAX_CHECKPOINTS = 100
+MAX_SEED = 2**63 - 1
+
+
+class FrozenParams(dict):
+    """A read-only dict of sampler parameters (JSON-able and picklable like a dict)."""
+
+    def _read_only(self, *args, **kwargs):
+        raise TypeError("an EvaluationSpec's params are read-only; use dataclasses.replace")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _read_only
+
+    def __reduce__(self):
+        return (FrozenParams, (dict(self),))
+
+
+@dataclass(frozen=True)
+class RobustSpec:
+    """The robust set robust_{ε,γ}(R): reference grasps whose robustness at radius ``eps`` is ≥ ``gamma``.
+
+    eps : robustness radius ε [rad of ρ], in [0, 10).
+    gamma : threshold γ on the share of robust neighbours, in [0, 1].
+    """
+
+    eps: float
+    gamma: float = 0.5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "eps", _number("robust.eps", self.eps, 0.0, MAX_RADIUS, hi_open=True))
+        object.__setattr__(self, "gamma", _number("robust.gamma", self.gamma, 0.0, 1.0))
+
+    def to_dict(self) -> dict:
+        return {"eps": self.eps, "gamma": self.gamma}
+
+    @classmethod
+    def from_dict(cls, d) -> RobustSpec:
+        if isinstance(d, RobustSpec):
+            return d
+        if not isinstance(d, Mapping):
+            raise SpecError(f"robust must be an object {{eps, gamma}}, got {d!r}")
+        unknown = sorted(set(d) - {"eps", "gamma"})
+        if unknown:
+            raise SpecError(f"robust has unknown fields {unknown}; it takes eps and gamma")
+        if "eps" not in d:
+            raise SpecError("robust.eps is required (the robustness radius ε in rad)")
+        return cls(eps=d["eps"], gamma=d.get("gamma", 0.5))
+
+
+@dataclass(frozen=True)
+class EvaluationSpec:
+    """What an evaluation of one sampler computes (units: rad of ρ, m; see the module docstring).
+
+    sampler : uniform | zhou | approach | antipodal.
+    n : budget of feasible samples, in [1, 10,000,000].
+    params : sampler parameters by the paper's names (alpha, beta [rad], s_min, spacing [m],
+        qmc); text values such as 'pi/6' are parsed, numbers become floats. Canonical (every
+        parameter, checked against the object) after :meth:`with_canonical_params`.
+    chunk_samples : feasible samples per chunk (one task of the distributed job).
+    seed : chunk k draws from random stream SeedSequence([seed, k]).
+    eps : cov1 radii ε [rad], 1 to 16 of them, each in [0, 10).
+    robust : the robust set to also score against, or None.
+    missed_k : how many reference grasps farthest from the samples to list.
+    checkpoints : how many log-spaced sample counts the curves are evaluated at.
+    simulate : label the samples in MuJoCo; None = as the reference (simulate when it was).
+    gripper : name of the gripper description (:func:`graspgrid.gripper.get_gripper`).
+    """
+
+    sampler: str
+    n: int
+    params: Mapping = field(default_factory=dict)
+    chunk_samples: int = 1000
+    seed: int = 0
+    eps: tuple[float, ...] = DEFAULT_EPS
+    robust: RobustSpec | None = None
+    missed_k: int = 20
+    checkpoints: int = 12
+    simulate: bool | None = None
+    gripper: str = "franka_panda"
+
+    def __post_init__(self) -> None:
+        from .samplers import sampler_params
+
+        if not isinstance(self.sampler, str):
+            raise SpecError(f"sampler must be a name, got {self.sampler!r}")
+        if not isinstance(self.params, Mapping):
+            raise SpecError(f"params must be an object of parameter values, got {self.params!r}")
+        object.__setattr__(self, "params", FrozenParams(sampler_params(self.sampler, dict(self.params))))
+        for name, lo, hi in (("n", 1, MAX_SAMPLES), ("chunk_samples", 1, MAX_CHUNK_SAMPLES), ("seed", 0, MAX_SEED),
+                             ("missed_k", 0, MAX_MISSED), ("checkpoints", 1, MAX_CHECKPOINTS)):
+            label = "n (feasible samples)" if name == "n" else name
+            object.__setattr__(self, name, _integer(label, getattr(self, name), lo, hi))
+        object.__setattr__(self, "eps", _radii(self.eps))
+        if self.robust is not None:
+            object.__setattr__(self, "robust", RobustSpec.from_dict(self.robust))
+        if self.simulate is not None and not isinstance(self.simulate, bool):
+            raise SpecError(f"simulate must be true, false or null, got {self.simulate!r}")
+        if not isinstance(self.gripper, str):
+            raise SpecError(f"gripper must be a name, got {self.gripper!r}")
+        get_gripper(self.gripper)  # SpecError naming the known grippers
+
+    def __hash__(self) -> int:  # params is a (read-only) dict, so hash the canonical form
+        return hash(self.content_hash())
+
+    # ------------------------------------------------------------------ derived
+
+    @property
+    def num_sample_chunks(self) -> int:
+        return -(-self.n // self.chunk_samples)
+
+    def samples_in_chunk(self, k: int) -> int:
+        """Feasible samples of chunk ``k`` (the last chunk may be smaller); ChunkRangeError outside."""
+        if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < self.num_sample_chunks:
+            raise ChunkRangeError(f"sample chunk must be an integer in [0, {self.num_sample_chunks}), got {k!r}")
+        return min(self.chunk_samples, self.n - k * self.chunk_samples)
+
+    def gripper_description(self) -> GripperDescription:
+        return get_gripper(self.gripper)
+
+    def with_canonical_params(self, obj) -> EvaluationSpec:
+        """The spec with the sampler's canonical parameters on ``obj`` (every parameter, ranges checked).
+
+        Builds the sampler once; SpecError for a value out of its range (e.g. alpha > pi/2).
+        """
+        from .samplers import make_sampler
+
+        sampler = make_sampler(self.sampler, obj, self.gripper_description(), seed=0, params=self.params)
+        return replace(self, params=sampler.params)
+
+    # --------------------------------------------------------------- identity
+
+    def to_dict(self) -> dict:
+        return {
+            "version": EVAL_SPEC_VERSION,
+            "sampler": self.sampler,
+            "params": dict(self.params),
+            "n": self.n,
+            "chunk_samples": self.chunk_samples,
+            "seed": self.seed,
+            "eps": list(self.eps),
+            "robust": None if self.robust is None else self.robust.to_dict(),
+            "missed_k": self.missed_k,
+            "checkpoints": self.checkpoints,
+            "simulate": self.simulate,
+            "gripper": self.gripper,
+            "gripper_hash": self.gripper_description().content_hash(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> EvaluationSpec:
+        if not isinstance(d, Mapping):
+            raise SpecError(f"evaluation spec must be an object of fields, got {type(d).__name__}")
+        d = dict(d)
+        version = d.pop("version", EVAL_SPEC_VERSION)
+        if version != EVAL_SPEC_VERSION:
+            raise SpecError(f"evaluation spec version {version!r} != {EVAL_SPEC_VERSION}")
+        d.pop("gripper_hash", None)  # derived from the gripper's name
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise SpecError(f"unknown evaluation spec fields: {unknown}")
+        missing = sorted(k for k in ("sampler", "n") if k not in d)
+        if missing:
+            raise SpecError(f"evaluation spec lacks {missing}")
+        return cls(**d)
+
+    def content_hash(self) -> str:
+        """Stable 16-hex-digit hash of every field (and the gripper's geometry)."""
+        return _hash(self.to_dict())
+
+
+@dataclass(frozen=True)
+class EvaluationJobSpec:
+    """An evaluation bound to its reference: the job spec the ledger stores for an evaluation job.
+
+    evaluation : what to compute; ``simulate`` resolved to True or False.
+    object_id : the object of the reference job.
+    reference_job_id : the succeeded grid job whose successful grasps are the reference R.
+    grid : the reference's grid spec.
+    simulation : the reference's simulation spec, which labels the samples (None: not simulated).
+    """
+
+    evaluation: EvaluationSpec
+    object_id: str
+    reference_job_id: str
+    grid: GridSpec
+    simulation: SimulationSpec | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.evaluation, EvaluationSpec):
+            raise SpecError(f"evaluation must be an EvaluationSpec, got {type(self.evaluation).__name__}")
+        if not isinstance(self.grid, GridSpec):
+            raise SpecError(f"grid must be a GridSpec, got {type(self.grid).__name__}")
+        for name in ("object_id", "reference_job_id"):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                raise SpecError(f"{name} must be a non-empty string, got {getattr(self, name)!r}")
+        if self.evaluation.simulate is None:
+            raise SpecError("evaluation.simulate must be true or false in a job (resolved against the reference)")
+        if self.evaluation.simulate and self.simulation is None:
+            raise SpecError(f"simulate: reference job {self.reference_job_id} was not simulated, so there is no "
+                            "simulation spec to label the samples with; submit with simulate=false "
+                            "(coverage of the feasible set)")
+        if not self.evaluation.simulate and self.simulation is not None:
+            raise SpecError("simulation: an evaluation that does not simulate carries no simulation spec")
+        if self.evaluation.gripper != self.grid.gripper:
+            raise SpecError(f"gripper: the evaluation names {self.evaluation.gripper!r}, but reference job "
+                            f"{self.reference_job_id} was computed with {self.grid.gripper!r}")
+
+    @property
+    def num_sample_chunks(self) -> int:
+        return self.evaluation.num_sample_chunks
+
+    def to_dict(self) -> dict:
+        return {
+            "kind": "evaluation",
+            "version": EVAL_JOB_VERSION,
+            "object_id": self.object_id,
+            "reference_job_id": self.reference_job_id,
+            "grid": self.grid.to_dict(),
+            "simulation": None if self.simulation is None else self.simulation.to_dict(),
+            "evaluation": self.evaluation.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, d) -> EvaluationJobSpec:
+        """A stored evaluation job spec (this version, or the flat version 1) -> EvaluationJobSpec."""
+        if isinstance(d, EvaluationJobSpec):
+            return d
+        if not isinstance(d, Mapping) or d.get("kind") != "evaluation":
+            raise SpecError("not an evaluation job spec (kind != 'evaluation')")
+        version = d.get("version", 1)
+        try:
+            grid = GridSpec.from_dict(d["grid"])
+            simulation = build_sim_spec(d.get("simulation"))
+            if version == EVAL_JOB_VERSION:
+                evaluation = EvaluationSpec.from_dict(d["evaluation"])
+            elif version == 1:
+                evaluation = EvaluationSpec(
+                    sampler=d["sampler"], params=d["params"], n=d["n"], chunk_samples=d["chunk_samples"],
+                    seed=d["seed"], eps=d["eps"], robust=d.get("robust"), missed_k=d["missed_k"],
+                    checkpoints=d.get("checkpoints", 12), simulate=simulation is not None, gripper=grid.gripper)
+            else:
+                raise SpecError(f"evaluation job spec version {version!r} is not one of (1, {EVAL_JOB_VERSION})")
+            return cls(evaluation=evaluation, object_id=d["object_id"], reference_job_id=d["reference_job_id"],
+                       grid=grid, simulation=simulation)
+        except KeyError as e:
+            raise SpecError(f"evaluation job spec (version {version}) lacks field {e.args[0]!r}") from None
+
+    def content_hash(self) -> str:
+        return _hash(self.to_dict())
+
+
+def _hash(d: dict) -> str:
+    blob = json.dumps(d, sort_keys=True, separators=(",", ":")).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def _radii(eps) -> tuple[float, ...]:
+    """cov1 radii: a number or a sequence (list, tuple, 1-D array) of 1 to MAX_EPS numbers -> floats."""
+    if isinstance(eps, numbers.Real) and not isinstance(eps, bool):
+        eps = [eps]
+    if hasattr(eps, "tolist"):  # numpy arrays
+        eps = eps.tolist()
+    if isinstance(eps, (str, bytes, Mapping)) or not isinstance(eps, Sequence):
+        raise SpecError(f"eps must be a list of radii [rad], got {eps!r}")
+    if not 1 <= len(eps) <= MAX_EPS:
+        raise SpecError(f"eps needs 1 to {MAX_EPS} radii in [0, {MAX_RADIUS:g}) rad, got {len(eps)}")
+    return tuple(_number("eps", e, 0.0, MAX_RADIUS, hi_open=True) for e in eps)
+
+
+def _number(name: str, v, lo: float, hi: float, *, hi_open: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+        raise SpecError(f"{name} must be a finite number, got {v!r}")
+    if not (lo <= v < hi if hi_open else lo <= v <= hi):
+        raise SpecError(f"{name} must be in [{lo:g}, {hi:g}{')' if hi_open else ']'}, got {v}")
+    return float(v)
+
+
+def _integer(name: str, v, lo: int, hi: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+        raise SpecError(f"{name} must be an integer, got {v!r}")
+    if not lo <= v <= hi:
+        raise SpecError(f"{name} must be in [{lo:,}, {hi:,}], got {v}")
+    return int(v)
