@@ -221,11 +221,11 @@ def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescriptio
     return f"""<mujoco model="graspgrid_{gripper.name}_{obj.object_id}">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
   <option timestep="{spec.timestep!r}" gravity="0 0 0" integrator="implicitfast" cone="{spec.cone}">
-    <flag autoreset="disable"/>
+    <flag autoreset="disable"{'' if spec.multiccd else ' multiccd="disable"'}/>
   </option>
   <size memory="8M"/>
   <default>
-    <geom friction="{fr!r} 0.005 0.0001" condim="3" solref="{solref}" solimp="{solimp}"/>
+    <geom friction="{fr!r} {spec.torsional_friction!r} {spec.rolling_friction!r}" condim="{spec.condim}" solref="{solref}" solimp="{solimp}"/>
     <default class="hand"><geom contype="1" conaffinity="2"/></default>
     <default class="object"><geom contype="2" conaffinity="1"/></default>
   </default>

@@ -35,7 +35,11 @@ from dataclasses import asdict, dataclass, field, fields
 
 from ..errors import SpecError
 
-SIM_SPEC_VERSION = 1
+SIM_SPEC_VERSION = 2
+# Fields added in version 2, with the values that reproduce version 1's model. A version-1
+# dict (stored with old results) has none of them; it is read with these values and written
+# back without them, so it keeps the content hash it always had.
+V2_FIELDS = {"condim": 3, "torsional_friction": 0.005, "rolling_friction": 0.0001, "multiccd": True}
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,14 @@ class SimulationSpec:
     friction : sliding friction coefficient of every contact (pads and object).
     cone : MuJoCo friction cone, "elliptic" (exact Coulomb cone; faster and closer to the
         half-timestep labels here than "pyramidal").
+    condim : MuJoCo contact dimensionality: 3 (sliding friction), 4 (+ torsional friction
+        about the contact normal), 6 (+ rolling friction).
+    torsional_friction : torsional friction coefficient [m] (MuJoCo's second friction
+        number: the torque about the normal is limited to it times the normal force); used
+        when condim >= 4.
+    rolling_friction : rolling friction coefficient [m]; used when condim = 6.
+    multiccd : MuJoCo's multi-point convex collision (on by default in MuJoCo 4): a flat
+        face pressed on a flat face yields several contacts over the patch, not one point.
     grasp_force : closing force of each finger [N].
     closing_speed : free closing speed of each finger [m/s] (force / joint damping).
     solref_timeconst : time constant [s] of contacts, finger joint limits and the finger
@@ -130,6 +142,10 @@ class SimulationSpec:
     density: float = 150.0
     friction: float = 1.0
     cone: str = "elliptic"
+    condim: int = 3
+    torsional_friction: float = 0.005
+    rolling_friction: float = 0.0001
+    multiccd: bool = True
     grasp_force: float = 70.0
     closing_speed: float = 0.2
     solref_timeconst: float = 0.006
@@ -152,6 +168,7 @@ class SimulationSpec:
     max_linear_speed: float = 50.0
     max_angular_speed: float = 1000.0
     decomposition: DecompositionSpec = field(default_factory=DecompositionSpec)
+    version: int = SIM_SPEC_VERSION
 
     def __post_init__(self) -> None:
         if isinstance(self.decomposition, dict):  # from_dict convenience
@@ -185,6 +202,16 @@ class SimulationSpec:
         _check_int("angular_shake_cycles", self.angular_shake_cycles, 0, 50)
         _check_range("max_linear_speed", self.max_linear_speed, 0.1, 1e4)
         _check_range("max_angular_speed", self.max_angular_speed, 1.0, 1e5)
+        if isinstance(self.condim, bool) or self.condim not in (3, 4, 6):
+            raise SpecError(f"condim must be 3, 4 or 6, got {self.condim!r}")
+        _check_range("torsional_friction", self.torsional_friction, 0.0, 0.1)
+        _check_range("rolling_friction", self.rolling_friction, 0.0, 0.1)
+        if not isinstance(self.multiccd, bool):
+            raise SpecError(f"multiccd must be true or false, got {self.multiccd!r}")
+        if self.version not in (1, SIM_SPEC_VERSION):
+            raise SpecError(f"simulation spec version {self.version!r} is not 1 or {SIM_SPEC_VERSION}")
+        if self.version == 1 and any(getattr(self, k) != v for k, v in V2_FIELDS.items()):
+            raise SpecError(f"a version-1 simulation spec has the contact model {V2_FIELDS}")
         if self.cone not in ("elliptic", "pyramidal"):
             raise SpecError(f"cone must be 'elliptic' or 'pyramidal', got {self.cone!r}")
         if not isinstance(self.gripper, str):
@@ -237,15 +264,22 @@ class SimulationSpec:
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        d["version"] = SIM_SPEC_VERSION
+        if self.version == 1:
+            for k in V2_FIELDS:
+                d.pop(k)
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "SimulationSpec":
         d = dict(d)
-        version = d.pop("version", SIM_SPEC_VERSION)
-        if version != SIM_SPEC_VERSION:
-            raise SpecError(f"simulation spec version {version!r} != {SIM_SPEC_VERSION}")
+        version = d.get("version", SIM_SPEC_VERSION)
+        if version not in (1, SIM_SPEC_VERSION) or isinstance(version, bool):
+            raise SpecError(f"simulation spec version {version!r} is not 1 or {SIM_SPEC_VERSION}")
+        if version == 1:
+            newer = sorted(set(d) & set(V2_FIELDS))
+            if newer:
+                raise SpecError(f"a version-1 simulation spec has no fields {newer}")
+            d.update(V2_FIELDS)
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
