@@ -23,7 +23,11 @@ object_motion_during_closing_angular        float64    ∫|ω| dt [rad]
 object_motion_during_shaking_linear         float64    [m]
 object_motion_during_shaking_angular        float64    [rad]
 final_opening                               float64    distance between the pads at the end [m]
+sim_unstable_reason                         string     why an unstable grasp is unstable; else null
 ==========================================  =========  ===========================================
+
+Schema versions: 2 added ``sim_unstable_reason`` (the last column). :func:`read_chunk`
+reads version 1 files too and gives them that column, all null.
 
 Hand frame: ACRONYM convention (origin at the hand base, approach +z, fingers
 along ±x); quaternions (w, x, y, z). By default only ``feasible`` rows are
@@ -54,7 +58,8 @@ from .errors import ChunkFileError
 from .filtering.exact import OUTCOME_NAMES, Outcome, outcome_counts
 from .grid import Chunk, GridSpec
 
-CHUNK_SCHEMA_VERSION = 1
+CHUNK_SCHEMA_VERSION = 2
+READABLE_SCHEMA_VERSIONS = (1, 2)
 META_PREFIX = b"graspgrid."
 HAND_FRAME = "ACRONYM hand frame: origin at the hand base, approach +z, fingers along +/-x; pose of hand in object frame"
 
@@ -74,6 +79,7 @@ SIM_COLUMNS = (
     "object_motion_during_shaking_linear",
     "object_motion_during_shaking_angular",
     "final_opening",
+    "sim_unstable_reason",
 )
 
 CHUNK_SCHEMA = pa.schema(
@@ -95,8 +101,11 @@ CHUNK_SCHEMA = pa.schema(
         _f("object_motion_during_shaking_linear", pa.float64(), "integral of object linear speed rel. hand", "m", True),
         _f("object_motion_during_shaking_angular", pa.float64(), "integral of object angular speed rel. hand", "rad", True),
         _f("final_opening", pa.float64(), "distance between the pads at the end of the simulation", "m", True),
+        _f("sim_unstable_reason", pa.string(), "why the simulation of an unstable grasp is not trusted; null if ok", nullable=True),
     ]
 )
+# The columns of schema version 1: all but the last.
+_V1_NAMES = CHUNK_SCHEMA.names[:-1]
 
 
 @dataclass(frozen=True)
@@ -135,8 +144,10 @@ class ChunkMeta:
         kv = kv or {}
         try:
             d = {k[len(META_PREFIX) :].decode(): json.loads(v) for k, v in kv.items() if k.startswith(META_PREFIX)}
-            if d.get("schema_version") != CHUNK_SCHEMA_VERSION:
-                raise ChunkFileError(f"chunk schema version {d.get('schema_version')!r} != {CHUNK_SCHEMA_VERSION}")
+            if d.get("schema_version") not in READABLE_SCHEMA_VERSIONS:
+                raise ChunkFileError(
+                    f"chunk schema version {d.get('schema_version')!r} is not one of {READABLE_SCHEMA_VERSIONS}"
+                )
             return cls(
                 object_id=d["object_id"],
                 grid_spec=d["grid_spec"],
@@ -270,6 +281,9 @@ def read_chunk(path: str | os.PathLike) -> tuple[pa.Table, ChunkMeta]:
     except (OSError, pa.ArrowInvalid) as e:
         raise ChunkFileError(f"{path}: not a readable Parquet chunk file ({e})") from e
     meta = ChunkMeta.from_kv(table.schema.metadata)
+    if table.schema.names == _V1_NAMES:  # a version 1 file: no unstable reasons recorded
+        name = CHUNK_SCHEMA.names[-1]
+        table = table.append_column(CHUNK_SCHEMA.field(name), pa.nulls(table.num_rows, CHUNK_SCHEMA.field(name).type))
     if not table.schema.remove_metadata().equals(CHUNK_SCHEMA.remove_metadata(), check_metadata=False):
         raise ChunkFileError(f"{path}: columns do not match the chunk schema v{CHUNK_SCHEMA_VERSION}")
     return table, meta

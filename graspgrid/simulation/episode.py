@@ -48,10 +48,17 @@ CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL.value
 
 @dataclass
 class Episode:
-    """One grasp's sensor record up to the end of its episode, (T_i, nsensor), and its MuJoCo warnings."""
+    """One grasp's episode: its sensor record, its MuJoCo warnings, the steps simulated in it.
 
-    record: np.ndarray
+    Sensor row k is the state at time k * dt (before step k). An episode that runs to the
+    end has ``nstep`` rows (rows 0 .. nstep - 1, as one rollout records them); one that
+    ends early at a phase end b has b + 1 rows: the last is the state at the phase's end,
+    the row the next phase would begin with (so per-phase sums over steps are complete).
+    """
+
+    record: np.ndarray  # (nstep or steps + 1, nsensor)
     warning: str | None
+    steps: int
 
 
 class EpisodeRunner:
@@ -94,7 +101,7 @@ class EpisodeRunner:
         """Episodes of (B, nstate) initial full physics states; ``decided(record, warning)`` ends one early."""
         m = self.model
         B = len(states)
-        rec = np.empty((B, self.nstep, m.nsensordata))
+        rec = np.empty((B, self.nstep + 1, m.nsensordata))  # + the end-of-phase row of the last phase
         state = np.array(states, np.float64, copy=True).reshape(B, self.nstate)
         warm = np.zeros((B, m.nv))
         messages = [[set() for _ in self.segments] for _ in range(B)]
@@ -106,17 +113,24 @@ class EpisodeRunner:
             if s == len(self.segments) - 1:
                 break
             for i in np.flatnonzero(open_):
-                if decided(rec[i, :b], _warning_text(messages[i][: s + 1])):
+                if decided(rec[i, : b + 1], _warning_text(messages[i][: s + 1])):
                     open_[i], n_phases[i] = False, s + 1
-        return [
-            Episode(rec[i, : self.segments[k - 1][1]] if k else rec[i, :0], _warning_text(messages[i][:k]))
-            for i, k in enumerate(n_phases.tolist())
-        ]
+        out = []
+        for i, k in enumerate(n_phases.tolist()):
+            steps = self.segments[k - 1][1] if k else 0
+            rows = self.nstep if k == len(self.segments) else steps + 1
+            out.append(Episode(rec[i, :rows].copy(), _warning_text(messages[i][:k]), steps))
+        return out
 
     # ----------------------------------------------------------------- private
 
     def _segment(self, run: np.ndarray, s: int, state, warm, rec, messages) -> None:
-        """Roll grasps ``run`` through segment ``s``: records into ``rec``, end state and warm start in place."""
+        """Roll grasps ``run`` through segment ``s``: records into ``rec``, end state and warm start in place.
+
+        Row b (the phase's end, b = the segment's last step + 1) is also filled, except after
+        the last phase: ``mj_forward`` at the end state with the next phase's first control
+        computes what that phase's first step records there (bitwise; tested).
+        """
         if not len(run):
             return
         sinks = self._sinks
@@ -146,6 +160,7 @@ class EpisodeRunner:
         m, d, roll = self.model, self._datas[k], self._rollouts[k]
         a, b = self.segments[s]
         control = self._controls[s]
+        next_control = self._controls[s + 1][0, 0] if s + 1 < len(self.segments) else None
         sens = np.empty((1, b - a, m.nsensordata))
         me = threading.get_ident()
         try:
@@ -166,6 +181,10 @@ class EpisodeRunner:
                 # the data holds this single trajectory's end: the next phase continues from it exactly
                 mujoco.mj_getState(m, d, state[i], STATE_SPEC)
                 warm[i] = d.qacc_warmstart
+                if next_control is not None:
+                    d.ctrl[:] = next_control
+                    mujoco.mj_forward(m, d)
+                    rec[i, b] = d.sensordata
         finally:
             self._sinks.pop(me, None)
 

@@ -189,15 +189,15 @@ class GraspSimulator:
             idx = np.arange(a, min(a + self.batch_size, len(T)))
             episodes = self._episodes.run(self.gm.initial_states(T[idx]), decided, early_stop=self.early_stop)
             for i, ep in zip(idx, episodes):
-                self._label(res, i, ep.record, ep.warning)
+                self._label(res, i, ep.record, ep.warning, ep.steps)
         res.seconds = time.perf_counter() - t0
         return res
 
     # ----------------------------------------------------------------- private
 
-    def _label(self, res: SimulationResult, i: int, sens: np.ndarray, warning: str | None) -> None:
-        """Labels of grasp ``i`` from its episode's record ``sens`` (T_i, nsensor) into ``res``."""
-        res.episode_steps[i] = len(sens)
+    def _label(self, res: SimulationResult, i: int, sens: np.ndarray, warning: str | None, steps: int) -> None:
+        """Labels of grasp ``i`` from its episode's record ``sens`` (T_i, nsensor) of ``steps`` steps into ``res``."""
+        res.episode_steps[i] = steps
         try:
             check_trajectory(sens, self.spec, warning)
         except SimulationDivergedError as e:
@@ -209,7 +209,7 @@ class GraspSimulator:
         res.object_in_gripper[i] = lab["object_in_gripper"]
         res.closing_linear[i] = lab["closing_linear"]
         res.closing_angular[i] = lab["closing_angular"]
-        shaken = len(sens) > self.spec.phase_steps[0] or len(sens) == self.spec.total_steps
+        shaken = steps > self.spec.phase_steps[0] or steps == self.spec.total_steps
         res.shaking_linear[i] = lab["shaking_linear"] if shaken else np.nan
         res.shaking_angular[i] = lab["shaking_angular"] if shaken else np.nan
         res.final_opening[i] = lab["final_opening"]

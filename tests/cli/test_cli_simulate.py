@@ -31,7 +31,26 @@ def test_simulate_poses_file(tmp_path, capsys, monkeypatch):
 def test_simulate_fills_filtered_chunks(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("GRASPGRID_CACHE_DIR", str(tmp_path / "cache"))
     res = tmp_path / "res"
-    assert main(["filter", "--object", "builtin:box", "--step", "0.02", "--level", "0", "--chunk-size", "500", "--chunk", "0:2", "--out", str(res)]) == 0
+    assert (
+        main(
+            [
+                "filter",
+                "--object",
+                "builtin:box",
+                "--step",
+                "0.02",
+                "--level",
+                "0",
+                "--chunk-size",
+                "500",
+                "--chunk",
+                "0:2",
+                "--out",
+                str(res),
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["simulate", "--object", "builtin:box", "--chunks", str(res), "--timestep", "0.0025"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -52,3 +71,18 @@ def test_bad_inputs_exit_2(tmp_path, capsys):
     assert main(["simulate", "--object", "builtin:box", "--poses", str(tmp_path / "scaled.npy")]) == 2
     assert main(["simulate", "--object", "builtin:box", "--chunks", str(tmp_path / "missing")]) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_simulate_poses_file_records_unstable_reasons(tmp_path, capsys, monkeypatch):
+    """An extreme spec (a 0.1 m/s speed limit) makes the squeezed-out grasp unstable: its row says why."""
+    monkeypatch.setenv("GRASPGRID_CACHE_DIR", str(tmp_path / "cache"))
+    T = np.stack([hand_pose(BOX_ACROSS_5CM, [0, 0, TCP_Z]), hand_pose(rot_y(45) @ BOX_ACROSS_5CM, [0, 0, 0.1376])])
+    np.save(tmp_path / "p.npy", T)
+    (tmp_path / "spec.json").write_text(json.dumps({**SimulationSpec().to_dict(), "max_linear_speed": 0.1}))
+    out = tmp_path / "out.parquet"
+    args = ["simulate", "--object", "builtin:box", "--poses", str(tmp_path / "p.npy"), "--out", str(out)]
+    assert main([*args, "--spec", str(tmp_path / "spec.json")]) == 0
+    t = pq.read_table(out)
+    assert t.column("sim_status").to_pylist() == ["ok", "unstable"]
+    reasons = t.column("sim_unstable_reason").to_pylist()
+    assert reasons[0] is None and "runaway object speed" in reasons[1]

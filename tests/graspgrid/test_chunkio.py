@@ -113,3 +113,24 @@ def test_paths_accept_ids_and_numbers_only(oid, gh, k):
 
 def test_outcome_codes_are_stable():
     assert [o.value for o in Outcome] == [0, 1, 2]
+
+
+def test_version_1_files_without_unstable_reasons_stay_readable(proc, tmp_path):
+    """A chunk file written before sim_unstable_reason existed reads with that column all null."""
+    import json
+
+    s = proc.process(2, tmp_path)
+    table = pq.read_table(s.path)
+    kv = dict(table.schema.metadata)
+    kv[b"graspgrid.schema_version"] = json.dumps(1).encode()
+    old = table.drop_columns(["sim_unstable_reason"]).replace_schema_metadata(kv)
+    path = tmp_path / "old.parquet"
+    pq.write_table(old, path)
+    back, meta = read_chunk(path)
+    assert back.schema.names == CHUNK_SCHEMA.names and back.num_rows == table.num_rows > 0
+    assert back.column("sim_unstable_reason").null_count == back.num_rows
+    assert meta.object_id == proc.obj.object_id
+    kv[b"graspgrid.schema_version"] = json.dumps(99).encode()
+    pq.write_table(old.replace_schema_metadata(kv), path)
+    with pytest.raises(ChunkFileError, match="schema version"):
+        read_chunk(path)

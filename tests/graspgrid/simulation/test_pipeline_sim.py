@@ -31,8 +31,12 @@ def test_simulated_chunk_has_filled_columns_and_spec(sim_proc, tmp_path):
     assert sum(cols["object_in_gripper"]) == s.succeeded
     assert s.unstable == cols["sim_status"].count("unstable")
     ok = [i for i, st in enumerate(cols["sim_status"]) if st == "ok"]
+    # null for ok rows by definition: the unstable reason; the shaking motion of objects lost while closing
+    maybe_null = {"sim_unstable_reason", "object_motion_during_shaking_linear", "object_motion_during_shaking_angular"}
     for c in SIM_COLUMNS:
-        assert all(cols[c][i] is not None for i in ok)
+        assert all(cols[c][i] is not None for i in ok) or c in maybe_null
+    assert all(cols["sim_unstable_reason"][i] is None for i in ok)
+    assert all((cols["object_motion_during_shaking_linear"][i] is None) <= (not cols["object_in_gripper"][i]) for i in ok)
     assert s.sim_seconds > 0
     assert 0 <= s.succeeded <= s.simulated
 
