@@ -45,6 +45,7 @@ import sqlite3
 import threading
 import time
 import uuid
+from contextlib import contextmanager
 
 from graspgrid.errors import RetryableError
 
@@ -111,19 +112,51 @@ class Ledger:
                 for name, decl in _ADDED_JOB_COLUMNS:  # ledgers written before these columns existed
                     if name not in cols:
                         self._db.execute(f"ALTER TABLE jobs ADD COLUMN {name} {decl}")
+                # after the columns exist: the job lists page by kind, newest first
+                self._db.execute("CREATE INDEX IF NOT EXISTS jobs_by_kind ON jobs (kind, created_at DESC, job_id)")
         except BaseException:
             if self._owner_lock is not None:
                 self._owner_lock.release()
             raise
+        # Reads take a connection from a pool (one per concurrent reader, so at most as many as threads
+        # read at once): in WAL mode they see the last commit without waiting for the writer's lock,
+        # held through a commit's fsync, so status polls stay prompt while chunks commit. A ":memory:"
+        # ledger has one database per connection: it reads on the writer.
+        self._idle_readers: list[sqlite3.Connection] = []
+        self._reader_list: list[sqlite3.Connection] = []
 
     def close(self) -> None:
         with self._lock:
+            for r in self._reader_list:
+                r.close()
+            self._reader_list.clear()
+            self._idle_readers.clear()
             self._db.close()
             if self._owner_lock is not None:
                 self._owner_lock.release()
 
     def _tx(self):
         return _Tx(self)
+
+    @contextmanager
+    def _reading(self):
+        """``with self._reading() as db``: a pooled read-only connection (the writer's for ":memory:")."""
+        if self.path == ":memory:":
+            with self._lock:
+                yield self._db
+            return
+        try:
+            db = self._idle_readers.pop()  # list.pop/append are atomic: no lock needed
+        except IndexError:
+            db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None, timeout=30)
+            db.row_factory = sqlite3.Row
+            db.execute("PRAGMA query_only=1")
+            with self._lock:
+                self._reader_list.append(db)
+        try:
+            yield db
+        finally:
+            self._idle_readers.append(db)
 
     def ping(self) -> bool:
         with self._lock:
@@ -140,8 +173,8 @@ class Ledger:
         return self.get_object(object_id)
 
     def get_object(self, object_id: str) -> dict | None:
-        with self._lock:
-            r = self._db.execute("SELECT * FROM objects WHERE object_id=?", (object_id,)).fetchone()
+        with self._reading() as db:
+            r = db.execute("SELECT * FROM objects WHERE object_id=?", (object_id,)).fetchone()
         if r is None:
             return None
         d = dict(r)
@@ -180,19 +213,19 @@ class Ledger:
         return self.get_job(job_id), True
 
     def get_job(self, job_id: str) -> JobRow | None:
-        with self._lock:
-            r = self._db.execute("SELECT * FROM jobs WHERE job_id=?", (job_id,)).fetchone()
+        with self._reading() as db:
+            r = db.execute("SELECT * FROM jobs WHERE job_id=?", (job_id,)).fetchone()
         return JobRow.from_sql(r) if r else None
 
     def list_jobs_by_key(self, idempotency_key: str) -> list[JobRow]:
-        with self._lock:
+        with self._reading() as db:
             return [JobRow.from_sql(r)
-                    for r in self._db.execute("SELECT * FROM jobs WHERE idempotency_key=?", (idempotency_key,))]
+                    for r in db.execute("SELECT * FROM jobs WHERE idempotency_key=?", (idempotency_key,))]
 
     def count_active(self) -> int:
         """Jobs (grid and evaluation) queued or running."""
-        with self._lock:
-            return self._db.execute(f"SELECT count(*) FROM jobs WHERE state IN {ACTIVE}").fetchone()[0]
+        with self._reading() as db:
+            return db.execute(f"SELECT count(*) FROM jobs WHERE state IN {ACTIVE}").fetchone()[0]
 
     def list_jobs(self, *, limit: int = 50, offset: int = 0, state: str | None = None,
                   kind: str | None = None) -> list[JobRow]:
@@ -203,8 +236,8 @@ class Ledger:
             where, args = where + ["kind=?"], args + [kind]
         q = "SELECT * FROM jobs" + (" WHERE " + " AND ".join(where) if where else "")
         q += " ORDER BY created_at DESC, job_id LIMIT ? OFFSET ?"
-        with self._lock:
-            return [JobRow.from_sql(r) for r in self._db.execute(q, [*args, limit, offset])]
+        with self._reading() as db:
+            return [JobRow.from_sql(r) for r in db.execute(q, [*args, limit, offset])]
 
     def job_errors(self, job_id: str, limit: int = 20) -> list[ChunkErrorRow]:
         """The job's chunks that recorded an error, failed ones first, then by chunk number."""
@@ -219,11 +252,11 @@ class Ledger:
         if not ids:
             return {}
         marks = ",".join("?" * len(ids))
-        with self._lock:
-            stats = self._db.execute(
+        with self._reading() as db:
+            stats = db.execute(
                 "SELECT job_id, SUM(attempts), SUM(submissions), MAX(attempts), SUM(attempts>1) FROM chunks"
                 f" WHERE job_id IN ({marks}) GROUP BY job_id", ids).fetchall()
-            errors = [] if errors_limit <= 0 else self._db.execute(
+            errors = [] if errors_limit <= 0 else db.execute(
                 "SELECT job_id, chunk, state, attempts, error FROM (SELECT job_id, chunk, state, attempts, error,"
                 " ROW_NUMBER() OVER (PARTITION BY job_id ORDER BY state='failed' DESC, chunk) AS n FROM chunks"
                 f" WHERE job_id IN ({marks}) AND error IS NOT NULL) WHERE n <= ? ORDER BY job_id, n",
@@ -348,15 +381,15 @@ class Ledger:
     # ------------------------------------------------------------------ results
 
     def chunk(self, job_id: str, k: int) -> ChunkRow | None:
-        with self._lock:
-            r = self._db.execute("SELECT * FROM chunks WHERE job_id=? AND chunk=?", (job_id, k)).fetchone()
+        with self._reading() as db:
+            r = db.execute("SELECT * FROM chunks WHERE job_id=? AND chunk=?", (job_id, k)).fetchone()
         return ChunkRow.from_sql(r) if r else None
 
     def committed(self, job_id: str, *, limit: int | None = None, offset: int = 0) -> list[dict]:
         """Manifest entries of committed chunks, by chunk number."""
         q = "SELECT manifest FROM chunks WHERE job_id=? AND state='committed' ORDER BY chunk LIMIT ? OFFSET ?"
-        with self._lock:
-            rows = self._db.execute(q, (job_id, -1 if limit is None else limit, offset)).fetchall()
+        with self._reading() as db:
+            rows = db.execute(q, (job_id, -1 if limit is None else limit, offset)).fetchall()
         return [json.loads(r[0]) for r in rows]
 
     def committed_by_job(self, job_ids: list[str]) -> dict[str, list[dict]]:
@@ -367,8 +400,8 @@ class Ledger:
             return out
         q = (f"SELECT job_id, manifest FROM chunks WHERE job_id IN ({','.join('?' * len(ids))})"
              " AND state='committed' ORDER BY job_id, chunk")
-        with self._lock:
-            rows = self._db.execute(q, ids).fetchall()
+        with self._reading() as db:
+            rows = db.execute(q, ids).fetchall()
         for r in rows:
             out[r[0]].append(json.loads(r[1]))
         return out

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from graspgrid.grid import GridSpec
+from graspgrid.grid import GridPlan, GridSpec
 from scheduler.jobs import IdempotencyConflictError, UnknownObjectError, submit_job
 from scheduler.ledger import Ledger
 
@@ -85,7 +85,8 @@ def test_submit_job_idempotency_and_unknown_object(ledger):
     a, created = submit_job(ledger, OID, spec, idempotency_key="key-1")
     b, created2 = submit_job(ledger, OID, spec, idempotency_key="key-1")
     assert created and not created2 and a["job_id"] == b["job_id"]
-    assert a["num_chunks"] == 60 and a["total_poses"] == 15312
+    plan = GridPlan.build(ledger.get_object(OID)["bounds"], spec)  # the grid's own counts: tests/graspgrid
+    assert a["total_poses"] == plan.total > 0 and a["num_chunks"] == plan.num_chunks == -(-plan.total // 256)
     with pytest.raises(IdempotencyConflictError):
         submit_job(ledger, OID, GridSpec(step=0.03, so3_level=0, chunk_size=256), idempotency_key="key-1")
     with pytest.raises(UnknownObjectError):
@@ -236,3 +237,31 @@ def test_second_owner_is_refused_naming_the_holder_and_readers_are_not(tmp_path)
     finally:
         owner.close()
     Ledger(str(path), owner=True).close()  # close() released it
+
+
+def test_reads_do_not_wait_for_a_write_in_progress(ledger):
+    import threading
+
+    j = _job(ledger, n=2)
+    inside, release, holding = threading.Event(), threading.Event(), []
+
+    def writer():
+        with ledger._tx() as db:  # a commit in progress holds the writer's lock
+            db.execute("UPDATE jobs SET error='pending write' WHERE job_id=?", (j.job_id,))
+            holding.append(True)
+            inside.set()
+            release.wait(30)
+            holding.clear()
+
+    t = threading.Thread(target=writer)
+    t.start()
+    try:
+        assert inside.wait(30)
+        seen = ledger.get_job(j.job_id)  # from the read pool: the last commit, not the open transaction
+        listed = ledger.list_jobs()
+        still_holding = bool(holding)
+    finally:
+        release.set()
+        t.join(30)
+    assert still_holding and seen.error is None and [x.job_id for x in listed] == [j.job_id]
+    assert ledger.get_job(j.job_id).error == "pending write"
