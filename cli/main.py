@@ -10,9 +10,9 @@ import argparse
 import sys
 
 from graspgrid.errors import DeterministicError, GraspGridError, RetryableError
-from . import cmd_coverage, cmd_evaluate, cmd_export, cmd_filter, cmd_grid, cmd_run, cmd_sample, cmd_serve, cmd_simulate
+from . import cmd_coverage, cmd_evaluate, cmd_export, cmd_filter, cmd_grid, cmd_run, cmd_sample, cmd_serve, cmd_simulate, cmd_view
 
-COMMANDS = [cmd_grid, cmd_filter, cmd_run, cmd_simulate, cmd_serve, cmd_sample, cmd_coverage, cmd_evaluate, cmd_export]
+COMMANDS = [cmd_grid, cmd_filter, cmd_run, cmd_simulate, cmd_serve, cmd_sample, cmd_coverage, cmd_evaluate, cmd_export, cmd_view]
 
 
 def build_parser() -> argparse.ArgumentParser:

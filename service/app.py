@@ -29,6 +29,7 @@ from scheduler.jobs import IdempotencyConflictError, JobTooLargeError, UnknownOb
 from scheduler.ledger import ActiveJobLimitError
 
 from . import routes_evaluations, routes_export, routes_jobs, routes_objects
+from . import routes_ui
 from .deps import Authorized, ControllerDep
 from .middleware import BodySizeLimit
 from .models import Health
@@ -64,6 +65,7 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     app.include_router(routes_jobs.router)
     app.include_router(routes_evaluations.router)
     app.include_router(routes_export.router)
+    routes_ui.install(app)  # the dashboard at /ui and its viewer data routes
 
     if not settings.public_docs:  # the schema and docs need the token too
         @app.get("/openapi.json", include_in_schema=False, dependencies=[Authorized])

@@ -1,0 +1,195 @@
+"""The dashboard at ``/ui`` and the read-only viewer data routes it draws from.
+
+``/ui/`` serves a static single-page app (``service/ui/``: HTML, JS modules, CSS, vendored
+three.js). The shell is public and holds no data: every data call it makes goes to the ``/v1``
+API with ``Authorization: Bearer <token>``, the token kept in the browser's sessionStorage.
+UI responses carry a strict Content-Security-Policy (no inline scripts, no third-party
+origins, not frameable) and ``X-Content-Type-Options: nosniff``.
+
+Viewer data (bearer token required, like every ``/v1`` route; payloads as
+:mod:`graspgrid.viewer` describes them):
+
+* ``GET /v1/objects/{id}/mesh`` — the object's processed geometry as JSON (vertices [m], faces).
+* ``GET /v1/jobs/{id}/grasps?limit=&successes_only=`` — the committed chunks' grasps: counts over
+  all of them, positions [m] and quaternions (w, x, y, z) of a deterministic subsample of ``limit``.
+* ``GET /v1/evaluations/{id}/grasps?which=missed|samples`` — an evaluation's missed reference
+  grasps, or its simulated samples.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from collections import OrderedDict
+from pathlib import Path
+from threading import Lock
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, FastAPI, HTTPException, Path as PathParam, Query
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import Response
+from fastapi.staticfiles import StaticFiles
+from pydantic import BaseModel, Field
+
+from graspgrid import viewer
+from scheduler.ledger import Ledger
+from scheduler.store import ResultsStore
+
+from .deps import Authorized, LedgerDep, StoreDep
+
+UI_DIR = Path(__file__).resolve().parent / "ui"
+CONTENT_SECURITY_POLICY = (
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' blob: data:; connect-src 'self'; "
+    "object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'"
+)
+SECURITY_HEADERS = {
+    "Content-Security-Policy": CONTENT_SECURITY_POLICY,
+    "X-Content-Type-Options": "nosniff",
+    "Referrer-Policy": "no-referrer",
+    "Cache-Control": "no-cache",  # revalidate (ETag) so an upgraded controller serves its own UI
+}
+MAX_GRASPS = 20_000  # markers per response: ~1 MB of JSON
+
+router = APIRouter(prefix="/v1", tags=["viewer"], dependencies=[Authorized])
+
+
+class MeshGeometry(BaseModel):
+    object_id: str
+    vertices: list[float] = Field(description="x0, y0, z0, x1, ... [m] in the object frame")
+    faces: list[int] = Field(description="triangle vertex indices i0, j0, k0, ...")
+    bounds: list[list[float]] = Field(description="[[xmin, ymin, zmin], [xmax, ymax, zmax]] [m]")
+
+
+class GraspSet(BaseModel):
+    total: int = Field(description="grasps in the whole set")
+    shown: int = Field(description="grasps in the arrays (a deterministic subsample of at most `limit`)")
+    counts: dict[str, int] = Field(description="grasps per label in the whole set")
+    label_names: list[str]
+    colors: list[str] = Field(description="marker colour per label (#rrggbb)")
+    positions: list[float] = Field(description="hand origins x, y, z, ... [m] in the object frame")
+    quaternions: list[float] = Field(description="hand orientations w, x, y, z, ...")
+    labels: list[int] = Field(description="index into label_names per shown grasp")
+    marker_segments: list[float] = Field(description="the gripper marker's line segments, point pairs [m], hand frame")
+
+
+def _json(payload: dict) -> Response:
+    # The payload is built from numpy arrays already checked by the core; skip re-validating 10^5 floats.
+    return Response(json.dumps(payload, separators=(",", ":")), media_type="application/json")
+
+
+class _MeshCache:
+    """Mesh payloads by (store, object id): objects are immutable (content-hash ids), so entries never go stale."""
+
+    def __init__(self, size: int = 16):
+        self.size, self._items, self._lock = size, OrderedDict(), Lock()
+
+    def get(self, store: ResultsStore, object_id: str) -> dict:
+        key = (store.uri, object_id)
+        with self._lock:
+            if key in self._items:
+                self._items.move_to_end(key)
+                return self._items[key]
+        import trimesh
+
+        mesh = trimesh.load(io.BytesIO(store.get_object(object_id)), file_type="ply", process=False, force="mesh")
+        payload = {"object_id": object_id, **viewer.mesh_payload(mesh.vertices, mesh.faces)}
+        with self._lock:
+            self._items[key] = payload
+            while len(self._items) > self.size:
+                self._items.popitem(last=False)
+        return payload
+
+
+_meshes = _MeshCache()
+
+
+def _committed_dataset(ledger: Ledger, store: ResultsStore, job_id: str, *, samples_only: bool = False):
+    """The job's committed chunk files as one ``pyarrow.dataset`` (None if none): exactly what the ledger counts."""
+    import pyarrow.dataset as ds
+
+    entries = [m for m in ledger.committed(job_id) if m.get("relpath") and not (samples_only and m.get("kind") == "final")]
+    if not entries:
+        return None
+    paths = [store.dataset_dir(job_id) + "/" + m["relpath"] for m in entries]
+    return ds.dataset(paths, filesystem=store.fs, format="parquet")
+
+
+def _empty_grasps() -> dict:
+    import numpy as np
+
+    return viewer.grasp_payload(np.zeros((0, 3)), np.zeros((0, 4)), np.zeros(0, np.uint8))
+
+
+ObjectId = Annotated[str, PathParam(max_length=64, description="object id (16 hex digits)")]
+JobId = Annotated[str, PathParam(max_length=64, description="job id (32 hex digits)")]
+Limit = Annotated[int, Query(ge=0, le=MAX_GRASPS, description="most grasps to return (a deterministic subsample)")]
+
+
+@router.get("/objects/{object_id}/mesh", response_model=MeshGeometry, tags=["objects"],
+            responses={404: {"description": "unknown object"}})
+async def object_mesh(object_id: ObjectId, ledger: LedgerDep, store: StoreDep) -> Response:
+    """The object's processed geometry (the solid the filters and the simulation use) as JSON, for viewers."""
+    if ledger.get_object(object_id) is None:
+        raise HTTPException(404, f"unknown object {object_id!r}")
+    return _json(await run_in_threadpool(_meshes.get, store, object_id))
+
+
+@router.get("/jobs/{job_id}/grasps", response_model=GraspSet, tags=["jobs"],
+            responses={404: {"description": "unknown job"}})
+async def job_grasps(
+    job_id: JobId, ledger: LedgerDep, store: StoreDep, limit: Limit = viewer.DEFAULT_MAX,
+    successes_only: Annotated[bool, Query(description="only grasps that held the object in simulation")] = True,
+) -> Response:
+    """Grasps of the job's committed chunks, labelled success / failure / unstable / unsimulated."""
+    job = ledger.get_job(job_id)
+    if job is None or job.get("kind") == "evaluation":
+        raise HTTPException(404, f"unknown job {job_id!r}")
+
+    def build() -> dict:
+        d = _committed_dataset(ledger, store, job_id)
+        return _empty_grasps() if d is None else viewer.dataset_payload(d, max_n=limit, successes_only=successes_only)
+
+    return _json(await run_in_threadpool(build))
+
+
+@router.get("/evaluations/{evaluation_id}/grasps", response_model=GraspSet, tags=["evaluations"],
+            responses={404: {"description": "unknown evaluation, or its missed set is not written yet"}})
+async def evaluation_grasps(
+    evaluation_id: JobId, ledger: LedgerDep, store: StoreDep, limit: Limit = viewer.DEFAULT_MAX,
+    which: Annotated[Literal["missed", "samples"], Query(description="missed reference grasps, or the samples")] = "missed",
+) -> Response:
+    """An evaluation's missed reference grasps (label ``missed``) or its samples (labelled by their simulation)."""
+    job = ledger.get_job(evaluation_id)
+    if job is None or job.get("kind") != "evaluation":
+        raise HTTPException(404, f"unknown evaluation {evaluation_id!r}")
+    if which == "missed" and job["state"] != "succeeded":
+        raise HTTPException(404, f"evaluation {evaluation_id} is {job['state']}: its missed grasps exist once it has succeeded")
+
+    def build() -> dict:
+        if which == "samples":
+            d = _committed_dataset(ledger, store, evaluation_id, samples_only=True)
+            return _empty_grasps() if d is None else viewer.dataset_payload(d, max_n=limit)
+        import pyarrow.parquet as pq
+
+        try:
+            table = pq.read_table(io.BytesIO(store.read_eval_file(evaluation_id, "missed.parquet")))
+        except FileNotFoundError:
+            raise HTTPException(404, f"evaluation {evaluation_id} has no missed.parquet") from None
+        return viewer.table_payload(table, max_n=limit, default="missed")
+
+    return _json(await run_in_threadpool(build))
+
+
+class UIFiles(StaticFiles):
+    """The dashboard's static files, each response with :data:`SECURITY_HEADERS`."""
+
+    async def get_response(self, path: str, scope) -> Response:
+        response = await super().get_response(path, scope)
+        response.headers.update(SECURITY_HEADERS)
+        return response
+
+
+def install(app: FastAPI) -> None:
+    """Add the viewer data routes and mount the dashboard at ``/ui``."""
+    app.include_router(router)
+    app.mount("/ui", UIFiles(directory=UI_DIR, html=True), name="ui")

@@ -1,0 +1,114 @@
+// One grid job: progress, per-outcome counts, attempts and retries, chunk errors, downloads, 3D view.
+import { api, bar, download, errorBox, fmt, h, poll, stateBadge } from "../lib.js";
+import { grasp3d } from "./view3d.js";
+
+let routesCache = null;
+// The API's route paths (from its OpenAPI schema), to offer only the downloads this controller has.
+async function apiRoutes() {
+  if (!routesCache) {
+    try { routesCache = new Set(Object.keys((await api("/openapi.json")).paths || {})); } catch { routesCache = new Set(); }
+  }
+  return routesCache;
+}
+
+function kv(pairs) {
+  return h("dl", { class: "kv" }, pairs.map(([k, v]) => [h("dt", {}, k), h("dd", {}, v)]));
+}
+
+function overview(j) {
+  const g = j.spec.grid || {};
+  const sim = j.spec.simulation;
+  return h("div", { class: "grid2" },
+    h("div", { class: "card" }, kv([
+      ["State", [stateBadge(j.state), j.cancel_requested ? " (cancel requested)" : ""]],
+      ["Object", h("span", { class: "mono" }, j.object_id)],
+      ["Grid", `step ${g.step} m, SO(3) level ${g.so3_level}, chunks of ${fmt.int(g.chunk_size)} poses, ${g.gripper?.name || g.gripper || "franka_panda"}`],
+      ["Simulation", sim ? `on (${Object.keys(sim).length ? JSON.stringify(sim) : "default spec"})` : "off"],
+      ["Created", fmt.time(j.created_at)], ["Started", fmt.time(j.started_at)], ["Finished", fmt.time(j.finished_at)],
+      ["Throughput", `${fmt.rate(j.throughput)} poses`], ["ETA", fmt.secs(j.eta_s)],
+    ])),
+    h("div", { class: "card" },
+      h("div", {}, "Chunks"), bar(j.chunks.done, j.chunks.total, "chunks committed", "job-progress"),
+      h("div", {}, "Poses enumerated"), bar(j.poses.enumerated, j.poses.total, "poses enumerated"),
+      sim ? [h("div", {}, "Feasible poses simulated"), bar(j.poses.simulated, j.poses.feasible, "feasible poses simulated")] : null,
+      j.error ? h("p", { class: "error" }, j.error) : null));
+}
+
+function outcomes(j) {
+  const p = j.poses;
+  const rows = [["Poses in the grid", p.total], ["Enumerated (committed chunks)", p.enumerated], ["Collision", p.collision],
+    ["Empty (nothing between the pads)", p.empty], ["Feasible", p.feasible], ["Simulated", p.simulated],
+    ["Succeeded (held after shaking)", p.succeeded], ["Failed in simulation", p.simulated - p.succeeded],
+    ["Rows in the results", j.rows]];
+  const a = j.attempts || {};
+  return h("div", { class: "grid2" },
+    h("table", {}, h("caption", { class: "muted" }, "Per-outcome counts"),
+      h("tbody", {}, rows.map(([k, v]) => h("tr", {}, h("th", { scope: "row" }, k), h("td", { class: "num" }, fmt.int(v)))))),
+    h("table", {}, h("caption", { class: "muted" }, "Attempts and retries (Ray retries + controller resubmissions)"),
+      h("tbody", {}, Object.entries(a).map(([k, v]) =>
+        h("tr", {}, h("th", { scope: "row" }, k.replaceAll("_", " ")), h("td", { class: "num" }, fmt.int(v)))))));
+}
+
+function errorsTable(errors) {
+  if (!errors.length) return h("p", { class: "muted" }, "No chunk errors.");
+  return h("table", {}, h("caption", { class: "muted" }, "Chunk errors (failed first)"),
+    h("thead", {}, h("tr", {}, ["Chunk", "State", "Attempts", "Error"].map((t) => h("th", { scope: "col" }, t)))),
+    h("tbody", {}, errors.map((e) => h("tr", {}, h("td", { class: "num" }, e.chunk), h("td", {}, e.state),
+      h("td", { class: "num" }, e.attempts), h("td", { class: "mono" }, e.error || "")))));
+}
+
+async function downloads(el, j) {
+  const id = j.job_id;
+  const routes = await apiRoutes();
+  const buttons = [h("button", { type: "button", class: "secondary", onclick: () => download(`/v1/jobs/${id}/results`, `manifest-${id}.json`) },
+    "Manifest (JSON)")];
+  if (routes.has("/v1/jobs/{job_id}/export")) {
+    buttons.push(h("button", { type: "button", class: "secondary",
+      onclick: () => download(`/v1/jobs/${id}/export`, `export-${id}`).catch((e) => el.append(errorBox(e))) }, "Export"));
+  }
+  buttons.push(h("button", { type: "button", class: "secondary",
+    onclick: () => download(`/v1/jobs/${id}/grasps?limit=20000&successes_only=false`, `grasps-${id}.json`) }, "Grasps (JSON, ≤ 20,000)"));
+  const m = await api(`/v1/jobs/${id}/results?limit=200`);
+  const chunks = m.chunks.map((c) => h("button", { type: "button", class: "secondary",
+    onclick: () => download(`/v1/jobs/${id}/chunks/${c.chunk}`, `chunk-${String(c.chunk).padStart(8, "0")}.parquet`),
+    "aria-label": `chunk ${c.chunk} Parquet file, ${c.rows} rows` }, `chunk ${c.chunk} (${fmt.int(c.rows)} rows)`));
+  el.replaceChildren(h("h2", { id: "dl-h" }, "Downloads"), h("div", { class: "downloads" }, buttons),
+    h("h3", {}, `Chunk files (${fmt.int(m.chunks_committed)} committed${m.chunks_committed > 200 ? ", first 200 listed" : ""})`),
+    h("p", { class: "hint" }, "Store ", h("span", { class: "mono" }, m.store), ", dataset ", h("span", { class: "mono" }, m.dataset),
+      " (Hive-partitioned Parquet: read it with pyarrow.dataset, DuckDB or pandas)"),
+    h("div", { class: "downloads" }, chunks));
+}
+
+export function jobPage(root, id) {
+  const head = h("h1", {}, "Job ", h("span", { class: "mono" }, id));
+  const problem = h("div");
+  const over = h("section", { "aria-label": "overview" });
+  const out = h("section", { "aria-label": "outcomes" });
+  const errs = h("section", { "aria-labelledby": "err-h" });
+  const dl = h("section", { "aria-labelledby": "dl-h", class: "card" });
+  root.append(head, problem, over, out);
+  let panel = null;
+  let lastState = null;
+  const stop = poll(async () => {
+    let j;
+    try { j = await api(`/v1/jobs/${id}`); } catch (e) { problem.replaceChildren(errorBox(e)); return; }
+    problem.replaceChildren();
+    over.replaceChildren(overview(j));
+    out.replaceChildren(outcomes(j));
+    errs.replaceChildren(h("h2", { id: "err-h" }, "Errors per chunk"), errorsTable(j.errors));
+    if (!panel) {
+      panel = grasp3d({ objectId: j.object_id, what: "grasps",
+        options: [{ name: "successes_only", label: "Successful grasps only", checked: Boolean(j.spec.simulation) }],
+        graspsUrl: (n, o) => `/v1/jobs/${id}/grasps?limit=${n}&successes_only=${o.successes_only}` });
+      root.append(panel.el, errs, dl);
+      panel.load();
+    }
+    const finished = !["queued", "running"].includes(j.state);
+    if (j.state !== lastState) {
+      if (lastState !== null && finished) panel.load(); // the last chunks' grasps
+      downloads(dl, j).catch((e) => dl.replaceChildren(errorBox(e)));
+      lastState = j.state;
+    }
+  });
+  return () => { stop(); panel && panel.dispose(); };
+}

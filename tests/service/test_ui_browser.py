@@ -1,0 +1,184 @@
+"""The dashboard at /ui in a real headless Chromium against a real uvicorn controller on the loopback Ray cluster.
+
+Sign in with a wrong token (the error shows) and the right one (kept in sessionStorage only),
+submit a job on a box mesh through the form, watch its progress reach 100 % on the jobs list,
+open its 3D view (a non-blank WebGL render whose grasp count is the API's), then an evaluation
+page (coverage plot and missed grasps). No page error and no CSP violation on the way.
+
+Screenshots go to ``$GRASPGRID_SCREENSHOTS`` (``docs/screenshots`` to refresh the README's) or
+the test's tmp dir. Skips when no Chromium binary is found.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+
+import httpx
+import pytest
+import trimesh
+
+from tests.browser_helpers import image_stats, launched_browser, require_chromium, screenshot_dir, share_near
+from tests.ray_helpers import TOKEN, ControllerProcess
+
+pytestmark = pytest.mark.cluster
+
+SUCCESS_GREEN = "#1a9850"
+MISSED_PURPLE = "#7b3294"
+
+
+@pytest.fixture(scope="module")
+def controller(ray_cluster, tmp_path_factory):
+    require_chromium()  # skip before starting anything
+    tmp = tmp_path_factory.mktemp("ui")
+    c = ControllerProcess(tmp, ray_cluster.address).start()
+    c.tmp = tmp
+    yield c
+    c.stop()
+
+
+@pytest.fixture(scope="module")
+def page(controller):
+    with launched_browser() as browser:
+        context = browser.new_context(viewport={"width": 1360, "height": 1000})
+        pg = context.new_page()
+        pg.problems = []  # page errors, failed requests to other origins, CSP violations
+        pg.on("pageerror", lambda e: pg.problems.append(f"pageerror: {e}"))
+        pg.on("console", lambda m: m.type == "error" and "status of" not in m.text and pg.problems.append(f"console: {m.text}"))
+        # HTTP errors by URL; the one expected is the wrong token's 401
+        pg.on("response", lambda r: r.status >= 400 and not (r.status == 401 and "/v1/jobs?limit=1" in r.url)
+              and pg.problems.append(f"HTTP {r.status} {r.url}"))
+        pg.on("request", lambda r: not r.url.startswith((controller.url, "blob:", "data:"))
+              and pg.problems.append(f"request to another origin: {r.url}"))
+        yield pg
+        context.close()
+
+
+def _wait_until(cond, timeout: float = 30) -> None:
+    # page.wait_for_function evaluates its predicate as a string: the page's CSP (no unsafe-eval) refuses that.
+    deadline = time.monotonic() + timeout
+    while not cond():
+        assert time.monotonic() < deadline, "condition not met in time"
+        time.sleep(0.2)
+
+
+def _int(text: str) -> int:
+    return int(re.sub(r"[^0-9]", "", text))
+
+
+def test_shell_is_public_strict_and_holds_no_data(controller):
+    r = httpx.get(controller.url + "/ui/", timeout=10)
+    assert r.status_code == 200 and "<script type=\"module\" src=\"app.js\">" in r.text
+    csp = r.headers["content-security-policy"]
+    for part in ("default-src 'self'", "script-src 'self'", "img-src 'self' blob: data:", "connect-src 'self'",
+                 "frame-ancestors 'none'"):
+        assert part in csp
+    assert "unsafe-inline" not in csp and "unsafe-eval" not in csp
+    assert r.headers["x-content-type-options"] == "nosniff"
+    js = httpx.get(controller.url + "/ui/vendor/three/three.module.min.js", timeout=10)
+    assert js.status_code == 200 and "javascript" in js.headers["content-type"]
+    assert js.headers["content-security-policy"] == csp
+    # the data routes behind it need the token
+    assert httpx.get(controller.url + "/v1/jobs", timeout=10).status_code == 401
+    assert httpx.get(controller.url + "/v1/objects/0123456789abcdef/mesh", timeout=10).status_code == 401
+
+
+def test_dashboard_end_to_end(controller, page, tmp_path):
+    shots = screenshot_dir(tmp_path)
+    ui = controller.url + "/ui/"
+
+    page.goto(ui)
+    page.wait_for_selector("#login-form")
+    assert page.url.endswith("#/login")
+    page.fill("#token", "not-the-token-0000000000")
+    page.click("#login-form button[type=submit]")
+    page.wait_for_selector("#login-error.alert")
+    assert "Wrong token" in page.inner_text("#login-error")
+    page.screenshot(path=str(shots / "login.png"))
+
+    page.fill("#token", TOKEN)
+    page.click("#login-form button[type=submit]")
+    page.wait_for_selector("#jobs table")
+    assert page.evaluate("sessionStorage.getItem('graspgrid.token')") == TOKEN
+    assert TOKEN not in page.url and page.context.cookies() == []
+
+    box = tmp_path / "box.ply"
+    box.write_bytes(trimesh.exchange.ply.export_ply(trimesh.creation.box(extents=(0.05, 0.05, 0.10)), encoding="binary"))
+    page.click("nav >> text=Submit")
+    page.wait_for_selector("#submit-form")
+    page.set_input_files("#mesh", str(box))
+    page.fill("#step", "0.02")
+    page.select_option("#level", "0")
+    page.fill("#chunk", "2048")
+    assert page.is_checked("#simulate")
+    page.click("#submit-form button[type=submit]")
+    page.wait_for_selector("tr.new, #submit-status.alert", timeout=30_000)
+    assert page.locator("tr.new").count() == 1, page.inner_text("#submit-status")
+    job_id = page.get_attribute("tr.new", "data-job-id")
+    assert re.fullmatch(r"[0-9a-f]{32}", job_id)
+
+    # The list polls the API: the row's chunk bar climbs to 100 % and the state ends succeeded.
+    row = f"tr[data-job-id='{job_id}']"
+    seen, deadline = [], time.monotonic() + 240
+    while time.monotonic() < deadline:
+        pct = page.inner_text(f"{row} [data-testid=job-progress]")
+        state = page.inner_text(f"{row} [data-testid=state]")
+        if not seen or seen[-1] != pct:
+            seen.append(pct)
+        if state not in ("queued", "running"):
+            break
+        page.wait_for_timeout(300)
+    page.wait_for_timeout(1800)  # one more poll after the finish
+    assert page.inner_text(f"{row} [data-testid=state]") == "succeeded", seen
+    assert page.inner_text(f"{row} [data-testid=job-progress]") == "100 %"
+    values = [int(s.split()[0]) for s in seen]
+    assert values == sorted(values), seen  # progress never goes backwards
+    page.screenshot(path=str(shots / "jobs.png"), full_page=True)
+
+    with controller.client() as api:
+        job = api.get(f"/v1/jobs/{job_id}").json()
+    succeeded = job["poses"]["succeeded"]
+    assert job["state"] == "succeeded" and job["poses"]["simulated"] == job["poses"]["feasible"] > 0 and succeeded > 0
+    assert _int(page.inner_text(f"{row} [data-testid=succeeded]")) == succeeded
+
+    # Job page: counts from the API, and the 3D view of the object with its successful grasps.
+    page.click(f"{row} a[href='#/jobs/{job_id}']")
+    page.wait_for_selector("#viewer[data-rendered]", timeout=60_000)
+    assert _int(page.inner_text("[data-testid=grasp-total]")) == succeeded
+    assert _int(page.inner_text("[data-testid=grasps-shown]")) == min(succeeded, 500)
+    page.wait_for_selector("text=Chunk files")
+    stats = image_stats(page.locator("#viewer").screenshot())
+    assert stats["foreground"] > 0.02 and stats["distinct"] >= 6, (stats["foreground"], stats["distinct"])
+    assert share_near(stats, SUCCESS_GREEN) > 0.0005  # success markers are drawn in green
+    page.locator("#viewer").screenshot(path=str(shots / "job-3d.png"))
+    page.screenshot(path=str(shots / "job.png"), full_page=True)
+
+    # All grasps, not only successes: the total is the job's feasible (= simulated) count.
+    page.uncheck("#opt-successes_only")
+    page.wait_for_selector(f"[data-testid=grasp-total]:text-is('{job['poses']['feasible']:,}')")
+
+    # An evaluation of a sampler against that job (submitted over REST), on its page.
+    with controller.client() as api:
+        r = api.post("/v1/evaluations", json={"reference_job_id": job_id, "sampler": "antipodal",
+                                              "params": {"alpha": "pi/6"}, "n": 200, "chunk_samples": 100,
+                                              "missed_k": 20})
+        assert r.status_code == 201, r.text
+        eid = r.json()["evaluation_id"]
+    page.goto(f"{ui}#/evaluations/{eid}")
+    page.wait_for_selector("[data-testid=evaluation-result]", timeout=240_000)
+    page.wait_for_selector("img.plot", timeout=30_000)
+    _wait_until(lambda: page.locator("img.plot").evaluate("img => img.complete && img.naturalWidth") > 100)
+    page.wait_for_selector("#viewer[data-rendered]", timeout=60_000)
+    with controller.client() as api:
+        ev = api.get(f"/v1/evaluations/{eid}").json()
+    missed = min(20, ev["result"]["references"])
+    assert _int(page.inner_text("[data-testid=grasp-total]")) == missed
+    stats = image_stats(page.locator("#viewer").screenshot())
+    assert stats["foreground"] > 0.02 and share_near(stats, MISSED_PURPLE) > 0.0002
+    page.screenshot(path=str(shots / "evaluation.png"), full_page=True)
+
+    # Signing out forgets the token; the next data page asks for it again.
+    page.click("#logout")
+    page.wait_for_selector("#login-form")
+    assert page.evaluate("sessionStorage.getItem('graspgrid.token')") is None
+    assert page.problems == [], page.problems
