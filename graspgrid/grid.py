@@ -113,7 +113,7 @@ class GridSpec:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "GridSpec":
+    def from_dict(cls, d: dict) -> GridSpec:
         """Inverse of :meth:`to_dict`; a stored dict without ``so3_convention`` is a legacy grid."""
         return cls(
             step=d["step"], so3_level=d["so3_level"], chunk_size=d["chunk_size"], gripper=d["gripper"],
@@ -155,7 +155,7 @@ class GridPlan:
     offsets: np.ndarray = field(repr=False)  # (O+1,) int64, offsets[o] = first id of orientation o
 
     @classmethod
-    def build(cls, object_bounds: np.ndarray, spec: GridSpec) -> "GridPlan":
+    def build(cls, object_bounds: np.ndarray, spec: GridSpec) -> GridPlan:
         bounds = np.asarray(object_bounds, dtype=np.float64).reshape(2, 3)
         quats = spec.orientations()
         lo_w, hi_w = position_bounds(bounds, quats, spec.gripper_description())

@@ -57,6 +57,7 @@ Robustness is in :mod:`graspgrid.robustness`.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -144,7 +145,8 @@ class PoseIndex:
         x = _embed(self.t, self.q)
         x2 = np.concatenate([x, x], axis=0)
         x2[self.n :, 3:] *= -1.0  # the -q copy of every pose
-        self.tree = cKDTree(x2, leafsize=leafsize, balanced_tree=False, compact_nodes=False) if self.n else None
+        # None for an empty index; the query methods run only when n > 0
+        self.tree: Any = cKDTree(x2, leafsize=leafsize, balanced_tree=False, compact_nodes=False) if self.n else None
 
     def __len__(self) -> int:
         return self.n

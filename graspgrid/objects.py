@@ -141,12 +141,13 @@ def load_object(
     _check_no_nested_shells(mesh)
 
     mesh.density = float(density)
+    com = mesh.center_mass
     mp = MassProperties(
         density=float(density),
         volume=float(mesh.volume),
         mass=float(mesh.mass),
-        center_of_mass=tuple(float(v) for v in mesh.center_mass),  # type: ignore[arg-type]
-        inertia=tuple(tuple(float(v) for v in row) for row in mesh.moment_inertia),  # type: ignore[arg-type]
+        center_of_mass=(float(com[0]), float(com[1]), float(com[2])),
+        inertia=tuple((float(r[0]), float(r[1]), float(r[2])) for r in mesh.moment_inertia),
     )
     oid = geometry_hash(mesh.vertices, mesh.faces)
     return GraspObject(object_id=oid, name=name or default_name, mesh=mesh, mass_properties=mp, repaired=repaired)
@@ -155,7 +156,7 @@ def load_object(
 # ------------------------------------------------------------------------- helpers
 
 
-def _read_source(source, file_type):
+def _read_source(source: str | os.PathLike | bytes, file_type: str | None) -> tuple[bytes, str, str]:
     if isinstance(source, (bytes, bytearray, memoryview)):
         if not file_type:
             raise UnreadableMeshError("file_type is required when loading a mesh from bytes")
@@ -183,7 +184,7 @@ def _read_source(source, file_type):
 
 def _parse(data: bytes, file_type: str) -> trimesh.Trimesh:
     try:
-        loaded = trimesh.load(io.BytesIO(data), file_type=file_type, process=False, skip_materials=True)
+        loaded: trimesh.parent.Geometry | None = trimesh.load(io.BytesIO(data), file_type=file_type, process=False, skip_materials=True)
     except Exception as e:  # trimesh raises many types for garbage input
         raise UnreadableMeshError(f"not a readable {file_type.upper()} mesh: {type(e).__name__}: {e}") from e
     if isinstance(loaded, trimesh.Scene):

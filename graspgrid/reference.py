@@ -12,9 +12,9 @@ chunks, objects or grid specs is an error.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
 
 import numpy as np
 import pyarrow as pa
@@ -92,6 +92,7 @@ def reference_from_chunks(chunks: Iterable[tuple[object, pa.Table, ChunkMeta]], 
         raise ChunkFileError(f"{where}: no chunk files")
     if len(simulated) > 1:
         raise ChunkFileError(f"{where}: some chunks are simulated and some are not; simulate all of them first")
+    assert oid is not None and spec_d is not None  # set by the first chunk
     spec = GridSpec.from_dict(spec_d)
     P = np.concatenate(pos)
     ijk = np.rint(P / spec.step).astype(np.int64)

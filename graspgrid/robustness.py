@@ -42,8 +42,7 @@ from .errors import SpecError
 from .metrics import OMEGA, PoseIndex, cell_keys, half_angle, within
 
 
-
-def _grid_rho(d2: np.ndarray, theta: np.ndarray, step: float) -> np.ndarray:
+def _grid_rho(d2: np.ndarray | float, theta: np.ndarray, step: float) -> np.ndarray:
     """ρ [rad] of grid pose pairs from the integer squared lattice offset and θ [rad]."""
     return (OMEGA * step) * np.sqrt(np.asarray(d2, np.float64)) + theta
 

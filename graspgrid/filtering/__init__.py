@@ -12,12 +12,16 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from ..errors import SpecError
 from ..gripper import GripperDescription
 from ..objects import GraspObject
-from .exact import OUTCOME_NAMES, FeasibilityFilter, ObjectScene, Outcome, outcome_counts
+from .exact import OUTCOME_NAMES, Classifier, FeasibilityFilter, ObjectScene, Outcome, outcome_counts
+
+if TYPE_CHECKING:
+    from .fast import FastFeasibilityFilter
+    from .prefilter import CertifiedFilter
 
 FILTER_KINDS = ("fast", "exact")
 PoseLayout = Literal["grid", "scattered"]
@@ -25,6 +29,7 @@ PoseLayout = Literal["grid", "scattered"]
 __all__ = [
     "FILTER_KINDS",
     "OUTCOME_NAMES",
+    "Classifier",
     "FeasibilityFilter",
     "ObjectScene",
     "Outcome",
@@ -33,7 +38,9 @@ __all__ = [
 ]
 
 
-def make_filter(obj: GraspObject, gripper: GripperDescription, kind: str = "fast", *, poses: PoseLayout = "grid"):
+def make_filter(
+    obj: GraspObject, gripper: GripperDescription, kind: str = "fast", *, poses: PoseLayout = "grid"
+) -> FeasibilityFilter | FastFeasibilityFilter | CertifiedFilter:
     """The feasibility filter for ``obj`` and ``gripper``; every choice gives the reference's outcomes.
 
     kind : "fast" (certificates, FCL only where they cannot decide) or "exact" (the reference).
@@ -45,6 +52,7 @@ def make_filter(obj: GraspObject, gripper: GripperDescription, kind: str = "fast
         raise SpecError(f"filter kind must be one of {FILTER_KINDS}, got {kind!r}")
     if poses not in ("grid", "scattered"):
         raise SpecError(f"poses must be 'grid' or 'scattered', got {poses!r}")
+    inner: FeasibilityFilter | FastFeasibilityFilter
     if kind == "exact":
         inner = FeasibilityFilter(obj, gripper)
     else:

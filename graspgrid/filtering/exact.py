@@ -27,6 +27,7 @@ surface, where ray-parity tests are unambiguous.
 from __future__ import annotations
 
 from enum import IntEnum
+from typing import Protocol
 
 import fcl
 import numpy as np
@@ -45,6 +46,14 @@ class Outcome(IntEnum):
 
 
 OUTCOME_NAMES = tuple(o.name.lower() for o in Outcome)  # ("feasible", "empty", "collision")
+
+
+class Classifier(Protocol):
+    """What every feasibility filter offers (and what samplers and the pipeline use of one)."""
+
+    def classify(self, positions: np.ndarray, quats: np.ndarray) -> np.ndarray:
+        """positions (N,3) [m], quats (N,4) w,x,y,z hand poses in the object frame -> (N,) Outcome codes."""
+        ...
 
 SURFACE_SAMPLE_EDGE = 0.004  # m, max edge after subdivision (the h above)
 

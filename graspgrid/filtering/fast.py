@@ -58,17 +58,18 @@ convention, approach +z, fingers along ±x) in the object frame.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 import fcl
 import numpy as np
 import trimesh
 from scipy import ndimage
 
-from .sat import SummedAreaTable as _SummedAreaTable
-from .exact import FeasibilityFilter, Outcome
 from ..gripper import Box, GripperDescription
 from ..objects import GraspObject
 from ..transforms import quat_to_matrix
+from .exact import FeasibilityFilter, Outcome
+from .sat import SummedAreaTable as _SummedAreaTable
 
 DELTA = 2e-5  # m, margin kept from every grazing contact (>> FCL's ~1e-6 m tolerance)
 DEFAULT_CELL = 0.0015  # m, summed-area-table cell edge a
@@ -160,7 +161,7 @@ class FastFeasibilityFilter:
         change = np.flatnonzero(d.view(np.uint32)[:, 0]) + 1
         starts = np.concatenate(([0], change, [n]))
         small = []
-        for s0, s1 in zip(starts[:-1], starts[1:]):
+        for s0, s1 in pairwise(starts):
             if s1 - s0 < MIN_GROUP:
                 small.append(np.arange(s0, s1))
             else:
@@ -255,7 +256,7 @@ class FastFeasibilityFilter:
                 out[amb[self._reference(region, ref.region_object, P[amb], R)]] = Outcome.FEASIBLE
         return out
 
-    def _reference(self, box: Box, co, P: np.ndarray, R: np.ndarray) -> np.ndarray:
+    def _reference(self, box: Box, co: fcl.CollisionObject, P: np.ndarray, R: np.ndarray) -> np.ndarray:
         """The reference's intersects(box) at poses P (m,3) of rotation R (3,3): the band.
 
         The same FCL call as :meth:`FeasibilityFilter._intersects`, on the same objects

@@ -25,8 +25,10 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from .exact import Outcome
+from ..gripper import GripperDescription
+from ..objects import GraspObject
 from ..transforms import quat_to_matrix
+from .exact import Classifier, Outcome
 
 DELTA = 2e-5  # m, same margin as graspgrid.filtering.fast keeps from grazing contacts
 SAMPLE_EDGE = 0.003  # m, subdivision edge of the surface samples
@@ -50,7 +52,7 @@ def inscribed_balls(lo: np.ndarray, hi: np.ndarray, delta: float = DELTA) -> tup
 class CertifiedFilter:
     """``classify`` like the wrapped filter (same outcomes), with vectorised collision certificates first."""
 
-    def __init__(self, inner, obj, gripper):
+    def __init__(self, inner: Classifier, obj: GraspObject, gripper: GripperDescription) -> None:
         self.inner = inner
         v, _ = trimesh.remesh.subdivide_to_size(obj.mesh.vertices, obj.mesh.faces, max_edge=SAMPLE_EDGE)
         pts = np.asarray(v, np.float64)

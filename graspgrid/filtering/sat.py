@@ -56,7 +56,7 @@ class SummedAreaTable:
         X -= (self.origin + 1.0)[:, None]
         return X
 
-    def _ends(self, X: np.ndarray, lo: np.ndarray, hi: np.ndarray, inner: bool) -> list[np.ndarray]:
+    def _ends(self, X: np.ndarray, lo: np.ndarray, hi: np.ndarray, inner: bool) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per axis, the clipped prefix indices i0 - 1, i1 - 1 of the cell range [i0, i1) of the box
         [X + lo/a, X + hi/a] (X from :meth:`shifts`), times the axis stride."""
         inv = 1.0 / self.a
@@ -79,7 +79,7 @@ class SummedAreaTable:
             ends.append((t0.astype(np.intp), t1.astype(np.intp)))
         return ends
 
-    def _any(self, ends) -> np.ndarray:
+    def _any(self, ends: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
         """(m,) bool: some occupied cell in the ranges."""
         (x0, x1), (y0, y1), (z0, z1) = ends
         S = self.S

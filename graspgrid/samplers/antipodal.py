@@ -20,12 +20,18 @@ Parameters: ``alpha`` ∈ [0, π/2] [rad]; ``s_min`` ∈ [−finger length, 0] [
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..errors import SpecError
 from ..transforms import matrix_to_quat
 from .base import UniformStream, check_angle, cone_directions, frame_from_xz, orthonormal_perp
 from .surface import SurfacePoints
+
+if TYPE_CHECKING:
+    from ..gripper import GripperDescription
+    from ..objects import GraspObject
 
 MIN_WIDTH = 1e-6  # m, a second hit closer than this is the ray's own start
 
@@ -34,7 +40,7 @@ class AntipodalSampler:
     name = "antipodal"
     PARAMS = ("alpha", "s_min", "qmc")
 
-    def __init__(self, obj, gripper, rng: np.random.Generator, alpha: float = np.pi / 6, s_min: float = 0.0,
+    def __init__(self, obj: GraspObject, gripper: GripperDescription, rng: np.random.Generator, alpha: float = np.pi / 6, s_min: float = 0.0,
                  qmc: str = "none"):
         self.alpha = check_angle("alpha", alpha, np.pi / 2)
         z_base = float(min(gripper.left_finger.lo[2], gripper.right_finger.lo[2]))

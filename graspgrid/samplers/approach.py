@@ -21,18 +21,24 @@ Parameters: ``alpha`` ∈ [0, π], ``beta`` ∈ [0, π] [rad]; ``qmc`` = none | 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..transforms import matrix_to_quat
 from .base import UniformStream, check_angle, cone_directions, frame_from_z
 from .surface import SurfacePoints
 
+if TYPE_CHECKING:
+    from ..gripper import GripperDescription
+    from ..objects import GraspObject
+
 
 class ApproachSampler:
     name = "approach"
     PARAMS = ("alpha", "beta", "qmc")
 
-    def __init__(self, obj, gripper, rng: np.random.Generator, alpha: float = 0.0, beta: float = 0.0, qmc: str = "none"):
+    def __init__(self, obj: GraspObject, gripper: GripperDescription, rng: np.random.Generator, alpha: float = 0.0, beta: float = 0.0, qmc: str = "none"):
         self.alpha = check_angle("alpha", alpha, np.pi)
         self.beta = check_angle("beta", beta, np.pi)
         self.params = {"alpha": self.alpha, "beta": self.beta, "qmc": qmc}

@@ -17,11 +17,15 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from scipy.stats import qmc
 
 from ..errors import SpecError
+
+if TYPE_CHECKING:
+    from ..filtering.exact import Classifier
 
 QMC_KINDS = ("none", "sobol", "halton")
 
@@ -96,6 +100,16 @@ def check_angle(name: str, value: float, hi: float) -> float:
     return v
 
 
+class Sampler(Protocol):
+    """What :func:`draw_feasible` needs of a sampler."""
+
+    name: str
+
+    def candidates(self, m: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """About m candidate poses: positions (k,3) [m], quats (k,4) w,x,y,z not provably empty, and how many were drawn."""
+        ...
+
+
 @dataclass
 class DrawResult:
     """n feasible poses (positions (n,3) [m], quats (n,4) w,x,y,z), and what it took to get them."""
@@ -113,7 +127,7 @@ class DrawResult:
         return poses_to_matrices(self.positions, self.quats)
 
 
-def draw_feasible(sampler, feasibility, n: int, *, max_attempts: int | None = None, batch: int = 8192) -> DrawResult:
+def draw_feasible(sampler: Sampler, feasibility: Classifier, n: int, *, max_attempts: int | None = None, batch: int = 8192) -> DrawResult:
     """Draw candidates from ``sampler`` until ``n`` pass ``feasibility.classify`` (outcome 0).
 
     ``max_attempts``: give up (:class:`SpecError`, naming the counts) after this many

@@ -13,17 +13,23 @@ Parameters: ``qmc`` = none | sobol | halton (6 uniform dimensions: 3 position, 3
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..grid import position_bounds
 from .base import UniformStream, quat_from_uniform
+
+if TYPE_CHECKING:
+    from ..gripper import GripperDescription
+    from ..objects import GraspObject
 
 
 class UniformSampler:
     name = "uniform"
     PARAMS = ("qmc",)
 
-    def __init__(self, obj, gripper, rng: np.random.Generator, qmc: str = "none"):
+    def __init__(self, obj: GraspObject, gripper: GripperDescription, rng: np.random.Generator, qmc: str = "none"):
         self.obj, self.gripper = obj, gripper
         self.params = {"qmc": qmc}
         reach = float(np.linalg.norm(gripper.closing_region.corners(), axis=1).max())

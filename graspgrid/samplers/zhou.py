@@ -15,18 +15,24 @@ dimensions, direction and phase; rotations: 3 dimensions).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..errors import SpecError
 from ..grid import position_bounds
 from .base import UniformStream, quat_from_uniform
 
+if TYPE_CHECKING:
+    from ..gripper import GripperDescription
+    from ..objects import GraspObject
+
 
 class ZhouSampler:
     name = "zhou"
     PARAMS = ("spacing", "qmc")
 
-    def __init__(self, obj, gripper, rng: np.random.Generator, spacing: float = 0.005, qmc: str = "none"):
+    def __init__(self, obj: GraspObject, gripper: GripperDescription, rng: np.random.Generator, spacing: float = 0.005, qmc: str = "none"):
         if not isinstance(spacing, (int, float)) or not 0 < float(spacing) <= 0.1:
             raise SpecError(f"spacing must be a length in (0, 0.1] m, got {spacing!r}")
         self.obj, self.gripper = obj, gripper
