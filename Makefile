@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup run test test-all lint bench clean experiment
+.PHONY: setup run test test-all lint bench clean experiment ui-deps screenshots
 
 $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) (Python 3.11) on PATH, or run make PYTHON=/path/to/python3.11"; exit 1; }
@@ -42,11 +42,11 @@ BENCH_OUT := $(BENCH_DIR)/bench.jsonl
 BENCHES   := grid_sizes outcome_rates filter metrics samplers sim fidelity pipeline
 BENCH_ARGS_grid_sizes    := --objects 025_mug 037_scissors
 BENCH_ARGS_outcome_rates := --step 0.02 --level 1 025_mug
-BENCH_ARGS_filter        := --objects 025_mug --orientations 3 --pure-every 0
+BENCH_ARGS_filter        := --objects 025_mug --orientations 3 --pure-every 0 --no-projection
 BENCH_ARGS_metrics       := --refs 20000 --samples 60000 --brute 50 --workers 1
 BENCH_ARGS_samplers      := --objects 025_mug --n 50 --qmc none
-BENCH_ARGS_sim           := --objects 025_mug --n 50 --threads 1
-BENCH_ARGS_fidelity      := --n 100
+BENCH_ARGS_sim           := --objects 004_sugar_box --n 30 --threads 1
+BENCH_ARGS_fidelity      := --n 40
 BENCH_ARGS_pipeline      := --step 0.02 --level 0 --no-sim
 BENCH_RECORD = $(PY) -c 'import json, sys; n, a, p = sys.argv[1:]; last = open(p).read().splitlines()[-1]; \
 	print(json.dumps({"script": n, "args": a, "result": json.loads(last)}))'
@@ -63,6 +63,15 @@ bench: $(STAMP)
 	$(foreach b,$(BENCHES),$(call bench_one,$(b))) \
 	echo "== $(BENCH_OUT)"; cat $(BENCH_OUT); \
 	if [ -n "$$failed" ]; then echo "failed:$$failed" >&2; exit 1; fi
+
+# The browser the dashboard / `graspgrid view` tests drive (system Chromium; they skip without one). Debian, as root.
+ui-deps:
+	@command -v chromium >/dev/null 2>&1 || command -v chromium-browser >/dev/null 2>&1 || \
+	  { apt-get update && apt-get install -y chromium; }
+
+# Refresh docs/screenshots/ (login, jobs list, job 3D view, evaluation page) from the dashboard's browser test.
+screenshots: $(STAMP) ui-deps
+	GRASPGRID_SCREENSHOTS=docs/screenshots $(PY) -m pytest -q tests/service/test_ui_browser.py
 
 # Every sampler on the YCB mug, sugar box and banana against a 2 cm / L = 2 reference (docs/sampler_comparison.md).
 experiment: $(STAMP)

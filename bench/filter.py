@@ -16,7 +16,7 @@ disabled (every box goes to FCL): "pure per-pose FCL".
 The projection: grid sizes of all 21 YCB objects (``GridPlan.build(bounds, GridSpec()).total``)
 divided by the measured fast-path rate (mean over the benchmarked poses) = core-hours.
 
-The last line printed is one JSON object. Usage::
+The last line printed is one JSON object (``skipped`` without the YCB meshes). Usage::
 
     .venv/bin/python bench/filter.py [--orientations 50] [--objects 025_mug 035_power_drill]
 """
@@ -30,16 +30,19 @@ import sys
 import time
 from pathlib import Path
 
+# One core per filter, as in the workers: BLAS reads these when numpy loads it, so they are set first.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):  # one core per filter, as in the workers
-    os.environ.setdefault(_v, "1")
-
-from graspgrid.catalog import YCB_VIDEO_OBJECTS, resolve_object  # noqa: E402
-from graspgrid.filtering.fast import FastFeasibilityFilter  # noqa: E402
-from graspgrid.filtering.exact import FeasibilityFilter  # noqa: E402
-from graspgrid.grid import GridPlan, GridSpec  # noqa: E402
+from graspgrid.catalog import YCB_VIDEO_OBJECTS, resolve_object, ycb_mesh_path
+from graspgrid.errors import UnreadableMeshError
+from graspgrid.filtering.exact import FeasibilityFilter
+from graspgrid.filtering.fast import FastFeasibilityFilter
+from graspgrid.grid import GridPlan, GridSpec
 
 
 class _NoPrepassTree:
@@ -124,8 +127,14 @@ def main(argv=None) -> int:
     ap.add_argument("--orientations", type=int, default=50)
     ap.add_argument("--pure-every", type=int, default=5, help="time pure per-pose FCL on every k-th orientation (0: never)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--no-projection", action="store_true")
+    ap.add_argument("--no-projection", action="store_true", help="skip the 21-object core-hour projection (loads all 21 meshes)")
     a = ap.parse_args(argv)
+    try:
+        for name in [*a.objects, *([] if a.no_projection else YCB_VIDEO_OBJECTS)]:
+            ycb_mesh_path(name)
+    except UnreadableMeshError as e:
+        print(json.dumps({"bench": "filter", "skipped": str(e)}))
+        return 0
 
     per = []
     for name in a.objects:
@@ -139,6 +148,7 @@ def main(argv=None) -> int:
     tp = sum(r["pure_fcl_poses"] / r["pure_fcl_poses_per_s"] for r in per if r["pure_fcl_poses_per_s"])
     fast_rate = poses / tf
     out = {
+        "bench": "filter",
         "poses": poses,
         "exact_poses_per_s": round(poses / te, 1),
         "fast_poses_per_s": round(fast_rate, 1),

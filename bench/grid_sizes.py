@@ -1,15 +1,19 @@
 """Grid sizes of the 21 YCB-Video objects at 5 mm / L = 3, next to the paper's ~317 billion.
 
-Prints a Markdown table, then (last line) one JSON object. Needs ../shared/data/ycb (or GRASPGRID_YCB_DIR).
+Usage: python bench/grid_sizes.py [--objects NAME ...]  (default: all 21; the paper's total is for all 21)
+Prints a Markdown table, then (last line) one JSON object. Needs ../shared/data/ycb (or GRASPGRID_YCB_DIR);
+without it the JSON line says ``skipped``.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import numpy as np
 
-from graspgrid.catalog import YCB_VIDEO_OBJECTS, resolve_object
+from graspgrid.catalog import YCB_VIDEO_OBJECTS, resolve_object, ycb_mesh_path
+from graspgrid.errors import UnreadableMeshError
 from graspgrid.grid import GridPlan, GridSpec
 from graspgrid.gripper import franka_panda
 
@@ -17,11 +21,20 @@ PAPER_TOTAL = 317e9  # Eppner et al. 2019: "about 317 billion grasps" for the 21
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--objects", nargs="+", default=list(YCB_VIDEO_OBJECTS), help="YCB object names")
+    args = ap.parse_args()
+    try:
+        for name in args.objects:
+            ycb_mesh_path(name)
+    except UnreadableMeshError as e:
+        print(json.dumps({"bench": "grid_sizes", "skipped": str(e)}))
+        return
     spec = GridSpec(step=0.005, so3_level=3)
     g = franka_panda()
     reach = float(np.linalg.norm(g.closing_region.corners(), axis=1).max())
     rows, total, total_sphere = [], 0, 0
-    for name in YCB_VIDEO_OBJECTS:
+    for name in args.objects:
         obj = resolve_object(f"ycb:{name}")
         plan = GridPlan.build(obj.bounds, spec)
         # orientation-free bound: the object's AABB grown by the closing region's reach from the hand origin
@@ -33,10 +46,21 @@ def main() -> None:
     print("| --- | ---: | ---: |")
     for name, n, s in rows:
         print(f"| {name} | {n:,} | {s:,} |")
-    print(f"| **total (21)** | **{total:,}** | **{total_sphere:,}** |")
+    print(f"| **total ({len(rows)})** | **{total:,}** | **{total_sphere:,}** |")
     print(f"| paper (21 objects) | ≈ {PAPER_TOTAL:,.0f} | |")
-    print(json.dumps({"step": spec.step, "so3_level": spec.so3_level, "total": total, "total_orientation_free": total_sphere,
-                      "paper_total": PAPER_TOTAL, "per_object": {n: c for n, c, _ in rows}}))
+    print(
+        json.dumps(
+            {
+                "bench": "grid_sizes",
+                "step": spec.step,
+                "so3_level": spec.so3_level,
+                "total": total,
+                "total_orientation_free": total_sphere,
+                "paper_total": PAPER_TOTAL,
+                "per_object": {n: c for n, c, _ in rows},
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -102,20 +102,42 @@ def main() -> None:
         print(f"cov3: {t_cov3:.1f} s: {c3}", flush=True)
     cpu = time.process_time() - c0
     load = os.getloadavg()
-    print(json.dumps({
-        "bench": "metrics", "object": obj.name, "references": int(len(rp)), "samples": int(len(sp)),
-        "workers": args.workers, "eps_rad": eps,
-        "cov1": [float(v) for v in c1], "cov2": c2, "cov3": c3,
-        "seconds": {"cov1_incl_build": t_cov1, "index_build": t_build, "cov2": t_cov2, "cov3_incl_build": t_cov3,
-                    "cov1_cov2": t_cov1 + t_cov2},
-        "cpu_seconds": {"cov1_incl_build": cpu_cov1, "cov3_incl_build": cpu_cov3, "all_metrics": cpu},
-        "cov1_seconds_if_2_dedicated_cores (cpu/2)": cpu_cov1 / 2,
-        "goal_seconds": 120, "meets_goal_cov1_wall": t_cov1 <= 120, "meets_goal_cov1_cpu_over_2": cpu_cov1 / 2 <= 120,
-        "brute_force": {"references": int(len(pick)), "max_abs_diff_rad": err, "exact_nearest_agrees": err <= 1e-12,
-                        "cov1_decisions_agree": agree_capped},
-        "loadavg_at_start": [round(x, 2) for x in load0], "loadavg_at_end": [round(x, 2) for x in load],
-        "cpu_count": os.cpu_count(),
-    }))
+    print(
+        json.dumps(
+            {
+                "bench": "metrics",
+                "object": obj.name,
+                "references": int(len(rp)),
+                "samples": int(len(sp)),
+                "workers": args.workers,
+                "eps_rad": eps,
+                "cov1": [float(v) for v in c1],
+                "cov2": c2,
+                "cov3": c3,
+                "seconds": {
+                    "cov1_incl_build": t_cov1,
+                    "index_build": t_build,
+                    "cov2": t_cov2,
+                    "cov3_incl_build": t_cov3,
+                    "cov1_cov2": t_cov1 + t_cov2,
+                },
+                "cpu_seconds": {"cov1_incl_build": cpu_cov1, "cov3_incl_build": cpu_cov3, "all_metrics": cpu},
+                "cov1_seconds_if_2_dedicated_cores (cpu/2)": cpu_cov1 / 2,
+                "goal_seconds": 120,
+                "meets_goal_cov1_wall": t_cov1 <= 120,
+                "meets_goal_cov1_cpu_over_2": cpu_cov1 / 2 <= 120,
+                "brute_force": {
+                    "references": int(len(pick)),
+                    "max_abs_diff_rad": err,
+                    "exact_nearest_agrees": err <= 1e-12,
+                    "cov1_decisions_agree": agree_capped,
+                },
+                "loadavg_at_start": [round(x, 2) for x in load0],
+                "loadavg_at_end": [round(x, 2) for x in load],
+                "cpu_count": os.cpu_count(),
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """Per-outcome rates (collision / empty / feasible) of whole coarse grids of a few YCB objects.
 
 Usage: python bench/outcome_rates.py [--step 0.02] [--level 2] [objects ...]
-Prints one line per object, then (last line) one JSON object. The paper reports ≈ 0.32 % of its
+Prints one line per object, then (last line) one JSON object (``skipped`` without the YCB meshes of
+../shared/data/ycb or GRASPGRID_YCB_DIR). The paper reports ≈ 0.32 % of its
 grid feasible; its grid used an orientation-free bound about 9.7x larger than graspgrid's
 per-orientation bound (see README), so the comparable figure is feasible / orientation-free size.
 """
@@ -14,7 +15,8 @@ import time
 
 import numpy as np
 
-from graspgrid.catalog import resolve_object
+from graspgrid.catalog import resolve_object, ycb_mesh_path
+from graspgrid.errors import UnreadableMeshError
 from graspgrid.grid import GridSpec
 from graspgrid.gripper import franka_panda
 from graspgrid.pipeline import ChunkProcessor
@@ -26,6 +28,12 @@ def main() -> None:
     ap.add_argument("--level", type=int, default=2)
     ap.add_argument("objects", nargs="*", default=["025_mug", "004_sugar_box", "037_scissors", "011_banana", "024_bowl"])
     args = ap.parse_args()
+    try:
+        for name in args.objects:
+            ycb_mesh_path(name)
+    except UnreadableMeshError as e:
+        print(json.dumps({"bench": "outcome_rates", "skipped": str(e)}))
+        return
     spec = GridSpec(step=args.step, so3_level=args.level, chunk_size=1 << 18)
     reach = float(np.linalg.norm(franka_panda().closing_region.corners(), axis=1).max())
     out = {}
@@ -51,7 +59,7 @@ def main() -> None:
             "filter": type(proc.filter).__name__,
         }
         print(name, out[name], flush=True)
-    print(json.dumps({"step": spec.step, "so3_level": spec.so3_level, "objects": out}))
+    print(json.dumps({"bench": "outcome_rates", "step": spec.step, "so3_level": spec.so3_level, "objects": out}))
 
 
 if __name__ == "__main__":

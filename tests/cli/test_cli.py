@@ -26,8 +26,23 @@ def test_so3_writes_the_grid(tmp_path):
 
 
 def test_filter_chunks_and_counts(tmp_path):
-    r = _run("filter", "--object", "builtin:box", "--step", "0.02", "--level", "1", "--chunk-size", "3000",
-             "--chunk", "0", "--chunk", "2:4", "--out", str(tmp_path))
+    r = _run(
+        "filter",
+        "--object",
+        "builtin:box",
+        "--step",
+        "0.02",
+        "--level",
+        "1",
+        "--chunk-size",
+        "3000",
+        "--chunk",
+        "0",
+        "--chunk",
+        "2:4",
+        "--out",
+        str(tmp_path),
+    )
     assert r.returncode == 0, r.stderr
     summary = json.loads(r.stdout.strip().splitlines()[-1])
     assert summary["chunks"] == 3 and summary["poses"] == 9000
@@ -57,8 +72,21 @@ def test_grid_size_reports_the_plan():
 
 
 def test_filter_runs_on_a_ycb_mesh(ycb_path, tmp_path):
-    r = _run("filter", "--object", str(ycb_path("025_mug")), "--step", "0.005", "--level", "3", "--chunk", "4000",
-             "--chunk-size", "20000", "--out", str(tmp_path))
+    r = _run(
+        "filter",
+        "--object",
+        str(ycb_path("025_mug")),
+        "--step",
+        "0.005",
+        "--level",
+        "3",
+        "--chunk",
+        "4000",
+        "--chunk-size",
+        "20000",
+        "--out",
+        str(tmp_path),
+    )
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout.strip().splitlines()[-1])
     assert d["object"] == "025_mug" and d["poses"] == 20000

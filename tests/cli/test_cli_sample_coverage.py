@@ -38,8 +38,23 @@ def _main(capsys, *args):
 def test_sample_writes_npy_and_parquet_with_the_same_poses(tmp_path, capsys):
     a, b = tmp_path / "s.npy", tmp_path / "s.parquet"
     for run, out in ((_run, a), (lambda *x: _main(capsys, *x), b)):
-        r = run("sample", "--object", "builtin:box", "--sampler", "antipodal", "--param", "alpha=pi/6",
-                 "--param", "s_min=0", "--n", "40", "--seed", "9", "--out", str(out))
+        r = run(
+            "sample",
+            "--object",
+            "builtin:box",
+            "--sampler",
+            "antipodal",
+            "--param",
+            "alpha=pi/6",
+            "--param",
+            "s_min=0",
+            "--n",
+            "40",
+            "--seed",
+            "9",
+            "--out",
+            str(out),
+        )
         assert r.returncode == 0, r.stderr
         summary = json.loads(r.stdout.strip().splitlines()[-1])
         assert summary["n"] == 40 and summary["params"]["alpha"] == pytest.approx(np.pi / 6)
@@ -54,11 +69,35 @@ def test_sample_writes_npy_and_parquet_with_the_same_poses(tmp_path, capsys):
 
 
 def test_sample_errors_are_clear(tmp_path, capsys):
-    r = _main(capsys, "sample", "--object", "builtin:box", "--sampler", "approach", "--param", "alpha=7", "--n", "5",
-             "--out", str(tmp_path / "x.npy"))
+    r = _main(
+        capsys,
+        "sample",
+        "--object",
+        "builtin:box",
+        "--sampler",
+        "approach",
+        "--param",
+        "alpha=7",
+        "--n",
+        "5",
+        "--out",
+        str(tmp_path / "x.npy"),
+    )
     assert r.returncode == 2 and "alpha" in r.stderr
-    r = _main(capsys, "sample", "--object", "builtin:box", "--sampler", "uniform", "--n", "50", "--max-attempts", "10",
-             "--out", str(tmp_path / "x.npy"))
+    r = _main(
+        capsys,
+        "sample",
+        "--object",
+        "builtin:box",
+        "--sampler",
+        "uniform",
+        "--n",
+        "50",
+        "--max-attempts",
+        "10",
+        "--out",
+        str(tmp_path / "x.npy"),
+    )
     assert r.returncode == 2 and "attempts" in r.stderr
     r = _main(capsys, "sample", "--object", "builtin:box", "--sampler", "uniform", "--n", "5", "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 2 and ".npy or .parquet" in r.stderr
@@ -74,8 +113,22 @@ def test_coverage_of_the_reference_by_itself_is_complete(tmp_path, capsys):
     assert R.labels == "feasible" and len(R) == R.feasible > 0
     samples = tmp_path / "self.parquet"
     write_samples(samples, R.positions, R.quats, {"sampler": "self"})
-    r = _main(capsys, "coverage", "--reference", str(ref), "--samples", str(samples), "--eps", "0", "1mm", "0.5",
-             "--robust-eps", "20mm", "--gamma", "0.01")
+    r = _main(
+        capsys,
+        "coverage",
+        "--reference",
+        str(ref),
+        "--samples",
+        str(samples),
+        "--eps",
+        "0",
+        "1mm",
+        "0.5",
+        "--robust-eps",
+        "20mm",
+        "--gamma",
+        "0.01",
+    )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["cov1"] == {"0": 1.0, "0.0174533": 1.0, "0.5": 1.0}
