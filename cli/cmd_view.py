@@ -24,6 +24,7 @@ from pathlib import Path
 
 from graspgrid import viewer
 from graspgrid.errors import ChunkFileError, SpecError
+
 from .cmd_run import DEFAULT_OUT
 from .common import add_object_args, object_from_args, print_json
 
@@ -39,8 +40,13 @@ def register(sub) -> None:
     src.add_argument("--poses", type=Path, metavar="FILE", help="poses: .npy (N,4,4) or a .parquet pose table")
     p.add_argument("--store", default=str(DEFAULT_OUT), help="results store: directory or URI (default ./results)")
     add_object_args(p, required=False)
-    p.add_argument("--max", type=int, default=viewer.DEFAULT_MAX, metavar="N",
-                   help=f"draw at most N grasps, a deterministic subsample (default {viewer.DEFAULT_MAX})")
+    p.add_argument(
+        "--max",
+        type=int,
+        default=viewer.DEFAULT_MAX,
+        metavar="N",
+        help=f"draw at most N grasps, a deterministic subsample (default {viewer.DEFAULT_MAX})",
+    )
     p.add_argument("--successes-only", action="store_true", help="only grasps that held the object in simulation")
     out = p.add_mutually_exclusive_group()
     out.add_argument("--out", type=Path, default=Path("graspgrid-view.html"), help="HTML file to write (default graspgrid-view.html)")
@@ -62,7 +68,7 @@ def _store(args):
 def _stored_mesh(store, object_id: str) -> dict:
     import trimesh
 
-    mesh = trimesh.load(io.BytesIO(store.get_object(object_id)), file_type="ply", process=False, force="mesh")
+    mesh: trimesh.Trimesh = trimesh.load(io.BytesIO(store.get_object(object_id)), file_type="ply", process=False, force="mesh")  # type: ignore[assignment]
     return viewer.mesh_payload(mesh.vertices, mesh.faces)
 
 
@@ -143,11 +149,27 @@ def run(args: argparse.Namespace) -> int:
         data = viewer.glb_scene(payload["mesh"], payload["grasps"])
     else:
         target = args.out
-        data = viewer.standalone_html(payload, three_js=ui_asset("vendor/three/three.module.min.js"),
-                                      viewer_js=ui_asset("viewer.js"), title=f"graspgrid view: {title}").encode()
+        data = viewer.standalone_html(
+            payload,
+            three_js=ui_asset("vendor/three/three.module.min.js"),
+            viewer_js=ui_asset("viewer.js"),
+            title=f"graspgrid view: {title}",
+        ).encode()
     target.parent.mkdir(parents=True, exist_ok=True)
-    write_atomic(target, lambda fh: fh.write(data))
+
+    def write(fh) -> None:
+        fh.write(data)
+
+    write_atomic(target, write)
     g = payload["grasps"]
-    print_json({"out": str(target), "format": "glb" if args.glb else "html", "total": g["total"], "shown": g["shown"],
-                "counts": g["counts"], "bytes": len(data)})
+    print_json(
+        {
+            "out": str(target),
+            "format": "glb" if args.glb else "html",
+            "total": g["total"],
+            "shown": g["shown"],
+            "counts": g["counts"],
+            "bytes": len(data),
+        }
+    )
     return 0

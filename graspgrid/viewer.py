@@ -26,15 +26,13 @@ import json
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 
 from .gripper import franka_panda
 
 LABELS = ("success", "failure", "unstable", "unsimulated", "missed")
 LABEL_CODE = {name: i for i, name in enumerate(LABELS)}
 # Colour-blind-safe-ish and distinct on the light background of the viewers.
-LABEL_COLORS = {"success": "#1a9850", "failure": "#d73027", "unstable": "#e08214",
-                "unsimulated": "#4575b4", "missed": "#7b3294"}
+LABEL_COLORS = {"success": "#1a9850", "failure": "#d73027", "unstable": "#e08214", "unsimulated": "#4575b4", "missed": "#7b3294"}
 DEFAULT_MAX = 500
 SUBSAMPLE_SEED = 0
 POSE_COLUMNS = ("position_x", "position_y", "position_z", "quat_w", "quat_x", "quat_y", "quat_z")
@@ -46,14 +44,17 @@ def gripper_segments() -> np.ndarray:
     x = g.max_opening / 2  # inner face of each open finger
     z0, z1, tcp = float(g.left_finger.lo[2]), g.fingertip_z, g.tcp_z
     tick = 0.008
-    return np.array([
-        [[0, 0, 0], [0, 0, z0]],  # stem along the approach axis
-        [[-x, 0, z0], [x, 0, z0]],  # bar between the finger bases
-        [[x, 0, z0], [x, 0, z1]],  # left finger (+x)
-        [[-x, 0, z0], [-x, 0, z1]],  # right finger (-x)
-        [[x, 0, tcp], [x - tick, 0, tcp]],  # pad centres (TCP height)
-        [[-x, 0, tcp], [-x + tick, 0, tcp]],
-    ], dtype=np.float64)
+    return np.array(
+        [
+            [[0, 0, 0], [0, 0, z0]],  # stem along the approach axis
+            [[-x, 0, z0], [x, 0, z0]],  # bar between the finger bases
+            [[x, 0, z0], [x, 0, z1]],  # left finger (+x)
+            [[-x, 0, z0], [-x, 0, z1]],  # right finger (-x)
+            [[x, 0, tcp], [x - tick, 0, tcp]],  # pad centres (TCP height)
+            [[-x, 0, tcp], [-x + tick, 0, tcp]],
+        ],
+        dtype=np.float64,
+    )
 
 
 def subsample_indices(n: int, max_n: int | None) -> np.ndarray:
@@ -74,8 +75,11 @@ def label_codes(table: pa.Table, default: str = "unsimulated") -> np.ndarray:
     if "sim_status" not in table.column_names or n == 0:
         return codes
     status = table.column("sim_status").to_numpy(zero_copy_only=False)
-    held = (table.column("object_in_gripper").fill_null(False).to_numpy(zero_copy_only=False).astype(bool)
-            if "object_in_gripper" in table.column_names else np.zeros(n, bool))
+    held = (
+        table.column("object_in_gripper").fill_null(False).to_numpy(zero_copy_only=False).astype(bool)
+        if "object_in_gripper" in table.column_names
+        else np.zeros(n, bool)
+    )
     simulated = np.array([s is not None for s in status], dtype=bool)
     unstable = np.array([s == "unstable" for s in status], dtype=bool)
     codes[simulated & held] = LABEL_CODE["success"]
@@ -84,8 +88,15 @@ def label_codes(table: pa.Table, default: str = "unsimulated") -> np.ndarray:
     return codes
 
 
-def grasp_payload(positions: np.ndarray, quats: np.ndarray, codes: np.ndarray, *, max_n: int | None = DEFAULT_MAX,
-                  total: int | None = None, counts: dict[str, int] | None = None) -> dict:
+def grasp_payload(
+    positions: np.ndarray,
+    quats: np.ndarray,
+    codes: np.ndarray,
+    *,
+    max_n: int | None = DEFAULT_MAX,
+    total: int | None = None,
+    counts: dict[str, int] | None = None,
+) -> dict:
     """The grasps payload (see the module docstring) of (N,3) positions [m], (N,4) quats w,x,y,z, (N,) codes.
 
     At most ``max_n`` grasps are kept (a deterministic subsample). ``total``/``counts`` describe
@@ -110,8 +121,7 @@ def grasp_payload(positions: np.ndarray, quats: np.ndarray, codes: np.ndarray, *
     }
 
 
-def table_payload(table: pa.Table, *, max_n: int | None = DEFAULT_MAX, successes_only: bool = False,
-                  default: str = "unsimulated") -> dict:
+def table_payload(table: pa.Table, *, max_n: int | None = DEFAULT_MAX, successes_only: bool = False, default: str = "unsimulated") -> dict:
     """The grasps payload of a chunk-schema (or any pose) table; ``successes_only`` keeps label ``success``."""
     codes = label_codes(table, default)
     if successes_only:
@@ -132,8 +142,8 @@ def dataset_payload(dataset, *, max_n: int | None = DEFAULT_MAX, successes_only:
 
     names = dataset.schema.names
     cols = [c for c in POSE_COLUMNS + ("sim_status", "object_in_gripper") if c in names]
-    flt = (ds.field("object_in_gripper") == True) & (ds.field("sim_status") == "ok") if (  # noqa: E712
-        successes_only and "object_in_gripper" in names) else None
+    held = successes_only and "object_in_gripper" in names
+    flt = ds.field("object_in_gripper") & (ds.field("sim_status") == "ok") if held else None
     if successes_only and flt is None:
         return grasp_payload(np.zeros((0, 3)), np.zeros((0, 4)), np.zeros(0, np.uint8), max_n=max_n)
     total = dataset.count_rows(filter=flt)
@@ -156,37 +166,40 @@ def dataset_payload(dataset, *, max_n: int | None = DEFAULT_MAX, successes_only:
         q = np.stack([sub.column(c).to_numpy(zero_copy_only=False) for c in POSE_COLUMNS[3:]], 1)
     else:
         p, q, codes = np.zeros((0, 3)), np.zeros((0, 4)), np.zeros(0, np.uint8)
-    return grasp_payload(p, q, codes, max_n=None, total=total,
-                         counts={name: int(counts[i]) for i, name in enumerate(LABELS)})
+    return grasp_payload(p, q, codes, max_n=None, total=total, counts={name: int(counts[i]) for i, name in enumerate(LABELS)})
 
 
 def mesh_payload(vertices: np.ndarray, faces: np.ndarray) -> dict:
     """The mesh payload of (V,3) vertices [m] and (F,3) triangle indices."""
     v = np.asarray(vertices, np.float64).reshape(-1, 3)
     f = np.asarray(faces, np.int64).reshape(-1, 3)
-    return {"vertices": np.round(v, 6).reshape(-1).tolist(), "faces": f.reshape(-1).tolist(),
-            "bounds": [v.min(0).tolist(), v.max(0).tolist()] if len(v) else [[0, 0, 0], [0, 0, 0]]}
+    return {
+        "vertices": np.round(v, 6).reshape(-1).tolist(),
+        "faces": f.reshape(-1).tolist(),
+        "bounds": [v.min(0).tolist(), v.max(0).tolist()] if len(v) else [[0, 0, 0], [0, 0, 0]],
+    }
 
 
 def _marker_mesh(transform: np.ndarray, color: str, thickness: float):
     """One gripper marker as a single trimesh of thin boxes along :func:`gripper_segments`, posed and coloured."""
     import trimesh
 
-    boxes = []
+    verts: list[np.ndarray] = []
+    faces: list[np.ndarray] = []
+    offset = 0
     for a, b in gripper_segments():
         d = b - a
-        length = float(np.linalg.norm(d))
         axis = int(np.argmax(np.abs(d)))  # every segment is axis-aligned in the hand frame
         extents = np.full(3, thickness)
-        extents[axis] = length + thickness
+        extents[axis] = float(np.linalg.norm(d)) + thickness
         box = trimesh.creation.box(extents=extents)
-        box.apply_translation((a + b) / 2)
-        boxes.append(box)
-    m = trimesh.util.concatenate(boxes)
-    m.apply_transform(transform)
-    rgba = [int(color[i:i + 2], 16) for i in (1, 3, 5)] + [255]
-    m.visual.face_colors = np.tile(rgba, (len(m.faces), 1))
-    return m
+        faces.append(np.asarray(box.faces) + offset)
+        verts.append(np.asarray(box.vertices) + (a + b) / 2)
+        offset += len(box.vertices)
+    v = np.concatenate(verts) @ transform[:3, :3].T + transform[:3, 3]
+    f = np.concatenate(faces)
+    rgba = np.array([int(color[i : i + 2], 16) for i in (1, 3, 5)] + [255], np.uint8)
+    return trimesh.Trimesh(v, f, face_colors=np.tile(rgba, (len(f), 1)), process=False)
 
 
 def glb_scene(mesh: dict, grasps: dict, *, thickness: float = 0.002) -> bytes:
@@ -196,8 +209,9 @@ def glb_scene(mesh: dict, grasps: dict, *, thickness: float = 0.002) -> bytes:
     from .transforms import poses_to_matrices
 
     scene = trimesh.Scene()
-    obj = trimesh.Trimesh(np.reshape(mesh["vertices"], (-1, 3)), np.reshape(mesh["faces"], (-1, 3)), process=False)
-    obj.visual.face_colors = np.tile([176, 184, 194, 255], (len(obj.faces), 1))
+    f = np.reshape(mesh["faces"], (-1, 3))
+    grey = np.tile(np.array([176, 184, 194, 255], np.uint8), (len(f), 1))
+    obj = trimesh.Trimesh(np.reshape(mesh["vertices"], (-1, 3)), f, face_colors=grey, process=False)
     scene.add_geometry(obj, geom_name="object", node_name="object")
     p = np.reshape(grasps["positions"], (-1, 3))
     q = np.reshape(grasps["quaternions"], (-1, 4))

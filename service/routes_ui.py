@@ -25,7 +25,8 @@ from pathlib import Path
 from threading import Lock
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, FastAPI, HTTPException, Path as PathParam, Query
+from fastapi import APIRouter, FastAPI, HTTPException, Query
+from fastapi import Path as PathParam
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 from fastapi.staticfiles import StaticFiles
@@ -81,7 +82,8 @@ class _MeshCache:
     """Mesh payloads by (store, object id): objects are immutable (content-hash ids), so entries never go stale."""
 
     def __init__(self, size: int = 16):
-        self.size, self._items, self._lock = size, OrderedDict(), Lock()
+        self.size, self._lock = size, Lock()
+        self._items: OrderedDict[tuple[str, str], dict] = OrderedDict()
 
     def get(self, store: ResultsStore, object_id: str) -> dict:
         key = (store.uri, object_id)
@@ -91,7 +93,7 @@ class _MeshCache:
                 return self._items[key]
         import trimesh
 
-        mesh = trimesh.load(io.BytesIO(store.get_object(object_id)), file_type="ply", process=False, force="mesh")
+        mesh: trimesh.Trimesh = trimesh.load(io.BytesIO(store.get_object(object_id)), file_type="ply", process=False, force="mesh")  # type: ignore[assignment]
         payload = {"object_id": object_id, **viewer.mesh_payload(mesh.vertices, mesh.faces)}
         with self._lock:
             self._items[key] = payload
@@ -125,8 +127,7 @@ JobId = Annotated[str, PathParam(max_length=64, description="job id (32 hex digi
 Limit = Annotated[int, Query(ge=0, le=MAX_GRASPS, description="most grasps to return (a deterministic subsample)")]
 
 
-@router.get("/objects/{object_id}/mesh", response_model=MeshGeometry, tags=["objects"],
-            responses={404: {"description": "unknown object"}})
+@router.get("/objects/{object_id}/mesh", response_model=MeshGeometry, tags=["objects"], responses={404: {"description": "unknown object"}})
 async def object_mesh(object_id: ObjectId, ledger: LedgerDep, store: StoreDep) -> Response:
     """The object's processed geometry (the solid the filters and the simulation use) as JSON, for viewers."""
     if ledger.get_object(object_id) is None:
@@ -134,10 +135,12 @@ async def object_mesh(object_id: ObjectId, ledger: LedgerDep, store: StoreDep) -
     return _json(await run_in_threadpool(_meshes.get, store, object_id))
 
 
-@router.get("/jobs/{job_id}/grasps", response_model=GraspSet, tags=["jobs"],
-            responses={404: {"description": "unknown job"}})
+@router.get("/jobs/{job_id}/grasps", response_model=GraspSet, tags=["jobs"], responses={404: {"description": "unknown job"}})
 async def job_grasps(
-    job_id: JobId, ledger: LedgerDep, store: StoreDep, limit: Limit = viewer.DEFAULT_MAX,
+    job_id: JobId,
+    ledger: LedgerDep,
+    store: StoreDep,
+    limit: Limit = viewer.DEFAULT_MAX,
     successes_only: Annotated[bool, Query(description="only grasps that held the object in simulation")] = True,
 ) -> Response:
     """Grasps of the job's committed chunks, labelled success / failure / unstable / unsimulated."""
@@ -152,10 +155,17 @@ async def job_grasps(
     return _json(await run_in_threadpool(build))
 
 
-@router.get("/evaluations/{evaluation_id}/grasps", response_model=GraspSet, tags=["evaluations"],
-            responses={404: {"description": "unknown evaluation, or its missed set is not written yet"}})
+@router.get(
+    "/evaluations/{evaluation_id}/grasps",
+    response_model=GraspSet,
+    tags=["evaluations"],
+    responses={404: {"description": "unknown evaluation, or its missed set is not written yet"}},
+)
 async def evaluation_grasps(
-    evaluation_id: JobId, ledger: LedgerDep, store: StoreDep, limit: Limit = viewer.DEFAULT_MAX,
+    evaluation_id: JobId,
+    ledger: LedgerDep,
+    store: StoreDep,
+    limit: Limit = viewer.DEFAULT_MAX,
     which: Annotated[Literal["missed", "samples"], Query(description="missed reference grasps, or the samples")] = "missed",
 ) -> Response:
     """An evaluation's missed reference grasps (label ``missed``) or its samples (labelled by their simulation)."""

@@ -35,8 +35,10 @@ def require_chromium() -> str:
     """The Chromium path, or skip the test saying what is missing."""
     path = chromium_path()
     if path is None:
-        pytest.skip("no Chromium binary found (apt-get install -y chromium, or `make ui-deps`; "
-                    "or set GRASPGRID_CHROMIUM): the browser tests need a real browser")
+        pytest.skip(
+            "no Chromium binary found (apt-get install -y chromium, or `make ui-deps`; "
+            "or set GRASPGRID_CHROMIUM): the browser tests need a real browser"
+        )
     pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install -e '.[test]')")
     return path
 
@@ -63,15 +65,21 @@ def image_stats(png: bytes, background: tuple[int, int, int] = (0xF4, 0xF6, 0xF8
     a = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).reshape(-1, 3).astype(int)
     far = np.abs(a - np.asarray(background)).max(axis=1) > 24
     colours, counts = np.unique(a // 8, axis=0, return_counts=True)  # 5-bit bins: ignore antialiasing noise
-    return {"pixels": len(a), "distinct": int((counts > 20).sum()), "foreground": float(far.mean()),
-            "colours": colours, "counts": counts, "array": a}
+    return {
+        "pixels": len(a),
+        "distinct": int((counts > 20).sum()),
+        "foreground": float(far.mean()),
+        "colours": colours,
+        "counts": counts,
+        "array": a,
+    }
 
 
 def share_near(stats: dict, rgb: str, tol: int = 40) -> float:
     """Share of pixels within ``tol`` (per channel) of colour ``#rrggbb``."""
     import numpy as np
 
-    want = np.array([int(rgb[i:i + 2], 16) for i in (1, 3, 5)])
+    want = np.array([int(rgb[i : i + 2], 16) for i in (1, 3, 5)])
     return float((np.abs(stats["array"] - want).max(axis=1) <= tol).mean())
 
 

@@ -11,6 +11,7 @@ the test's tmp dir. Skips when no Chromium binary is found.
 
 from __future__ import annotations
 
+import json
 import re
 import time
 
@@ -46,10 +47,18 @@ def page(controller):
         pg.on("pageerror", lambda e: pg.problems.append(f"pageerror: {e}"))
         pg.on("console", lambda m: m.type == "error" and "status of" not in m.text and pg.problems.append(f"console: {m.text}"))
         # HTTP errors by URL; the one expected is the wrong token's 401
-        pg.on("response", lambda r: r.status >= 400 and not (r.status == 401 and "/v1/jobs?limit=1" in r.url)
-              and pg.problems.append(f"HTTP {r.status} {r.url}"))
-        pg.on("request", lambda r: not r.url.startswith((controller.url, "blob:", "data:"))
-              and pg.problems.append(f"request to another origin: {r.url}"))
+        pg.on(
+            "response",
+            lambda r: (
+                r.status >= 400 and not (r.status == 401 and "/v1/jobs?limit=1" in r.url) and pg.problems.append(f"HTTP {r.status} {r.url}")
+            ),
+        )
+        pg.on(
+            "request",
+            lambda r: (
+                not r.url.startswith((controller.url, "blob:", "data:")) and pg.problems.append(f"request to another origin: {r.url}")
+            ),
+        )
         yield pg
         context.close()
 
@@ -68,10 +77,9 @@ def _int(text: str) -> int:
 
 def test_shell_is_public_strict_and_holds_no_data(controller):
     r = httpx.get(controller.url + "/ui/", timeout=10)
-    assert r.status_code == 200 and "<script type=\"module\" src=\"app.js\">" in r.text
+    assert r.status_code == 200 and '<script type="module" src="app.js">' in r.text
     csp = r.headers["content-security-policy"]
-    for part in ("default-src 'self'", "script-src 'self'", "img-src 'self' blob: data:", "connect-src 'self'",
-                 "frame-ancestors 'none'"):
+    for part in ("default-src 'self'", "script-src 'self'", "img-src 'self' blob: data:", "connect-src 'self'", "frame-ancestors 'none'"):
         assert part in csp
     assert "unsafe-inline" not in csp and "unsafe-eval" not in csp
     assert r.headers["x-content-type-options"] == "nosniff"
@@ -159,9 +167,17 @@ def test_dashboard_end_to_end(controller, page, tmp_path):
 
     # An evaluation of a sampler against that job (submitted over REST), on its page.
     with controller.client() as api:
-        r = api.post("/v1/evaluations", json={"reference_job_id": job_id, "sampler": "antipodal",
-                                              "params": {"alpha": "pi/6"}, "n": 200, "chunk_samples": 100,
-                                              "missed_k": 20})
+        r = api.post(
+            "/v1/evaluations",
+            json={
+                "reference_job_id": job_id,
+                "sampler": "antipodal",
+                "params": {"alpha": "pi/6"},
+                "n": 200,
+                "chunk_samples": 100,
+                "missed_k": 20,
+            },
+        )
         assert r.status_code == 201, r.text
         eid = r.json()["evaluation_id"]
     page.goto(f"{ui}#/evaluations/{eid}")
@@ -182,3 +198,28 @@ def test_dashboard_end_to_end(controller, page, tmp_path):
     page.wait_for_selector("#login-form")
     assert page.evaluate("sessionStorage.getItem('graspgrid.token')") is None
     assert page.problems == [], page.problems
+
+
+def test_graspgrid_view_of_the_same_job(controller, tmp_path, capsys):
+    """``graspgrid view --job`` on the controller's store draws the grasps the dashboard drew (same subsample)."""
+    from cli.main import main
+
+    with controller.client() as api:
+        done = [j for j in api.get("/v1/jobs").json()["jobs"] if j["state"] == "succeeded"]
+        if not done:
+            pytest.skip("no finished job: the end-to-end test did not get that far")
+        job = done[0]
+        served = api.get(f"/v1/jobs/{job['job_id']}/grasps", params={"limit": 50, "successes_only": True}).json()
+    glb = tmp_path / "job.glb"
+    capsys.readouterr()
+    args = ["view", "--job", job["job_id"], "--store", controller.env["GRASPGRID_STORE"], "--successes-only", "--max", "50"]
+    assert main([*args, "--glb", str(glb)]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["total"] == served["total"] == job["poses"]["succeeded"]
+    assert summary["shown"] == served["shown"] == min(50, job["poses"]["succeeded"])
+    scene = trimesh.load(glb, force="scene")
+    assert len([n for n in scene.geometry if n.startswith("marker_")]) == served["shown"]
+    html = tmp_path / "job.html"
+    assert main([*args, "--out", str(html)]) == 0
+    inlined = json.loads(re.search(r'<script type="application/json" id="grasp-data">(.*?)</script>', html.read_text(), re.S).group(1))
+    assert inlined["grasps"]["positions"] == served["positions"] and inlined["grasps"]["labels"] == served["labels"]
