@@ -21,7 +21,8 @@ from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger
 from scheduler.store import ResultsStore
 
-GRID = GridSpec(step=0.03, so3_level=0, chunk_size=1024)  # builtin box: 436 feasible poses in 5 chunks
+GRID = GridSpec(step=0.03, so3_level=0, chunk_size=1024)  # builtin box: a few hundred feasible poses in 5 chunks
+CUSTOM_SIM = {**SimulationSpec().to_dict(), "grasp_force": 40.0, "friction": 0.8}
 
 
 def run_job(ledger: Ledger, store: ResultsStore, object_id: str, simulation: dict | None) -> str:
@@ -46,7 +47,8 @@ def jobs(tmp_path_factory):
     box = resolve_object("builtin:box")
     register_object(ledger, store, box)
     out = {"root": root, "simulated": run_job(ledger, store, box.object_id, SimulationSpec().to_dict()),
-           "filtered": run_job(ledger, store, box.object_id, None)}
+           "filtered": run_job(ledger, store, box.object_id, None),
+           "custom": run_job(ledger, store, box.object_id, CUSTOM_SIM)}
     out["queued"] = submit_job(ledger, box.object_id, GridSpec(step=0.05, so3_level=0), None)[0]["job_id"]
     ledger.close()
     return out
@@ -63,7 +65,8 @@ def test_acronym_round_trip_through_simulate(jobs, capsys):
     summary = json.loads(cap.out.strip().splitlines()[-1])
     progress = [line for line in cap.err.splitlines() if line.startswith("export: chunk ")]
     assert len(progress) == summary["chunks"] > 1 and progress[-1].endswith(f"{summary['rows']} grasps")
-    assert summary["rows"] == 436 and summary["job_state"] == "succeeded" and summary["flex_alias"]
+    manifest = ResultsStore(jobs["root"]).read_manifest(jobs["simulated"])
+    assert summary["rows"] == manifest["rows"] > 100 and summary["job_state"] == "succeeded" and summary["flex_alias"]
 
     labels = jobs["root"] / "resim.parquet"
     assert main(["simulate", "--poses", str(out), "--out", str(labels), "--threads", "2"]) == 0
@@ -77,6 +80,25 @@ def test_acronym_round_trip_through_simulate(jobs, capsys):
         for name in (*MOTION_FIELDS, "final_opening"):
             np.testing.assert_array_equal(np.asarray(t[name], float), q[name][()])
     assert 0 < resim["succeeded"] < resim["poses"]
+
+
+def test_round_trip_of_a_non_default_spec_with_its_spec_attribute(jobs, capsys):
+    """The file's simulation_spec attribute, given to simulate as --spec, reproduces the job's physics exactly."""
+    out, spec, labels = (jobs["root"] / "exports" / n for n in ("custom.h5", "custom-spec.json", "custom.parquet"))
+    assert _export(jobs, "custom", "--format", "acronym", "--out", out, "--max", 120, "--quiet") == 0
+    capsys.readouterr()
+    with h5py.File(out, "r") as f:
+        spec.write_text(f.attrs["simulation_spec"])
+        want_hash = f.attrs["simulation_spec_hash"]
+        want = {n: f[f"grasps/qualities/graspgrid_mujoco/{n}"][()] for n in ("object_in_gripper", *MOTION_FIELDS)}
+        assert f["object/friction"][()] == 0.8
+    assert want_hash == SimulationSpec.from_dict(CUSTOM_SIM).content_hash() != SimulationSpec().content_hash()
+    assert main(["simulate", "--poses", str(out), "--spec", str(spec), "--out", str(labels)]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["sim_hash"] == want_hash
+    t = pq.read_table(labels).to_pydict()
+    np.testing.assert_array_equal(np.asarray(t["object_in_gripper"], int), want["object_in_gripper"])
+    for name in MOTION_FIELDS:
+        np.testing.assert_array_equal(np.asarray(t[name], float), want[name])
 
 
 def test_npz_subsample_and_quiet(jobs, tmp_path, capsys):

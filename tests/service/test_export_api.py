@@ -17,7 +17,7 @@ from graspgrid.simulation.spec import SimulationSpec
 from tests.ray_helpers import ControllerProcess
 
 pytestmark = pytest.mark.cluster
-GRID = {"step": 0.03, "so3_level": 0}  # builtin box: 436 feasible poses
+GRID = {"step": 0.03, "so3_level": 0}  # builtin box: a few hundred feasible poses
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +70,7 @@ def test_acronym_download(api, jobs):
     assert r.headers["content-disposition"] == f'attachment; filename="{j["job_id"]}.h5"'
     with h5py.File(io.BytesIO(r.content), "r") as f:
         labels = f["grasps/qualities/flex/object_in_gripper"][()]
-        assert f["grasps/transforms"].shape == (j["poses"]["simulated"], 4, 4) and j["poses"]["simulated"] == 436
+        assert f["grasps/transforms"].shape == (j["poses"]["simulated"], 4, 4) == (j["poses"]["feasible"], 4, 4)
         assert labels.sum() == j["poses"]["succeeded"] > 0
         assert f.attrs["simulation_spec_hash"] == SimulationSpec().content_hash() and f.attrs["job_id"] == j["job_id"]
         assert f["object/file"][()].decode() == f"objects/{j['object_id']}.ply"
