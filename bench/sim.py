@@ -2,15 +2,21 @@
 
 For each object: draw random grasp ids of its default grid (5 mm, SO(3) level 3), keep
 the first ``--n`` feasible ones (the collision filter), simulate them with the default
-:class:`~graspgrid.simulation.SimulationSpec` at 1 and 2 rollout threads, and again at
-half the timestep. Reports grasps/s/core (simulated grasps / wall second / threads; on a shared machine
-also grasps per CPU second of this process, which other users' load does not dilute),
-the success rate, and the label agreement (equal ``object_in_gripper``) with the
-half-timestep run. The decomposition is cached (first run per mesh: tens of seconds).
+:class:`~graspgrid.simulation.SimulationSpec` at 1 and 2 rollout threads with early
+stopping (the default), once more at 1 thread without it (full-length episodes, side by
+side in the same run: ``early_stop_speedup``, ``identical_full_vs_early_stop``), and again
+at half the timestep. Reports grasps/s/core (simulated grasps / wall second / threads; on
+a shared machine also grasps per CPU second of this process, which other users' load does
+not dilute), the success rate, the share of grasps whose episode stopped early
+(``early_stop_rate``; ``steps_simulated_fraction`` of the full-length steps were run), and
+the label agreement (equal ``object_in_gripper``) with the half-timestep run. The
+decomposition is cached (first run per mesh: tens of seconds to minutes).
 
 The last line of the output is one JSON object::
 
     {"objects": {"025_mug": {"grasps": 500, "success_rate": ..., "grasps_per_s_per_core": {"1": ..., "2": ...},
+                 "full_length": {"grasps_per_s_per_core": ..., "grasps_per_cpu_second": ...},
+                 "early_stop_speedup": {"wall": ..., "cpu": ...}, "early_stop_rate": ...,
                  "agreement_half_timestep": ..., ...}, ...}, "spec_hash": ..., ...}
 
 Usage: ``python bench/sim.py [--n 500] [--objects 025_mug 004_sugar_box ...]``
@@ -36,6 +42,24 @@ from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model  # 
 from graspgrid.transforms import poses_to_matrices  # noqa: E402
 
 DEFAULT_OBJECTS = ("025_mug", "004_sugar_box", "037_scissors", "011_banana")
+
+
+def identical(a, b) -> bool:
+    """Every label and record of two SimulationResults bitwise equal (NaN positions included)."""
+    for name in ("status", "object_in_gripper", "closing_linear", "closing_angular", "shaking_linear",
+                 "shaking_angular", "final_opening", "in_gripper_after_closing", "episode_steps"):
+        x, y = getattr(a, name), getattr(b, name)
+        if not (np.array_equal(x.view(np.uint64), y.view(np.uint64)) if x.dtype.kind == "f" else np.array_equal(x, y)):
+            return False
+    return a.reasons == b.reasons
+
+
+def timed_simulate(obj, spec, gm, T, nthread: int, batch_size: int, early_stop: bool = True):
+    """(result, wall seconds, CPU seconds of this process) of one simulate call."""
+    with GraspSimulator(obj, spec, nthread=nthread, batch_size=batch_size, model=gm, early_stop=early_stop) as sim:
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = sim.simulate(T)
+        return res, time.perf_counter() - t0, time.process_time() - c0
 
 
 def feasible_grid_grasps(obj, grid: GridSpec, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -72,22 +96,25 @@ def run_object(name: str, args) -> dict:
         "filter_seconds": round(t_filter, 2),
         "grasps_per_s_per_core": {},
     }
+    # full-length episodes and early-stopped ones side by side, one thread, same grasps, same model
+    full, wall_full, cpu_full = timed_simulate(obj, spec, gm, T, 1, args.batch_size, early_stop=False)
     ref = None
     for nt in args.threads:
-        with GraspSimulator(obj, spec, nthread=nt, batch_size=args.batch_size, model=gm) as sim:
-            t0, c0 = time.perf_counter(), time.process_time()
-            res = sim.simulate(T)
-            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        res, wall, cpu = timed_simulate(obj, spec, gm, T, nt, args.batch_size)
         out["grasps_per_s_per_core"][str(nt)] = round(len(T) / wall / nt, 2)
         out.setdefault("grasps_per_cpu_second", {})[str(nt)] = round(len(T) / cpu, 2)
+        if nt == 1:
+            out["full_length"] = {
+                "grasps_per_s_per_core": round(len(T) / wall_full, 2),
+                "grasps_per_cpu_second": round(len(T) / cpu_full, 2),
+            }
+            out["early_stop_speedup"] = {"wall": round(wall_full / wall, 3), "cpu": round(cpu_full / cpu, 3)}
         if ref is None:
             ref = res
+            out["identical_full_vs_early_stop"] = identical(full, res)
         else:
-            same = np.array_equal(ref.object_in_gripper, res.object_in_gripper) and np.array_equal(
-                np.nan_to_num(ref.shaking_linear), np.nan_to_num(res.shaking_linear)
-            )
             out.setdefault("identical_across_threads", True)
-            out["identical_across_threads"] &= bool(same)
+            out["identical_across_threads"] &= identical(ref, res)
     half = spec.with_timestep(spec.timestep / 2)
     with GraspSimulator(obj, half, nthread=max(args.threads), batch_size=args.batch_size) as sim:
         t0 = time.perf_counter()
@@ -98,6 +125,8 @@ def run_object(name: str, args) -> dict:
         {
             "success_rate": round(ref.succeeded / len(T), 4),
             "held_after_closing_rate": round(float(np.mean(ref.in_gripper_after_closing)), 4),
+            "early_stop_rate": round(float(np.mean(ref.episode_steps < spec.total_steps)), 4),
+            "steps_simulated_fraction": round(float(ref.episode_steps.sum()) / (spec.total_steps * len(T)), 4),
             "unstable": ref.unstable,
             "success_rate_half_timestep": round(res_h.succeeded / len(T), 4),
             "agreement_half_timestep": round(float(np.mean(ref.object_in_gripper == res_h.object_in_gripper)), 4),

@@ -72,7 +72,7 @@ def test_box_labels_do_not_depend_on_the_mesh_frame(M, sim_cache):
     assert base.object_in_gripper.tolist() == other.object_in_gripper.tolist()
     assert 0 < base.succeeded < len(T)  # both outcomes are exercised
     for attr in ("closing_linear", "shaking_linear", "final_opening"):
-        assert np.allclose(getattr(base, attr), getattr(other, attr), atol=2e-4), attr
+        assert np.allclose(getattr(base, attr), getattr(other, attr), atol=2e-4, equal_nan=True), attr
 
 
 @pytest.mark.slow
