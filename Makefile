@@ -39,7 +39,8 @@ lint: $(STAMP)
 # and prints those lines at the end. bench/compare_samplers.py is the experiment (`make experiment`).
 BENCH_DIR ?= results/bench
 BENCH_OUT := $(BENCH_DIR)/bench.jsonl
-BENCHES   := grid_sizes outcome_rates filter metrics samplers sim fidelity pipeline
+# every bench/*.py but the experiment; a script without BENCH_ARGS_<name> runs with its own defaults
+BENCHES   := $(filter-out compare_samplers,$(basename $(notdir $(sort $(wildcard bench/*.py)))))
 BENCH_ARGS_grid_sizes    := --objects 025_mug 037_scissors
 BENCH_ARGS_outcome_rates := --step 0.02 --level 1 025_mug
 BENCH_ARGS_filter        := --objects 025_mug --orientations 3 --pure-every 0 --no-projection
@@ -48,6 +49,7 @@ BENCH_ARGS_samplers      := --objects 025_mug --n 50 --qmc none
 BENCH_ARGS_sim           := --objects 004_sugar_box --n 30 --threads 1
 BENCH_ARGS_fidelity      := --n 40
 BENCH_ARGS_pipeline      := --step 0.02 --level 0 --no-sim
+BENCH_ARGS_api_load      := --jobs 200 --pollers 10 --seconds 5
 BENCH_RECORD = $(PY) -c 'import json, sys; n, a, p = sys.argv[1:]; last = open(p).read().splitlines()[-1]; \
 	print(json.dumps({"script": n, "args": a, "result": json.loads(last)}))'
 
