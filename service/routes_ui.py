@@ -28,9 +28,10 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, FastAPI, HTTPException, Query
 from fastapi import Path as PathParam
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import Response
+from fastapi.responses import PlainTextResponse, Response
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from graspgrid import viewer
 from scheduler.ledger import Ledger
@@ -194,7 +195,10 @@ class UIFiles(StaticFiles):
     """The dashboard's static files, each response with :data:`SECURITY_HEADERS`."""
 
     async def get_response(self, path: str, scope) -> Response:
-        response = await super().get_response(path, scope)
+        try:
+            response = await super().get_response(path, scope)
+        except StarletteHTTPException as e:  # a missing file: the 404 carries the headers too
+            response = PlainTextResponse(str(e.detail), status_code=e.status_code)
         response.headers.update(SECURITY_HEADERS)
         return response
 

@@ -86,6 +86,8 @@ def test_shell_is_public_strict_and_holds_no_data(controller):
     js = httpx.get(controller.url + "/ui/vendor/three/three.module.min.js", timeout=10)
     assert js.status_code == 200 and "javascript" in js.headers["content-type"]
     assert js.headers["content-security-policy"] == csp
+    missing = httpx.get(controller.url + "/ui/no-such-file.js", timeout=10)
+    assert missing.status_code == 404 and missing.headers["content-security-policy"] == csp
     # the data routes behind it need the token
     assert httpx.get(controller.url + "/v1/jobs", timeout=10).status_code == 401
     assert httpx.get(controller.url + "/v1/objects/0123456789abcdef/mesh", timeout=10).status_code == 401
