@@ -136,6 +136,9 @@ class SimulationSpec:
     Divergence (a grasp exceeding these is ``unstable``)
     ----------------------------------------------------
     max_linear_speed [m/s], max_angular_speed [rad/s] of the object relative to the hand.
+
+    version : the spec version (:data:`SIM_SPEC_VERSION` for new specs; 1 for a stored
+        version-1 spec, which has the contact model :data:`V2_FIELDS` and keeps its hash).
     """
 
     timestep: float = 0.002
