@@ -38,4 +38,5 @@ def test_ycb_grid_grasps_simulate_stably(ycb_object, name):
     assert np.mean(r.final_opening[held] > 0.001) >= 0.8
     # lost objects moved far relative to the hand
     lost = ~held & (r.status == "ok")
-    assert np.median(r.closing_linear[lost] + r.shaking_linear[lost]) > 0.05
+    # (no shaking record for objects lost while closing: their episode ends there)
+    assert np.median(r.closing_linear[lost] + np.nan_to_num(r.shaking_linear[lost])) > 0.05
