@@ -188,8 +188,9 @@ class EvaluationRequest(Strict):
     missed_k: int = Field(20, ge=0, le=10_000, description="how many farthest ('missed') reference grasps to list")
     checkpoints: int = Field(12, ge=1, le=100, description="log-spaced checkpoints of the coverage curves")
     simulate: bool | None = Field(None, description="simulate the samples (default: when the reference was simulated)")
-    gripper: str = Field("franka_panda", max_length=64,
-                         description="gripper description of the samples; must be the reference grid's gripper")
+    gripper: str = Field("franka_panda", pattern=r"^[A-Za-z0-9_-]{1,64}$",
+                         description="name of the samples' gripper description (no paths); must be the reference "
+                                     "grid's gripper")
 
     @field_validator("eps")
     @classmethod

@@ -56,11 +56,10 @@ def test_evaluate_sampler_curves(box_reference, tmp_path):
 
 def test_the_evaluation_uses_its_specs_gripper(box_reference, monkeypatch):
     """A spec naming a gripper other than the reference's is refused before any sample is drawn."""
-    from graspgrid import gripper as grippers
+    from tests.graspgrid.test_evaluation_spec import second_gripper
 
     obj, ref = box_reference
-    monkeypatch.setitem(grippers.GRIPPERS, "panda_copy", grippers.franka_panda)
-    spec = EvaluationSpec(sampler="uniform", n=10, gripper="panda_copy")
-    assert spec.gripper_description().name == "franka_panda"
-    with pytest.raises(SpecError, match="gripper: the evaluation names 'panda_copy'"):
+    name = second_gripper(monkeypatch)
+    spec = EvaluationSpec(sampler="uniform", n=10, gripper=name)
+    with pytest.raises(SpecError, match=f"gripper: the evaluation names '{name}'"):
         evaluate_sampler(obj, ref, spec)

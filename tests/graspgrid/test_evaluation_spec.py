@@ -66,14 +66,26 @@ def test_hash_is_stable_and_every_field_changes_it():
     assert h not in hashes.values() and len(set(hashes.values())) == len(hashes), hashes
 
 
-def test_the_gripper_is_part_of_the_spec(monkeypatch):
+def second_gripper(monkeypatch) -> str:
+    """The name of a known gripper other than franka_panda: a built-in, else the Panda registered under a new name."""
     from graspgrid import gripper as grippers
 
+    for name in ("franka_panda_boxes", "robotiq_2f85"):
+        try:
+            grippers.get_gripper(name)
+            return name
+        except SpecError:
+            pass
     monkeypatch.setitem(grippers.GRIPPERS, "panda_copy", grippers.franka_panda)
-    other = replace(FULL, gripper="panda_copy")
-    assert other.content_hash() != FULL.content_hash() and other.to_dict()["gripper"] == "panda_copy"
-    with pytest.raises(SpecError, match="unknown gripper 'robotiq_2f85'"):
-        replace(FULL, gripper="robotiq_2f85")
+    return "panda_copy"
+
+
+def test_the_gripper_is_part_of_the_spec(monkeypatch):
+    name = second_gripper(monkeypatch)
+    other = replace(FULL, gripper=name)
+    assert other.content_hash() != FULL.content_hash() and other.to_dict()["gripper"] == name
+    with pytest.raises(SpecError, match="unknown gripper 'no_such_gripper'"):
+        replace(FULL, gripper="no_such_gripper")
 
 
 @pytest.mark.parametrize("field, value, match", [
@@ -101,7 +113,7 @@ def test_the_gripper_is_part_of_the_spec(monkeypatch):
     ("missed_k", 10_001, "missed_k must be in"),
     ("checkpoints", 0, "checkpoints must be in"),
     ("simulate", "yes", "simulate must be true, false or null"),
-    ("gripper", "robotiq", "unknown gripper 'robotiq'"),
+    ("gripper", "no_such_gripper", "unknown gripper 'no_such_gripper'"),
     ("gripper", None, "gripper must be a name"),
 ])
 def test_validation_names_the_field(field, value, match):
@@ -156,11 +168,9 @@ def test_job_spec_round_trip_and_checks():
 
 
 def test_job_spec_gripper_must_be_the_references(monkeypatch):
-    from graspgrid import gripper as grippers
-
-    monkeypatch.setitem(grippers.GRIPPERS, "panda_copy", grippers.franka_panda)
-    with pytest.raises(SpecError, match="gripper: the evaluation names 'panda_copy'"):
-        _job(evaluation=replace(FULL, gripper="panda_copy"))
+    name = second_gripper(monkeypatch)
+    with pytest.raises(SpecError, match=f"gripper: the evaluation names '{name}'"):
+        _job(evaluation=replace(FULL, gripper=name))
 
 
 def test_reads_the_flat_stored_form_of_version_1():

@@ -115,14 +115,14 @@ def test_evaluation_bad_input_is_a_typed_error(reference, tmp_path):
     with pytest.raises(SpecError, match="submitted as an EvaluationSpec"):
         submit_evaluation(ledger, store, ref["job_id"], uniform.to_dict())
     with pytest.raises(SpecError, match="unknown gripper"):  # before any submission
-        submit_evaluation(ledger, store, ref["job_id"], replace(uniform, gripper="robotiq_2f85"))
+        submit_evaluation(ledger, store, ref["job_id"], replace(uniform, gripper="no_such_gripper"))
     # the gripper is the spec's: a known gripper other than the reference's is refused at submission
-    from graspgrid import gripper as grippers
+    from tests.graspgrid.test_evaluation_spec import second_gripper
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setitem(grippers.GRIPPERS, "panda_copy", grippers.franka_panda)
-        with pytest.raises(SpecError, match="gripper: the evaluation names 'panda_copy', but reference job"):
-            submit_evaluation(ledger, store, ref["job_id"], replace(uniform, gripper="panda_copy"))
+        name = second_gripper(mp)
+        with pytest.raises(SpecError, match=f"gripper: the evaluation names '{name}', but reference job"):
+            submit_evaluation(ledger, store, ref["job_id"], replace(uniform, gripper=name))
     with pytest.raises(SpecError, match="simulate: reference job"):  # a feasible-only reference has no physics
         unsimulated = dict(ref, spec={**ref["spec"], "simulation": None})
         bind_to_reference(unsimulated, replace(uniform, simulate=True))

@@ -220,8 +220,10 @@ def test_evaluation_bad_requests(api, object_id, simulated_job):
     assert api.post("/v1/evaluations", json={**base, "sampler": "gaussian"}).status_code == 422
     assert api.post("/v1/evaluations", json={**base, "n": 0}).status_code == 422
     assert api.post("/v1/evaluations", json={**base, "eps": [-1]}).status_code == 422
-    gripper = api.post("/v1/evaluations", json={**base, "gripper": "robotiq_2f85"})  # the EvaluationSpec's check
-    assert gripper.status_code == 422 and "unknown gripper 'robotiq_2f85'" in gripper.json()["detail"]
+    gripper = api.post("/v1/evaluations", json={**base, "gripper": "no_such_gripper"})  # the EvaluationSpec's check
+    assert gripper.status_code == 422 and "unknown gripper 'no_such_gripper'" in gripper.json()["detail"]
+    path = api.post("/v1/evaluations", json={**base, "gripper": "/etc/grippers/x.yaml"})  # names only, no paths
+    assert path.status_code == 422
     robust = api.post("/v1/evaluations", json={**base, "robust": {"eps": 10}})  # the model allows 10, the spec not
     assert robust.status_code == 422 and "robust.eps must be in [0, 10)" in robust.json()["detail"]
     running = api.post("/v1/jobs", json=_job_body(object_id, chunk_size=8)).json()["job_id"]
