@@ -44,11 +44,13 @@ export async function api(path, { method = "GET", body, headers = {}, raw = fals
   return raw ? r : r.json();
 }
 
-// Downloads an authenticated route as a file (a plain link could not carry the token).
+// Downloads an authenticated route as a file (a plain link could not carry the token); the
+// server's Content-Disposition filename wins over `filename`.
 export async function download(path, filename) {
   const r = await api(path, { raw: true });
+  const named = /filename="?([^";]+)"?/.exec(r.headers.get("Content-Disposition") || "");
   const url = URL.createObjectURL(await r.blob());
-  const a = h("a", { href: url, download: filename });
+  const a = h("a", { href: url, download: named ? named[1] : filename });
   document.body.append(a);
   a.click();
   a.remove();

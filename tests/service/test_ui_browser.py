@@ -225,3 +225,16 @@ def test_graspgrid_view_of_the_same_job(controller, tmp_path, capsys):
     assert main([*args, "--out", str(html)]) == 0
     inlined = json.loads(re.search(r'<script type="application/json" id="grasp-data">(.*?)</script>', html.read_text(), re.S).group(1))
     assert inlined["grasps"]["positions"] == served["positions"] and inlined["grasps"]["labels"] == served["labels"]
+
+    # an evaluation of it: the missed reference grasps, as the API serves them
+    with controller.client() as api:
+        evals = [e for e in api.get("/v1/evaluations").json()["evaluations"] if e["state"] == "succeeded"]
+        if not evals:
+            return
+        eid = evals[0]["evaluation_id"]
+        missed = api.get(f"/v1/evaluations/{eid}/grasps", params={"which": "missed"}).json()
+    out = tmp_path / "missed.html"
+    capsys.readouterr()
+    assert main(["view", "--evaluation", eid, "--store", controller.env["GRASPGRID_STORE"], "--out", str(out)]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["total"] == missed["total"] == missed["counts"]["missed"] > 0
