@@ -1,4 +1,8 @@
-"""FastAPI dependencies, as ``Annotated`` aliases: the controller's parts and bearer-token auth."""
+"""FastAPI dependencies, as ``Annotated`` aliases: the controller's parts and bearer-token auth.
+
+They are ``async`` because they never block: FastAPI would otherwise run each one on a worker
+thread, a thread hand-off per dependency per request.
+"""
 
 from __future__ import annotations
 
@@ -19,31 +23,31 @@ from .settings import Settings
 _bearer = HTTPBearer(auto_error=False, description="the controller's token (GRASPGRID_TOKEN)")
 
 
-def get_controller(request: Request) -> Controller:
+async def get_controller(request: Request) -> Controller:
     return request.app.state.controller
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     return request.app.state.controller.settings
 
 
-def get_ledger(c: Annotated[Controller, Depends(get_controller)]) -> Ledger:
+async def get_ledger(c: Annotated[Controller, Depends(get_controller)]) -> Ledger:
     return c.ledger
 
 
-def get_store(c: Annotated[Controller, Depends(get_controller)]) -> ResultsStore:
+async def get_store(c: Annotated[Controller, Depends(get_controller)]) -> ResultsStore:
     return c.store
 
 
-def get_scheduler(c: Annotated[Controller, Depends(get_controller)]) -> Scheduler:
+async def get_scheduler(c: Annotated[Controller, Depends(get_controller)]) -> Scheduler:
     return c.scheduler
 
 
-def get_cpu_slots(c: Annotated[Controller, Depends(get_controller)]) -> CpuSlots:
+async def get_cpu_slots(c: Annotated[Controller, Depends(get_controller)]) -> CpuSlots:
     return c.cpu
 
 
-def require_token(
+async def require_token(
     settings: Annotated[Settings, Depends(get_settings)],
     creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> None:

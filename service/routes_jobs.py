@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import threading
 import time
+from collections import OrderedDict
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Path, Query, Response
@@ -11,7 +13,7 @@ from fastapi.concurrency import run_in_threadpool
 from graspgrid.grid import GridSpec
 from scheduler.dispatch import manifest
 from scheduler.jobs import submit_job
-from scheduler.ledger import Ledger
+from scheduler.ledger import TERMINAL, Ledger
 from scheduler.ledger_rows import ChunkSummary, JobRow
 
 from .deps import Authorized, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
@@ -25,22 +27,23 @@ NOT_FOUND = {404: {"description": "unknown job"}}
 def job_status(ledger: Ledger, job: JobRow, summary: ChunkSummary | None = None) -> JobStatus:
     """The API view of a ledger row; ``summary`` (from :meth:`Ledger.chunk_summaries`) saves its two queries."""
     if summary is None:
-        summary = ledger.chunk_summaries([job["job_id"]])[job["job_id"]]
+        summary = ledger.chunk_summaries([job.job_id])[job.job_id]
     now = time.time()
-    elapsed = ((job["finished_at"] or now) - job["started_at"]) if job["started_at"] else 0.0
-    rate = job["poses_done"] / elapsed if elapsed > 0 else 0.0
-    remaining = job["total_poses"] - job["poses_done"]
-    eta = None if job["state"] not in ("queued", "running") else (remaining / rate if rate > 0 else None)
+    j = job
+    elapsed = ((j.finished_at or now) - j.started_at) if j.started_at else 0.0
+    rate = j.poses_done / elapsed if elapsed > 0 else 0.0
+    remaining = j.total_poses - j.poses_done
+    eta = None if j.state not in ("queued", "running") else (remaining / rate if rate > 0 else None)
     return JobStatus(
-        job_id=job["job_id"], state=job["state"], object_id=job["object_id"], grid_hash=job["grid_hash"],
-        spec=job["spec"], cancel_requested=job["cancel_requested"], created_at=job["created_at"],
-        started_at=job["started_at"], finished_at=job["finished_at"],
-        chunks={"total": job["num_chunks"], "done": job["chunks_done"], "failed": job["chunks_failed"]},
-        poses={"total": job["total_poses"], "enumerated": job["poses_done"], "feasible": job["feasible"],
-               "empty": job["empty"], "collision": job["collision"], "simulated": job["simulated"],
-               "succeeded": job["sim_succeeded"]},
-        rows=job["rows"], throughput=round(rate, 3), eta_s=None if eta is None else round(eta, 3),
-        attempts=summary.attempts.as_dict(), error=job["error"], errors=[e.as_dict() for e in summary.errors],
+        job_id=j.job_id, state=j.state, object_id=j.object_id, grid_hash=j.grid_hash,
+        spec=j.spec, cancel_requested=j.cancel_requested, created_at=j.created_at,
+        started_at=j.started_at, finished_at=j.finished_at,
+        chunks={"total": j.num_chunks, "done": j.chunks_done, "failed": j.chunks_failed},
+        poses={"total": j.total_poses, "enumerated": j.poses_done, "feasible": j.feasible,
+               "empty": j.empty, "collision": j.collision, "simulated": j.simulated,
+               "succeeded": j.sim_succeeded},
+        rows=j.rows, throughput=round(rate, 3), eta_s=None if eta is None else round(eta, 3),
+        attempts=summary.attempts.as_dict(), error=j.error, errors=[e.as_dict() for e in summary.errors],
     )
 
 
@@ -88,16 +91,59 @@ def list_jobs(
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
     state: JobState | None = None,
-) -> JobList:
+) -> Response:
     """A page of grid jobs, newest first (a constant number of ledger queries per page)."""
     jobs = ledger.list_jobs(limit=limit, offset=offset, state=state, kind="grid")
-    summaries = ledger.chunk_summaries([j.job_id for j in jobs])
-    return JobList(jobs=[job_status(ledger, j, summaries[j.job_id]) for j in jobs], limit=limit, offset=offset)
+    parts = {j.job_id: _finished.get(j) for j in jobs}
+    missing = [j for j in jobs if parts[j.job_id] is None]
+    summaries = ledger.chunk_summaries([j.job_id for j in missing])
+    for j in missing:
+        parts[j.job_id] = _finished.put(j, job_status(ledger, j, summaries[j.job_id]).model_dump_json().encode())
+    body = b'{"jobs":[' + b",".join(parts[j.job_id] for j in jobs) + b'],"limit":%d,"offset":%d}' % (limit, offset)
+    return Response(body, media_type="application/json")
 
 
 @router.get("/{job_id}", response_model=JobStatus, responses=NOT_FOUND)
-def get_job(job_id: JobId, ledger: LedgerDep) -> JobStatus:
-    return job_status(ledger, _job_or_404(ledger, job_id))
+def get_job(job_id: JobId, ledger: LedgerDep) -> Response:
+    job = _job_or_404(ledger, job_id)
+    body = _finished.get(job) or _finished.put(job, job_status(ledger, job).model_dump_json().encode())
+    return Response(body, media_type="application/json")
+
+
+class _FinishedStatuses:
+    """Serialised statuses of finished jobs, which no longer change, so polls skip rebuilding them.
+
+    The polled routes answer with these bytes directly (each status was validated when it was
+    built; FastAPI's response_model pass would dump, validate and dump it again). An entry is used
+    only while the row's fields that a status shows still match; at most ``size`` are kept.
+    """
+
+    def __init__(self, size: int = 4096):
+        self.size = size
+        self._entries: OrderedDict[str, tuple[tuple, bytes]] = OrderedDict()
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def _version(job: JobRow) -> tuple:
+        return (job.state, job.cancel_requested, job.chunks_done, job.chunks_failed, job.rows, job.finished_at,
+                job.error)
+
+    def get(self, job: JobRow) -> bytes | None:
+        with self._lock:
+            hit = self._entries.get(job.job_id)
+        return hit[1] if hit is not None and hit[0] == self._version(job) else None
+
+    def put(self, job: JobRow, body: bytes) -> bytes:
+        if job.state in TERMINAL:
+            with self._lock:
+                self._entries[job.job_id] = (self._version(job), body)
+                self._entries.move_to_end(job.job_id)
+                while len(self._entries) > self.size:
+                    self._entries.popitem(last=False)
+        return body
+
+
+_finished = _FinishedStatuses()
 
 
 @router.post("/{job_id}/cancel", response_model=JobStatus, responses=NOT_FOUND)

@@ -17,6 +17,7 @@ import pytest
 import trimesh
 
 from graspgrid.catalog import resolve_object
+from graspgrid.grid import GridPlan, GridSpec
 from tests.ray_helpers import TINY, ControllerProcess, expected_feasible
 
 pytestmark = pytest.mark.cluster
@@ -82,11 +83,13 @@ def test_end_to_end_exact_results(api, controller, object_id):
     assert seen == sorted(seen)  # progress never goes backwards
     want = expected_feasible()
     assert j["rows"] == j["poses"]["feasible"] == want
-    assert j["chunks"] == {"total": 60, "done": 60, "failed": 0} and j["poses"]["enumerated"] == 15312
+    plan = GridPlan.build(resolve_object("builtin:box").bounds, GridSpec(**TINY))
+    n = plan.num_chunks
+    assert j["chunks"] == {"total": n, "done": n, "failed": 0} and j["poses"]["enumerated"] == plan.total
     assert j["throughput"] > 0 and j["eta_s"] is None
 
     m = api.get(f"/v1/jobs/{job_id}/results").json()
-    assert m["rows"] == want and m["chunks_committed"] == 60 and len(m["chunks"]) == 60
+    assert m["rows"] == want and m["chunks_committed"] == n and len(m["chunks"]) == n
     root = controller.tmp / "store" / "jobs" / job_id / "dataset"
     t = ds.dataset(root, format="parquet", partitioning="hive").to_table()
     ids = t.column("grasp_id").to_pylist()

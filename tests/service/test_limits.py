@@ -58,7 +58,10 @@ def test_health_and_reads_answer_while_a_slow_upload_is_processed(api, limited, 
 
     def upload():
         with limited.client() as c:
-            result["r"] = c.post("/v1/objects", params={"format": "ply", "name": "sphere"}, content=sphere)
+            while True:  # a box upload may hold the one slot when the sphere arrives: then it is 429, retry
+                result["r"] = c.post("/v1/objects", params={"format": "ply", "name": "sphere"}, content=sphere)
+                if result["r"].status_code != 429:
+                    break
         done.set()
 
     t = threading.Thread(target=upload)

@@ -42,7 +42,8 @@ def test_every_route_but_health_needs_the_token(api, controller):
 
 def test_oversized_body_is_413(api):
     big = b"x" * (3 << 20)
-    assert api.post("/v1/objects", params={"format": "stl"}, content=big).status_code == 413
+    r = api.post("/v1/objects", params={"format": "stl"}, content=big)
+    assert r.status_code == 413 and "GRASPGRID_MAX_BODY_BYTES" in r.json()["detail"]  # names the limit to raise
 
     def chunked():  # no Content-Length: the limit applies while streaming
         for _ in range(48):
