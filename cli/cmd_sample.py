@@ -16,6 +16,7 @@ def register(sub) -> None:
     p.add_argument("--n", type=int, required=True, help="number of feasible samples to write")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--max-attempts", type=int, default=None, help="give up after this many candidates")
+    p.add_argument("--gripper", default="franka_panda", help="gripper description to sample for (default franka_panda)")
     p.add_argument("--out", type=Path, required=True, help=".npy ((N,4,4) poses) or .parquet (chunk schema)")
     p.set_defaults(func=run)
 
@@ -42,8 +43,8 @@ def parse_params(items: list[str], sampler: str) -> dict[str, float | str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from graspgrid.gripper import franka_panda
     from graspgrid.filtering import make_filter
+    from graspgrid.gripper import get_gripper
     from graspgrid.poses_io import write_samples
     from graspgrid.samplers import draw_feasible, make_sampler
 
@@ -52,12 +53,12 @@ def run(args: argparse.Namespace) -> int:
         raise SpecError(f"--n must be >= 1, got {args.n}")
     if args.out.suffix.lower() not in (".npy", ".parquet"):
         raise SpecError(f"{args.out}: --out must end in .npy or .parquet")
+    gripper = get_gripper(args.gripper)  # SpecError for an unknown name, before loading the object
     obj = object_from_args(args)
-    gripper = franka_panda()
     sampler = make_sampler(args.sampler, obj, gripper, seed=args.seed, params=params)
     res = draw_feasible(sampler, make_filter(obj, gripper, poses="scattered"), args.n, max_attempts=args.max_attempts)
     meta = {"sampler": sampler.name, "params": sampler.params, "seed": args.seed, "n": args.n,
-            "attempts": res.attempts, "object_id": obj.object_id, "object": obj.name}
+            "gripper": args.gripper, "attempts": res.attempts, "object_id": obj.object_id, "object": obj.name}
     write_samples(args.out, res.positions, res.quats, meta)
     print_json({**meta, "classified": res.classified, "seconds": res.seconds, "cpu_seconds": res.cpu_seconds,
                 "feasible_per_cpu_second": args.n / res.cpu_seconds if res.cpu_seconds else None,

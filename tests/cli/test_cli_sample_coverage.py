@@ -101,6 +101,9 @@ def test_sample_errors_are_clear(tmp_path, capsys):
     assert r.returncode == 2 and "attempts" in r.stderr
     r = _main(capsys, "sample", "--object", "builtin:box", "--sampler", "uniform", "--n", "5", "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 2 and ".npy or .parquet" in r.stderr
+    r = _main(capsys, "sample", "--object", "builtin:box", "--sampler", "uniform", "--n", "5", "--gripper", "no_such_gripper",
+              "--out", str(tmp_path / "x.npy"))
+    assert r.returncode == 2 and "unknown gripper 'no_such_gripper'" in r.stderr
 
 
 def test_coverage_of_the_reference_by_itself_is_complete(tmp_path, capsys):
