@@ -12,7 +12,8 @@ Options: ``--n`` (the first n grasps of a fixed random permutation, so subsets n
 ``--spec-json FILE`` and ``--set key=value`` (spec overrides, ``decomposition.key=value``
 for the decomposition) for sensitivity studies, ``--translate X Y Z`` (move object and
 grasps together by metres; labels must not change), ``--extra ycb:NAME`` (repeatable),
-``--plot PNG`` (confusion matrix and per-width agreement).
+``--plot PNG`` (confusion matrix and per-width agreement), ``--by-width`` (agreement per 10 mm bin
+of the width of the part between the pads, and how often FleX labels near-duplicate grasps alike).
 
 The last line of the output is one JSON object.
 """
@@ -78,7 +79,9 @@ def pad_width(obj, T: np.ndarray) -> np.ndarray:
 
     g = get_gripper("franka_panda")
     cr = g.closing_region
-    pts = obj.mesh.sample(20000, seed=0) if "seed" in obj.mesh.sample.__code__.co_varnames else obj.mesh.sample(20000)
+    import trimesh
+
+    pts, _ = trimesh.sample.sample_surface(obj.mesh, 20000, seed=0)
     out = np.full(len(T), np.nan)
     for i, Ti in enumerate(T):
         p = (pts - Ti[:3, 3]) @ Ti[:3, :3]  # hand frame
@@ -86,6 +89,27 @@ def pad_width(obj, T: np.ndarray) -> np.ndarray:
         if m.any():
             out[i] = p[m, 0].max() - p[m, 0].min()
     return out
+
+
+def neighbour_consistency(T: np.ndarray, flex_ok: np.ndarray, width: np.ndarray, *, tcp_z=0.1034,
+                          max_dist=0.006, max_angle=np.radians(12.0), wide=0.03) -> dict:
+    """How often FleX gives two near-duplicate grasps (TCPs within max_dist [m], orientations within max_angle [rad],
+    the hand's 180° symmetry about its approach axis included) the same label, for narrow and wide pairs."""
+    from scipy.spatial.transform import Rotation
+
+    tcp = T[:, :3, 3] + T[:, :3, 2] * tcp_z
+    R = Rotation.from_matrix(T[:, :3, :3])
+    flip = Rotation.from_euler("z", np.pi)
+    same = {"narrow": [], "wide": []}
+    for i in range(len(T)):
+        near = np.nonzero(np.linalg.norm(tcp[i + 1 :] - tcp[i], axis=1) < max_dist)[0] + i + 1
+        if not len(near):
+            continue
+        rel = R[i].inv() * R[near]
+        ang = np.minimum(rel.magnitude(), (rel * flip).magnitude())
+        for j in near[ang < max_angle]:
+            same["wide" if max(width[i], width[j]) >= wide else "narrow"].append(flex_ok[i] == flex_ok[j])
+    return {k: {"pairs": len(v), "same_label": round(float(np.mean(v)), 3) if v else None} for k, v in same.items()}
 
 
 def compare(ours, flex: dict, sel: np.ndarray) -> dict:
@@ -122,7 +146,8 @@ def plot(path: Path, ours, flex_ok: np.ndarray, width: np.ndarray, title: str) -
     import matplotlib.pyplot as plt
 
     y = ours.object_in_gripper.astype(bool)
-    cm = np.array([[np.sum(f & g) for g in (True, False)] for f in (True, False)])
+    flex_ok = np.asarray(flex_ok, bool)
+    cm = np.array([[np.sum((flex_ok == f) & (y == g)) for g in (True, False)] for f in (True, False)])
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
     a.imshow(cm, cmap="Blues")
     for i in range(2):
@@ -222,6 +247,7 @@ def main() -> int:
                     bins[f"{lo}-{lo + 10}mm"] = {"n": int(mk.sum()), "agreement": round(float(np.mean(y[mk] == flex_ok[mk])), 3),
                                                  "ours": round(float(y[mk].mean()), 3), "flex": round(float(flex_ok[mk].mean()), 3)}
             out["by_width"] = bins
+            out["flex_neighbour_consistency"] = neighbour_consistency(T, flex_ok, width)
         if args.plot:
             plot(args.plot, res, flex_ok, width, f"{obj.name}, spec {spec.content_hash()}, {len(T)} grasps")
     for ref in args.extra:
