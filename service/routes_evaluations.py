@@ -9,9 +9,10 @@ from fastapi.concurrency import run_in_threadpool
 
 from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
 from scheduler.evaluations import submit_evaluation
-from scheduler.ledger import Ledger
+from scheduler.ledger import ActiveJobLimitError, Ledger
+from scheduler.ledger_rows import ChunkSummary
 
-from .deps import Authorized, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
+from .deps import Authorized, CpuSlotsDep, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
 from .models import EvaluationList, EvaluationRequest, EvaluationStatus, JobState
 
 router = APIRouter(prefix="/v1/evaluations", tags=["evaluations"], dependencies=[Authorized])
@@ -21,10 +22,12 @@ FILES = {"curves": ("curves.json", "application/json"), "plot": ("coverage.png",
          "missed": ("missed.parquet", "application/vnd.apache.parquet")}
 
 
-def evaluation_status(ledger: Ledger, job: dict) -> EvaluationStatus:
+def evaluation_status(ledger: Ledger, job: dict, committed: list[dict] | None = None,
+                      summary: ChunkSummary | None = None) -> EvaluationStatus:
+    """The API view of an evaluation's ledger row; ``committed`` and ``summary`` (batched by the list) save queries."""
     spec, eid = job["spec"], job["job_id"]
     ev = EvaluationJobSpec.from_dict(spec)
-    committed = ledger.committed(eid)
+    committed = ledger.committed(eid) if committed is None else committed
     samples = [m for m in committed if m.get("kind") != "final"]
     final = next((m for m in committed if m.get("kind") == "final"), None)
     links = {"status": f"/v1/evaluations/{eid}"}
@@ -42,7 +45,8 @@ def evaluation_status(ledger: Ledger, job: dict) -> EvaluationStatus:
                  "succeeded": job["sim_succeeded"]},
         cpu_seconds=round(sum(m.get("cpu_seconds", 0.0) for m in samples), 6),
         result=final["summary"] if final is not None else None, links=links,
-        error=job["error"], errors=ledger.job_errors(eid),
+        error=job["error"],
+        errors=[e.as_dict() for e in (summary.errors if summary is not None else ledger.job_errors(eid))],
     )
 
 
@@ -65,20 +69,37 @@ def _evaluation_or_404(ledger: Ledger, eid: str) -> dict:
              responses={200: {"description": "an earlier submission with this Idempotency-Key"},
                         404: {"description": "unknown reference job"},
                         409: {"description": "reference job not finished yet, or Idempotency-Key reused"},
-                        422: {"description": "bad sampler, parameter or budget (reason given)"}})
-def create_evaluation(
+                        422: {"description": "bad sampler, parameter or budget (reason given)"},
+                        429: {"description": "GRASPGRID_MAX_ACTIVE_JOBS jobs queued or running, or every CPU slot "
+                                             "busy (see Retry-After)"}})
+async def create_evaluation(
     req: EvaluationRequest, response: Response, ledger: LedgerDep, store: StoreDep, scheduler: SchedulerDep,
-    settings: SettingsDep,
+    settings: SettingsDep, cpu: CpuSlotsDep,
     idempotency_key: IdempotencyKey = None,
 ) -> EvaluationStatus:
-    """Run sampler S up to n feasible samples on the workers, simulate them, and score them against the reference."""
-    job, created = submit_evaluation(ledger, store, req.reference_job_id, evaluation_spec(req),
-                                     idempotency_key=idempotency_key, max_samples=settings.max_evaluation_samples)
+    """Run sampler S up to n feasible samples on the workers, simulate them, and score them against the reference.
+
+    Planning loads the reference object's mesh: it runs on a worker thread under the controller's CPU slots.
+    """
+    if req.n > settings.max_evaluation_samples:
+        raise HTTPException(422, f"n = {req.n:,} samples is over this service's limit of "
+                                 f"{settings.max_evaluation_samples:,} (GRASPGRID_MAX_EVALUATION_SAMPLES): ask for "
+                                 "fewer, or ask the operator to raise GRASPGRID_MAX_EVALUATION_SAMPLES")
+    job, created = await cpu.run(_submit, req, ledger, store, settings, idempotency_key)
     if created:
         scheduler.wake()
     else:
         response.status_code = 200
-    return evaluation_status(ledger, job)
+    return job
+
+
+def _submit(req: EvaluationRequest, ledger: Ledger, store, settings, idempotency_key: str | None):
+    active = ledger.count_active()  # evaluations count toward the controller's active-job limit too
+    if active >= settings.max_active_jobs:
+        raise ActiveJobLimitError(active, settings.max_active_jobs)
+    job, created = submit_evaluation(ledger, store, req.reference_job_id, evaluation_spec(req),
+                                     idempotency_key=idempotency_key, max_samples=settings.max_evaluation_samples)
+    return evaluation_status(ledger, job), created
 
 
 @router.get("", response_model=EvaluationList)
@@ -89,7 +110,10 @@ def list_evaluations(
     state: JobState | None = None,
 ) -> EvaluationList:
     jobs = ledger.list_jobs(limit=limit, offset=offset, state=state, kind="evaluation")
-    return EvaluationList(evaluations=[evaluation_status(ledger, j) for j in jobs], limit=limit, offset=offset)
+    ids = [j["job_id"] for j in jobs]  # a constant number of queries per page
+    committed, summaries = ledger.committed_by_job(ids), ledger.chunk_summaries(ids)
+    return EvaluationList(evaluations=[evaluation_status(ledger, j, committed[j["job_id"]], summaries[j["job_id"]])
+                                       for j in jobs], limit=limit, offset=offset)
 
 
 @router.get("/{evaluation_id}", response_model=EvaluationStatus, responses=NOT_FOUND)
