@@ -2,20 +2,28 @@
 
 Distance
 --------
-    ρ(g, h) = ω ‖g_t − h_t‖ + arccos |⟨g_q, h_q⟩|,     ω = (π/180 rad) / (1e-3 m) = 17.4533 rad/m,
+    ρ(g, h) = ω ‖g_t − h_t‖ + arccos |⟨g_q, h_q⟩|     [rad, "rad-equivalent"]
 
-so 1 mm of translation weighs as much as 1° of the angular term. **ρ is in radians**
-("rad-equivalent"): ρ = 0.01745 is "1 mm or 1°". The angular term is the paper's,
-kept exactly: arccos|⟨q, q'⟩| is *half* the geodesic rotation angle between the two
-hand orientations (a 20° rotation contributes 10° = 0.1745 rad, like 10 mm). Helpers
-:func:`mm_deg` / :func:`to_mm_deg` convert from/to that "mm or deg" unit.
+The paper picks ω "such that a pure translation of 1 mm equals a pure rotation of 1°".
+The angular term arccos|⟨q, q'⟩| is *half* the geodesic rotation angle, so a pure
+rotation by 1° makes it 0.5° = π/360 rad; read literally, ω = (π/360 rad) / 1 mm =
+8.72665 rad/m (:data:`OMEGA_PAPER`, the default everywhere). A second reading, "1 mm
+equals 1° of the arccos term", gives ω = (π/180 rad) / 1 mm = 17.4533 rad/m
+(:data:`OMEGA_GRASPGRID_V1`); it is what evaluations stored before ω became a
+parameter mean, and they keep that meaning. Every function here takes ``omega``
+[rad/m]; :func:`omega_value` turns the names ``paper`` / ``graspgrid-v1`` or a number
+into it. The angular term is the paper's, kept exactly.
+
+"mm-deg": :func:`mm_deg` ``(x, omega)`` is the ρ [rad] of a pure translation of x mm,
+ω·x·1e-3. Under the paper's ω that is also the ρ of a pure rotation by x°; under
+graspgrid-v1 it is the ρ of a rotation by 2x° (x° of the arccos term).
 
 Exactness of the fast queries
 -----------------------------
 ρ is not a norm of one Euclidean embedding, so queries are *bounded then certified*.
-Embed a pose as x(g) = (ω g_t, g_q) ∈ R^7 and store both signs ±q of every indexed
-pose. With a = ω‖Δt‖ and chord c = min(|p − q|, |p + q|) of unit quaternions,
-|⟨p, q⟩| = 1 − c²/2, so arccos|⟨p, q⟩| = 2 arcsin(c/2) ≥ c, hence
+Embed a pose as x(g) = (ω g_t, g_q) ∈ R^7 (so an index is built for one ω) and store
+both signs ±q of every indexed pose. With a = ω‖Δt‖ and chord c = min(|p − q|, |p + q|)
+of unit quaternions, |⟨p, q⟩| = 1 − c²/2, so arccos|⟨p, q⟩| = 2 arcsin(c/2) ≥ c, hence
 
     ρ ≥ a + c ≥ sqrt(a² + c²) = d_E   (the Euclidean distance to the nearer sign copy).
 
@@ -34,24 +42,30 @@ search's cost), then certify each ε still open with exact k-NN / ball searches 
 ε·(1+1e-9) only — never a wider ball. Every bound is shrunk by (1 − 1e-12) against
 rounding and compared with the :func:`within` tie value, so decisions stay exact.
 
-Metrics (R = successful reference grasps, S = samples; all poses hand-in-object)
----------------------------------------------------------------------------
-* ``cov1_ε`` = |{r ∈ R : ∃ s ∈ S, ρ(r, s) ≤ ε}| / |R| (closed ball; ε in rad-equivalent;
-  every ball here counts ties within 1e-12 relative as inside, see :func:`within`).
-* ``cov2`` (ε-free, *cell* coverage): the share of R whose cell of the dense grid — its
-  ρ-Voronoi cell among all grid poses, lattice × SO(3) grid — contains a sample. The
-  nearest grid pose under ρ factorises (ρ is a sum of a position and an orientation
-  term over a product set): the nearest lattice point (rounding) and the nearest grid
-  orientation (max |⟨q, q_o⟩|). Needs the reference's grid spec.
-* ``cov3`` (ε-free, *assignment* coverage): the share of R that is the ρ-nearest
-  member of R of at least one sample (each sample votes for its closest successful
-  grasp, wherever it lies). Needs no grid.
+Metrics (R = successful reference grasps, X = samples; all poses hand-in-object)
+------------------------------------------------------------------------------
+With d(g) = min_{x∈X} ρ(x, g) the exact nearest-sample distance of g ∈ R:
+
+* ``cov1_ε(X, R)`` = |{g ∈ R : d(g) ≤ ε}| / |R| (closed ball; ε in rad; ties within
+  1e-12 relative count as inside, see :func:`within`).
+* ``cov2(X, R)`` = exp(−max_{g∈R} d(g)) — dispersion-based; one outlier of R decides it.
+* ``cov3(X, R)`` = exp(−(1/|R|) Σ_{g∈R} d(g)) — from the mean shortest distance.
+* Robust versions cov_i^{ε,γ}(X, R) = cov_i(X, robust_{ε,γ}(R)) (:mod:`graspgrid.robustness`).
+* Empty sets: empty R gives NaN for every coverage (``null`` in JSON output); empty X
+  and non-empty R gives d = ∞, so cov1 = cov2 = cov3 = 0.
 * ``precision``: share of samples that succeeded (their simulation labels); without
   labels, ``grid_precision`` estimates it as the share of samples whose grid cell is a
   successful grid grasp.
-cov1 is the paper's coverage; cov2/cov3 are defined here as the two
-ε-free coverages a dense *grid* reference supports, and documented as such.
-Robustness is in :mod:`graspgrid.robustness`.
+
+Two further ε-free coverages of a dense *grid* reference (this project's, not the paper's):
+
+* ``cell_coverage``: the share of R whose cell of the dense grid — its ρ-Voronoi cell
+  among all grid poses, lattice × SO(3) grid — contains a sample. The nearest grid pose
+  under ρ factorises (ρ is a sum of a position and an orientation term over a product
+  set, for every ω > 0): the nearest lattice point (rounding) and the nearest grid
+  orientation (max |⟨q, q_o⟩|). Needs the reference's grid spec.
+* ``assignment_coverage``: the share of R that is the ρ-nearest member of R of at least
+  one sample (each sample votes for its closest successful grasp, wherever it lies).
 """
 
 from __future__ import annotations
@@ -64,21 +78,57 @@ from scipy.spatial import cKDTree
 
 from .errors import SpecError
 
-OMEGA = (math.pi / 180.0) / 1e-3  # rad per metre: 1 mm == 1 degree of arccos|<q,q'>|
-RHO_UNIT = "rad (rad-equivalent: omega*|dt| + arccos|<q,q'>|, omega = 17.4533 rad/m, 1 mm == 1 deg)"
+OMEGA_PAPER = (math.pi / 360.0) / 1e-3  # 8.72665 rad/m: 1 mm of translation == a pure rotation by 1 degree
+OMEGA_GRASPGRID_V1 = (math.pi / 180.0) / 1e-3  # 17.4533 rad/m: 1 mm == 1 degree of arccos|<q,q'>| (2 deg of rotation)
+OMEGA = OMEGA_PAPER  # the default of every function taking omega
+OMEGA_READINGS = {"paper": OMEGA_PAPER, "graspgrid-v1": OMEGA_GRASPGRID_V1}
+MAX_OMEGA = 1e6  # rad/m; a larger weight makes the rotation term meaningless at float precision
 _K = 8  # Euclidean candidates per nearest-neighbour query before certification
 _APPROX_EPS = 1.0  # first pass of threshold decisions: (1+eps)-approximate nearest neighbour
 _K_STAGE = 16  # exact neighbours per query when certifying one threshold (before a full ball)
 
 
-def mm_deg(x: float) -> float:
-    """ρ value [rad] of ``x`` "mm-or-degrees" (x mm of translation, or x° of arccos|⟨q,q'⟩|)."""
-    return math.radians(float(x))
+def omega_value(value) -> float:
+    """ω [rad/m] from a reading's name (``paper``, ``graspgrid-v1``) or a number [rad/m] in (0, 1e6]; SpecError else."""
+    if isinstance(value, str):
+        name = value.strip().lower()
+        if name in OMEGA_READINGS:
+            return OMEGA_READINGS[name]
+        try:
+            value = float(name)
+        except ValueError:
+            raise SpecError(f"omega must be {' or '.join(OMEGA_READINGS)} or a number [rad/m], got {value!r}") from None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise SpecError(f"omega must be a number [rad/m] or a reading's name, got {value!r}")
+    v = float(value)
+    if not (math.isfinite(v) and 0.0 < v <= MAX_OMEGA):
+        raise SpecError(f"omega must be in (0, {MAX_OMEGA:g}] rad/m, got {value!r}")
+    return v
 
 
-def to_mm_deg(rho_value):
-    """ρ [rad] -> "mm-or-degrees"."""
-    return np.degrees(rho_value)
+def omega_name(omega: float) -> str | None:
+    """The reading's name of ``omega`` (``paper`` / ``graspgrid-v1``), or None for another value."""
+    return next((k for k, v in OMEGA_READINGS.items() if v == float(omega)), None)
+
+
+def rho_unit(omega: float = OMEGA) -> str:
+    """A one-line statement of ρ's unit and weight, for JSON outputs."""
+    name = omega_name(omega)
+    return (f"rad (rad-equivalent: omega*|dt| + arccos|<q,q'>|, omega = {float(omega):.6g} rad/m"
+            f"{f' ({name})' if name else ''}; 1 mm == {mm_deg(1.0, omega):.6g} rad)")
+
+
+def mm_deg(x: float, omega: float = OMEGA) -> float:
+    """ρ [rad] of a pure translation of ``x`` mm: ω·x·1e-3 (under the paper's ω also a pure rotation by x°)."""
+    return float(omega) * float(x) * 1e-3
+
+
+def to_mm_deg(rho_value, omega: float = OMEGA):
+    """ρ [rad] -> the mm of pure translation with that ρ (inverse of :func:`mm_deg`)."""
+    return np.asarray(rho_value, np.float64) / (float(omega) * 1e-3)
+
+
+RHO_UNIT = rho_unit(OMEGA)
 
 
 def _unit(q: np.ndarray) -> np.ndarray:
@@ -112,37 +162,41 @@ def _tie(eps):
     return np.asarray(eps, np.float64) * (1 + 1e-12) + 1e-15
 
 
-def rho(t1: np.ndarray, q1: np.ndarray, t2: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """ρ [rad] between poses (t [m] (...,3), unit q w,x,y,z (...,4)), broadcasting."""
+def rho(t1: np.ndarray, q1: np.ndarray, t2: np.ndarray, q2: np.ndarray, *, omega: float = OMEGA) -> np.ndarray:
+    """ρ [rad] between poses (t [m] (...,3), unit q w,x,y,z (...,4)), broadcasting; omega [rad/m]."""
     dt = np.asarray(t1, np.float64) - np.asarray(t2, np.float64)
-    return OMEGA * np.sqrt((dt * dt).sum(axis=-1)) + half_angle(q1, q2)
+    return float(omega) * np.sqrt((dt * dt).sum(axis=-1)) + half_angle(q1, q2)
 
 
-def rho_matrix(t1, q1, t2, q2) -> np.ndarray:
+def rho_matrix(t1, q1, t2, q2, *, omega: float = OMEGA) -> np.ndarray:
     """Brute-force (N, M) matrix of ρ [rad]; for tests and small sets."""
     t1, t2 = np.asarray(t1, np.float64), np.asarray(t2, np.float64)
-    return rho(t1[:, None, :], _unit(q1)[:, None, :], t2[None, :, :], _unit(q2)[None, :, :])
+    return rho(t1[:, None, :], _unit(q1)[:, None, :], t2[None, :, :], _unit(q2)[None, :, :], omega=omega)
 
 
-def _embed(t: np.ndarray, q: np.ndarray) -> np.ndarray:
-    return np.concatenate([OMEGA * np.asarray(t, np.float64).reshape(-1, 3), q], axis=1)
+def _embed(t: np.ndarray, q: np.ndarray, omega: float) -> np.ndarray:
+    return np.concatenate([float(omega) * np.asarray(t, np.float64).reshape(-1, 3), q], axis=1)
 
 
 class PoseIndex:
     """Exact nearest-neighbour and radius queries under ρ over a fixed pose set.
 
-    positions (N,3) [m], quats (N,4) w,x,y,z (normalised here). ``workers``: threads of
-    the cKDTree queries (-1 = all cores). Distances returned are ρ [rad].
+    positions (N,3) [m], quats (N,4) w,x,y,z (normalised here). ``omega`` [rad/m]: ρ's
+    weight; the R^7 embedding scales translations by it, so an index answers for that ω
+    only. ``workers``: threads of the cKDTree queries (-1 = all cores). Distances
+    returned are ρ [rad].
     """
 
-    def __init__(self, positions: np.ndarray, quats: np.ndarray, *, workers: int = -1, leafsize: int = 32):
+    def __init__(self, positions: np.ndarray, quats: np.ndarray, *, omega: float = OMEGA, workers: int = -1,
+                 leafsize: int = 32):
         self.t = np.ascontiguousarray(np.asarray(positions, np.float64).reshape(-1, 3))
         self.q = _unit(quats)
         if len(self.t) != len(self.q):
             raise SpecError(f"{len(self.t)} positions but {len(self.q)} quaternions")
         self.n = len(self.t)
         self.workers = workers
-        x = _embed(self.t, self.q)
+        self.omega = omega_value(omega)
+        x = _embed(self.t, self.q, self.omega)
         x2 = np.concatenate([x, x], axis=0)
         x2[self.n :, 3:] *= -1.0  # the -q copy of every pose
         # None for an empty index; the query methods run only when n > 0
@@ -152,7 +206,7 @@ class PoseIndex:
         return self.n
 
     def _exact(self, t, q, j):
-        return OMEGA * np.sqrt(((self.t[j] - t[:, None, :]) ** 2).sum(-1)) + half_angle(self.q[j], q[:, None, :])
+        return self.omega * np.sqrt(((self.t[j] - t[:, None, :]) ** 2).sum(-1)) + half_angle(self.q[j], q[:, None, :])
 
     def nearest(self, positions, quats, *, max_distance: float | None = None,
                 thresholds=None) -> tuple[np.ndarray, np.ndarray]:
@@ -176,7 +230,7 @@ class PoseIndex:
         index = np.full(m, -1, np.int64)
         if m == 0 or self.n == 0:
             return dist, index
-        x = _embed(t, q)
+        x = _embed(t, q, self.omega)
         ub = np.inf if max_distance is None else float(_tie(max_distance)) * (1 + 1e-12)
         if thresholds is not None:
             te = _tie(np.atleast_1d(np.asarray(thresholds, np.float64)))
@@ -217,7 +271,7 @@ class PoseIndex:
         """Exact ρ of (query row, indexed pose col) pairs; keeps each row's smallest in best/bidx."""
         if len(rows) == 0:
             return
-        d = rho(t[rows], q[rows], self.t[cols], self.q[cols])
+        d = rho(t[rows], q[rows], self.t[cols], self.q[cols], omega=self.omega)
         order = np.lexsort((d, rows))
         rows, cols, d = rows[order], cols[order], d[order]
         first = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
@@ -300,12 +354,12 @@ class PoseIndex:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
         r = float(_tie(eps)) * (1 + 1e-12)
         for s in range(0, len(t), batch):
-            xb = _embed(t[s : s + batch], q[s : s + batch])
+            xb = _embed(t[s : s + batch], q[s : s + batch], self.omega)
             sdm = cKDTree(xb).sparse_distance_matrix(self.tree, r, output_type="ndarray")
             i, j = sdm["i"].astype(np.int64), sdm["j"].astype(np.int64) % self.n
             key = np.unique(i * self.n + j)  # a pose may come in through both signs
             i, j = key // self.n, key % self.n
-            d = rho(t[s + i], q[s + i], self.t[j], self.q[j])
+            d = rho(t[s + i], q[s + i], self.t[j], self.q[j], omega=self.omega)
             keep = within(d, eps)
             out_i.append(i[keep] + s)
             out_j.append(j[keep])
@@ -331,21 +385,47 @@ def cov1(ref_to_sample_dist: np.ndarray, eps) -> np.ndarray | float:
     return float(val[0]) if np.ndim(eps) == 0 else val
 
 
-def nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, *, max_distance=None, thresholds=None,
-                            workers=-1) -> np.ndarray:
+def nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, *, omega: float = OMEGA, max_distance=None,
+                            thresholds=None, workers=-1) -> np.ndarray:
     """(|R|,) exact ρ [rad] from each reference grasp to its nearest sample (inf if none / beyond max).
 
     With ``thresholds``: exact only as far as deciding ρ ≤ ε for those ε (see :meth:`PoseIndex.nearest`).
     """
-    idx = PoseIndex(samp_t, samp_q, workers=workers)
+    idx = PoseIndex(samp_t, samp_q, omega=omega, workers=workers)
     return idx.nearest(ref_t, ref_q, max_distance=max_distance, thresholds=thresholds)[0]
 
 
-def cov3(ref_t, ref_q, samp_t, samp_q, *, workers=-1) -> float:
-    """Assignment coverage: share of R that is the ρ-nearest member of R of some sample."""
+def cov2_from_distances(ref_to_sample_dist: np.ndarray) -> float:
+    """cov2 = exp(−max_g d(g)) from the exact, uncapped nearest-sample distances d [rad] of R.
+
+    NaN for an empty R; 0 when some d is ∞ (no samples). The distances must be exact
+    (:meth:`PoseIndex.nearest` without ``thresholds`` or ``max_distance``).
+    """
+    d = np.asarray(ref_to_sample_dist, np.float64)
+    return float(np.exp(-d.max())) if len(d) else float("nan")
+
+
+def cov3_from_distances(ref_to_sample_dist: np.ndarray) -> float:
+    """cov3 = exp(−mean_g d(g)) from the exact, uncapped nearest-sample distances d [rad] of R (NaN / 0 as cov2)."""
+    d = np.asarray(ref_to_sample_dist, np.float64)
+    return float(np.exp(-d.mean())) if len(d) else float("nan")
+
+
+def cov2(ref_t, ref_q, samp_t, samp_q, *, omega: float = OMEGA, workers=-1) -> float:
+    """The paper's cov2(X, R) = exp(−max_{g∈R} min_{x∈X} ρ(x, g)); ref = R, samp = X (see the module docstring)."""
+    return cov2_from_distances(nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, omega=omega, workers=workers))
+
+
+def cov3(ref_t, ref_q, samp_t, samp_q, *, omega: float = OMEGA, workers=-1) -> float:
+    """The paper's cov3(X, R) = exp(−(1/|R|) Σ_{g∈R} min_{x∈X} ρ(x, g)); ref = R, samp = X."""
+    return cov3_from_distances(nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, omega=omega, workers=workers))
+
+
+def assignment_coverage(ref_t, ref_q, samp_t, samp_q, *, omega: float = OMEGA, workers=-1) -> float:
+    """Share of R that is the ρ-nearest member of R of some sample (NaN for an empty R)."""
     if len(ref_t) == 0:
         return float("nan")
-    _, idx = PoseIndex(ref_t, ref_q, workers=workers).nearest(samp_t, samp_q)
+    _, idx = PoseIndex(ref_t, ref_q, omega=omega, workers=workers).nearest(samp_t, samp_q)
     return float(len(np.unique(idx[idx >= 0])) / len(ref_t))
 
 
@@ -401,8 +481,8 @@ def cell_keys(orientation: np.ndarray, ijk: np.ndarray, num_orientations: int) -
     return (((o << bits) | u[:, 0]) << bits | u[:, 1]) << bits | u[:, 2]
 
 
-def cov2(ref_keys: np.ndarray, sample_keys: np.ndarray) -> float:
-    """Cell coverage: share of reference cells (unique keys) that hold a sample's cell."""
+def cell_coverage(ref_keys: np.ndarray, sample_keys: np.ndarray) -> float:
+    """Share of reference cells (unique :func:`cell_keys`) that hold a sample's cell (NaN for an empty R)."""
     ref = np.unique(ref_keys)
     if len(ref) == 0:
         return float("nan")
@@ -429,27 +509,37 @@ def missed_grasps(ref_to_sample_dist: np.ndarray, k: int = 20) -> np.ndarray:
     return idx[np.argsort(-d[idx], kind="stable")]
 
 
-def coverage_report(ref_t, ref_q, samp_t, samp_q, eps, *, grid: GridCells | None = None,
+def coverage_report(ref_t, ref_q, samp_t, samp_q, eps, *, omega: float = OMEGA, grid: GridCells | None = None,
                     sample_success: np.ndarray | None = None, workers: int = -1) -> dict:
-    """cov1 per ε, cov2 (needs ``grid``), cov3, precision, as a JSON-able dict.
+    """cov1 per ε, cov2, cov3, cell coverage (needs ``grid``), assignment coverage, precision, as a JSON-able dict.
 
-    eps : sequence of ε [rad]. ``sample_success`` : (|S|,) bool simulation labels, if any.
+    eps : sequence of ε [rad]. omega [rad/m] : ρ's weight. ``sample_success`` : (|S|,) bool
+    simulation labels, if any. One exact, uncapped nearest-sample query per reference
+    grasp serves cov1, cov2 and cov3; ``max_nearest_distance`` / ``mean_nearest_distance``
+    are its max and mean [rad] (None for an empty R or no samples). NaN (empty R) stays
+    NaN here; :func:`graspgrid.evaluation.json_safe` makes it null.
     """
+    omega = omega_value(omega)
     eps = [float(e) for e in np.atleast_1d(eps)]
-    d = nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, max_distance=max(eps), thresholds=eps, workers=workers)
+    d = nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, omega=omega, workers=workers)
     out = {
-        "rho_unit": RHO_UNIT,
+        "rho_unit": rho_unit(omega),
+        "omega": omega,
         "references": int(len(ref_t)),
         "samples": int(len(samp_t)),
         "cov1": {f"{e:.6g}": c for e, c in zip(eps, map(float, np.atleast_1d(cov1(d, eps))))},
-        "cov3": cov3(ref_t, ref_q, samp_t, samp_q, workers=workers),
-        "cov2": None,
+        "cov2": cov2_from_distances(d),
+        "cov3": cov3_from_distances(d),
+        "max_nearest_distance": float(d.max()) if len(d) and np.isfinite(d.max()) else None,
+        "mean_nearest_distance": float(d.mean()) if len(d) and np.isfinite(d.max()) else None,
+        "cell_coverage": None,
+        "assignment_coverage": assignment_coverage(ref_t, ref_q, samp_t, samp_q, omega=omega, workers=workers),
         "precision": precision(sample_success) if sample_success is not None else None,
         "grid_precision": None,
     }
     if grid is not None:
         rk = grid.keys(ref_t, ref_q)
         sk = grid.keys(samp_t, samp_q)
-        out["cov2"] = cov2(rk, sk)
+        out["cell_coverage"] = cell_coverage(rk, sk)
         out["grid_precision"] = grid_precision(rk, sk)
     return out

@@ -1,6 +1,6 @@
 """Robustness over the dense grid (Eppner et al. 2019, Sec. 4): robust_ε(g), robust_{ε,γ}(R), robust coverage.
 
-Definitions (ρ and its unit [rad] as in :mod:`graspgrid.metrics`)
+Definitions (ρ, its weight ω [rad/m] and its unit [rad] as in :mod:`graspgrid.metrics`)
 ------------------------------------------------------------------
 For a grasp g of the grid G (lattice × SO(3) grid),
 
@@ -15,8 +15,10 @@ empty) or failed in simulation count as failures. Decisions where the paper is t
   provably ``empty``, so it is a failure of the ε-ball like any filtered-out pose. The
   denominator is therefore a pure function of (ε, step, g's orientation) and does not
   depend on where the bound of the enumeration happened to fall.
-* robust_{ε,γ}(R) = {r ∈ R : robust_ε(r) ≥ γ}; robust coverage of a sample set S is
-  cov1_{ε_c} of S with respect to robust_{ε,γ}(R) instead of R.
+* robust_{ε,γ}(R) = {r ∈ R : robust_ε(r) ≥ γ}; the robust coverages of a sample set X
+  are cov_i^{ε,γ}(X, R) = cov_i(X, robust_{ε,γ}(R)) (cov1 at each ε_c, cov2, cov3).
+* Both ε and the ball depend on ω: a :class:`GridRobustness` is built for one ω
+  (default :data:`graspgrid.metrics.OMEGA`, the paper's literal reading).
 
 Exact and fast
 --------------
@@ -39,22 +41,26 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import SpecError
-from .metrics import OMEGA, PoseIndex, cell_keys, half_angle, within
+from .metrics import OMEGA, PoseIndex, cell_keys, half_angle, omega_value, within
 
 
-def _grid_rho(d2: np.ndarray | float, theta: np.ndarray, step: float) -> np.ndarray:
-    """ρ [rad] of grid pose pairs from the integer squared lattice offset and θ [rad]."""
-    return (OMEGA * step) * np.sqrt(np.asarray(d2, np.float64)) + theta
+def _grid_rho(d2: np.ndarray | float, theta: np.ndarray, step: float, omega: float) -> np.ndarray:
+    """ρ [rad] of grid pose pairs from the integer squared lattice offset and θ [rad]; omega [rad/m]."""
+    return (omega * step) * np.sqrt(np.asarray(d2, np.float64)) + theta
 
 
 class GridRobustness:
     """robust_ε over one dense grid. step [m], grid_quats (O,4) w,x,y,z (the grid's SO(3) points).
 
-    ``success`` : (orientation (n,), ijk (n,3)) of the successful grid grasps R.
+    ``success`` : (orientation (n,), ijk (n,3)) of the successful grid grasps R; omega [rad/m]: ρ's weight.
+    ``members`` (n',) are the indices into ``success`` of R without duplicates (first occurrences,
+    ascending), in the order of ``o`` / ``ijk``.
     """
 
-    def __init__(self, step: float, grid_quats: np.ndarray, success: tuple[np.ndarray, np.ndarray]):
+    def __init__(self, step: float, grid_quats: np.ndarray, success: tuple[np.ndarray, np.ndarray], *,
+                 omega: float = OMEGA):
         self.step = float(step)
+        self.omega = omega_value(omega)
         self.quats = np.asarray(grid_quats, np.float64)
         o, ijk = success
         o = np.asarray(o, np.int64)
@@ -63,14 +69,15 @@ class GridRobustness:
             raise SpecError("success orientation and lattice arrays differ in length")
         _, first = np.unique(cell_keys(o, ijk, len(self.quats)), return_index=True)  # R is a set: duplicates count once
         first.sort()
+        self.members = first.astype(np.int64)
         self.o, self.ijk = o[first], ijk[first]
         self._qtree = cKDTree(np.concatenate([self.quats, -self.quats]))
-        self._index = PoseIndex(self.ijk * self.step, self.quats[self.o]) if len(self.o) else None
+        self._index = PoseIndex(self.ijk * self.step, self.quats[self.o], omega=self.omega) if len(self.o) else None
 
     # ------------------------------------------------------------- denominator
 
     def _offset_table(self, eps: float) -> tuple[np.ndarray, np.ndarray]:
-        m = int(np.floor(eps / (OMEGA * self.step))) + 1
+        m = int(np.floor(eps / (self.omega * self.step))) + 1
         r = np.arange(-m, m + 1)
         d2 = (r[:, None, None] ** 2 + r[None, :, None] ** 2 + r[None, None, :] ** 2).ravel()
         vals, counts = np.unique(d2, return_counts=True)
@@ -87,16 +94,16 @@ class GridRobustness:
         key = np.unique(owner * len(self.quats) + nb)
         owner, nb = key // len(self.quats), key % len(self.quats)
         theta = half_angle(self.quats[uo[owner]], self.quats[nb])
-        ok = within(_grid_rho(0, theta, self.step), eps)
+        ok = within(_grid_rho(0, theta, self.step, self.omega), eps)
         owner, theta = owner[ok], theta[ok]
         vals, cum = self._offset_table(eps)
         # number of |δ|² values with _grid_rho(|δ|², θ) <= eps (monotone in |δ|²)
-        thr = ((eps - theta) / (OMEGA * self.step)) ** 2
+        thr = ((eps - theta) / (self.omega * self.step)) ** 2
         idx = np.searchsorted(vals, thr, side="right")
         for _ in range(3):  # fix the rounding of thr against the exact test, both ways
-            dn = (idx > 0) & ~within(_grid_rho(vals[np.maximum(idx - 1, 0)], theta, self.step), eps)
+            dn = (idx > 0) & ~within(_grid_rho(vals[np.maximum(idx - 1, 0)], theta, self.step, self.omega), eps)
             idx -= dn
-            up = (idx < len(vals)) & within(_grid_rho(vals[np.minimum(idx, len(vals) - 1)], theta, self.step), eps)
+            up = (idx < len(vals)) & within(_grid_rho(vals[np.minimum(idx, len(vals) - 1)], theta, self.step, self.omega), eps)
             idx += up
         cnt = np.where(idx > 0, cum[np.maximum(idx - 1, 0)], 0)
         per = np.bincount(owner, weights=cnt, minlength=len(uo)).astype(np.int64)
@@ -115,14 +122,14 @@ class GridRobustness:
         q = self.quats[o]
         r = float(eps) * (1 + 1e-9) + 1e-12  # candidate superset, wider than the exact test's tie tolerance
         for s in range(0, len(o), batch):
-            xb = np.concatenate([OMEGA * t[s : s + batch], q[s : s + batch]], axis=1)
+            xb = np.concatenate([self.omega * t[s : s + batch], q[s : s + batch]], axis=1)
             sdm = cKDTree(xb).sparse_distance_matrix(self._index.tree, r, output_type="ndarray")
             n = self._index.n
             key = np.unique(sdm["i"].astype(np.int64) * n + sdm["j"].astype(np.int64) % n)
             i, j = key // n, key % n
             d2 = ((ijk[s + i] - self.ijk[j]) ** 2).sum(axis=1)
             theta = half_angle(q[s + i], self.quats[self.o[j]])
-            inside = within(_grid_rho(d2, theta, self.step), eps)
+            inside = within(_grid_rho(d2, theta, self.step, self.omega), eps)
             out[s : s + batch] = np.bincount(i[inside], minlength=min(batch, len(o) - s))
         return out
 
@@ -136,3 +143,19 @@ class GridRobustness:
             raise SpecError(f"gamma must be in [0, 1], got {gamma}")
         rob = self.robustness(self.o, self.ijk, eps)
         return np.flatnonzero(rob >= gamma)
+
+
+def robust_reference(step: float, grid_quats: np.ndarray, orientation: np.ndarray, ijk: np.ndarray, eps: float,
+                     gamma: float, *, omega: float = OMEGA) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """robust_{ε,γ}(R) of the successful grid grasps R = (orientation (n,), ijk (n,3)) of one grid.
+
+    Returns (positions (m,3) [m], quats (m,4) w,x,y,z, members (m,) int64 indices into the
+    input rows (first occurrences of duplicates), robustness (m,) robust_ε of each). Score
+    a sample set against it for the robust coverages cov_i^{ε,γ}.
+    """
+    gr = GridRobustness(step, grid_quats, (orientation, ijk), omega=omega)
+    if not 0.0 <= gamma <= 1.0:
+        raise SpecError(f"gamma must be in [0, 1], got {gamma}")
+    rob = gr.robustness(gr.o, gr.ijk, eps) if len(gr.o) else np.zeros(0)
+    keep = np.flatnonzero(rob >= gamma)
+    return gr.ijk[keep] * gr.step, gr.quats[gr.o[keep]], gr.members[keep], rob[keep]

@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from graspgrid.errors import SpecError
+from graspgrid.evaluation import json_safe
 from graspgrid.metrics import (
-    OMEGA, GridCells, PoseIndex, cell_keys, cov1, cov2, cov3, coverage_report, grid_precision, missed_grasps,
-    mm_deg, nearest_sample_distance, precision, rho, rho_matrix, within,
+    OMEGA, OMEGA_GRASPGRID_V1, OMEGA_PAPER, GridCells, PoseIndex, assignment_coverage, cell_coverage, cell_keys, cov1,
+    cov2, cov2_from_distances, cov3, cov3_from_distances, coverage_report, grid_precision, missed_grasps, mm_deg,
+    nearest_sample_distance, omega_value, precision, rho, rho_matrix, to_mm_deg, within,
 )
 from graspgrid.so3 import so3_grid
 
@@ -27,14 +29,46 @@ def rand_quats(rng, n):
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
-def test_omega_makes_one_mm_one_degree():
-    assert OMEGA == pytest.approx(17.453292519943, rel=1e-12)
-    assert rho([0, 0, 0], I, [0.001, 0, 0], I) == pytest.approx(math.radians(1), abs=1e-15)
-    # the angular term is arccos|<q,q'>| = half the rotation angle: a 20 deg turn counts 10 deg
+def test_omega_paper_makes_one_mm_one_degree_of_rotation():
+    """The literal reading: 1 mm of pure translation has the ρ of a pure rotation by 1° (half-angle 0.5°)."""
+    assert OMEGA == OMEGA_PAPER == pytest.approx(8.7266462599716, rel=1e-12)
+    assert rho([0, 0, 0], I, [0.001, 0, 0], I) == pytest.approx(rho([0, 0, 0], I, [0, 0, 0], rotz(1)), abs=1e-15)
+    assert rho([0, 0, 0], I, [0.001, 0, 0], I) == pytest.approx(math.radians(0.5), abs=1e-15)
+    # the angular term is arccos|<q,q'>| = half the rotation angle: a 20 deg turn counts 10 deg, like 20 mm here
     assert rho([0, 0, 0], I, [0, 0, 0], rotz(20)) == pytest.approx(math.radians(10), abs=1e-12)
+    assert rho([0, 0, 0], I, [0.02, 0, 0], I) == pytest.approx(math.radians(10), abs=1e-12)
     # sign of the quaternion does not matter; terms add
-    assert rho([0, 0, 0], I, [0, 0.003, 0], -rotz(4)) == pytest.approx(math.radians(5), abs=1e-12)
-    assert mm_deg(10) == pytest.approx(0.174533, rel=1e-5)
+    assert rho([0, 0, 0], I, [0, 0.003, 0], -rotz(4)) == pytest.approx(math.radians(3.5), abs=1e-12)
+    assert mm_deg(10) == pytest.approx(0.0872665, rel=1e-6) and to_mm_deg(mm_deg(7.5)) == pytest.approx(7.5)
+
+
+def test_omega_graspgrid_v1_reading_and_parsing():
+    assert OMEGA_GRASPGRID_V1 == pytest.approx(17.453292519943, rel=1e-12) == 2 * OMEGA_PAPER
+    w = OMEGA_GRASPGRID_V1
+    assert rho([0, 0, 0], I, [0.001, 0, 0], I, omega=w) == pytest.approx(math.radians(1), abs=1e-15)
+    assert rho([0, 0, 0], I, [0, 0.003, 0], -rotz(4), omega=w) == pytest.approx(math.radians(5), abs=1e-12)
+    assert mm_deg(10, w) == pytest.approx(math.radians(10), rel=1e-12)
+    assert omega_value("paper") == OMEGA_PAPER and omega_value("GraspGrid-V1") == w
+    assert omega_value("20") == 20.0 and omega_value(np.float64(3)) == 3.0
+    for bad in ("half", 0, -1.0, float("inf"), True, None, 2e6):
+        with pytest.raises(SpecError, match="omega"):
+            omega_value(bad)
+    with pytest.raises(SpecError, match="omega"):
+        PoseIndex(np.zeros((1, 3)), I[None], omega=0.0)
+
+
+@pytest.mark.parametrize("omega", [OMEGA_PAPER, OMEGA_GRASPGRID_V1, 50.0])
+def test_the_index_is_exact_for_its_omega(omega):
+    rng = np.random.default_rng(7)
+    t1, q1, t2, q2 = _sets(rng, 600, 200, True)
+    D = rho_matrix(t2, q2, t1, q1, omega=omega)
+    d, j = PoseIndex(t1, q1, omega=omega, workers=1).nearest(t2, q2)
+    np.testing.assert_allclose(d, D.min(axis=1), rtol=0, atol=1e-12)
+    eps = np.quantile(D.min(axis=1), [0.2, 0.6]).tolist()
+    _check_decisions(PoseIndex(t1, q1, omega=omega, workers=1), t2, q2, D, eps)
+    i, jj = PoseIndex(t1, q1, omega=omega).pairs_within(t2, q2, eps[1])
+    bi, bj = np.nonzero(D <= eps[1])
+    assert set(zip(i.tolist(), jj.tolist())) == set(zip(bi.tolist(), bj.tolist()))
 
 
 def _sets(rng, n, m, clustered):
@@ -88,20 +122,68 @@ def test_cov1_hand_computed():
     R = np.array([[0, 0, 0], [0.002, 0, 0], [0.010, 0, 0]])
     S = np.array([[0.0, 0, 0]])
     d = nearest_sample_distance(R, np.tile(I, (3, 1)), S, I[None])
-    np.testing.assert_allclose(d, np.radians([0, 2, 10]), atol=1e-14)
+    np.testing.assert_allclose(d, [0, mm_deg(2), mm_deg(10)], atol=1e-14)
     assert cov1(d, mm_deg(1)) == pytest.approx(1 / 3)
     np.testing.assert_allclose(cov1(d, [mm_deg(2), mm_deg(9.99), mm_deg(10)]), [2 / 3, 2 / 3, 1.0])  # closed ball
     assert math.isnan(cov1(np.zeros(0), 0.1))
+    d1 = nearest_sample_distance(R, np.tile(I, (3, 1)), S, I[None], omega=OMEGA_GRASPGRID_V1)
+    np.testing.assert_allclose(d1, np.radians([0, 2, 10]), atol=1e-14)
 
 
-def test_cov3_counts_reference_grasps_that_some_sample_is_closest_to():
+def test_cov2_cov3_hand_computed():
+    """cov2 = exp(-max nearest distance), cov3 = exp(-mean nearest distance), distances in ρ's rad."""
+    q = lambda n: np.tile(I, (n, 1))  # noqa: E731
+    R = np.array([[0, 0, 0], [0.002, 0, 0], [0.010, 0, 0], [0.010, 0, 0]])  # a duplicate: both count in the mean
+    S = np.array([[0.0, 0, 0], [0.0, 0, 0]])  # tied samples
+    d = np.array([0, mm_deg(2), mm_deg(10), mm_deg(10)])
+    assert cov2(R, q(4), S, q(2)) == pytest.approx(math.exp(-mm_deg(10)), rel=1e-12)
+    assert cov3(R, q(4), S, q(2)) == pytest.approx(math.exp(-d.mean()), rel=1e-12)
+    w = OMEGA_GRASPGRID_V1  # the other reading: distances twice as large
+    assert cov2(R, q(4), S, q(2), omega=w) == pytest.approx(math.exp(-math.radians(10)), rel=1e-12)
+    # an outlier of R decides cov2 but moves cov3 by its share only
+    R2, S2 = np.vstack([R, [[0.2, 0, 0]]]), S
+    assert cov2(R2, q(5), S2, q(2)) == pytest.approx(math.exp(-mm_deg(200)), rel=1e-12)
+    assert cov3(R2, q(5), S2, q(2)) == pytest.approx(math.exp(-(d.sum() + mm_deg(200)) / 5), rel=1e-12)
+    # X = R: everything covered
+    assert cov2(R, q(4), R, q(4)) == 1.0 and cov3(R, q(4), R, q(4)) == 1.0
+
+
+def test_cov2_cov3_empty_sets():
+    q = lambda n: np.tile(I, (n, 1))  # noqa: E731
+    R, none_t, none_q = np.zeros((3, 3)), np.zeros((0, 3)), np.zeros((0, 4))
+    assert cov2(R, q(3), none_t, none_q) == 0.0 and cov3(R, q(3), none_t, none_q) == 0.0  # empty X
+    assert math.isnan(cov2(none_t, none_q, R, q(3))) and math.isnan(cov3(none_t, none_q, R, q(3)))  # empty R
+    assert math.isnan(cov2_from_distances(np.zeros(0))) and cov3_from_distances(np.array([np.inf, 0.0])) == 0.0
+    out = json_safe(coverage_report(none_t, none_q, R, q(3), [0.1]))
+    assert out["cov2"] is None and out["cov3"] is None and out["cov1"]["0.1"] is None
+    out = json_safe(coverage_report(R, q(3), none_t, none_q, [0.1]))
+    assert out["cov2"] == 0.0 and out["cov3"] == 0.0 and out["cov1"]["0.1"] == 0.0 and out["max_nearest_distance"] is None
+
+
+@pytest.mark.parametrize("seed,clustered", [(0, False), (1, True), (2, True)])
+def test_cov2_cov3_against_brute_force(seed, clustered):
+    rng = np.random.default_rng(20 + seed)
+    t1, q1, t2, q2 = _sets(rng, 700, 300, clustered)  # X = set 1, R = set 2
+    t1[:50], q1[:50] = t1[50:100], -q1[50:100]  # ties: duplicate samples (either sign)
+    t2[:20], q2[:20] = t1[:20], q1[:20]  # reference grasps exactly on samples
+    for omega in (OMEGA_PAPER, OMEGA_GRASPGRID_V1):
+        dmin = rho_matrix(t2, q2, t1, q1, omega=omega).min(axis=1)
+        assert cov2(t2, q2, t1, q1, omega=omega) == pytest.approx(math.exp(-dmin.max()), rel=1e-12)
+        assert cov3(t2, q2, t1, q1, omega=omega) == pytest.approx(math.exp(-dmin.mean()), rel=1e-12)
+        # robust-style subset: cov_i on a subset of R is cov_i of that subset's distances
+        sub = rng.random(len(t2)) < 0.3
+        assert cov2(t2[sub], q2[sub], t1, q1, omega=omega) == pytest.approx(math.exp(-dmin[sub].max()), rel=1e-12)
+
+
+def test_assignment_coverage_counts_reference_grasps_that_some_sample_is_closest_to():
     R = np.array([[0, 0, 0], [0.010, 0, 0], [0.050, 0, 0]])
     S = np.array([[0.001, 0, 0], [0.002, 0, 0], [0.041, 0, 0]])
     q = lambda n: np.tile(I, (n, 1))  # noqa: E731
-    assert cov3(R, q(3), S, q(3)) == pytest.approx(2 / 3)  # r0 (twice) and r2
+    assert assignment_coverage(R, q(3), S, q(3)) == pytest.approx(2 / 3)  # r0 (twice) and r2
+    assert math.isnan(assignment_coverage(np.zeros((0, 3)), np.zeros((0, 4)), S, q(3)))
 
 
-def test_cov2_and_grid_precision_use_the_grid_cell():
+def test_cell_coverage_and_grid_precision_use_the_grid_cell():
     grid = GridCells(0.005, so3_grid(0))
     g = so3_grid(0)
     R_t = np.array([[0, 0, 0], [0.005, 0, 0], [0.010, 0, 0], [0, 0, 0]])
@@ -112,7 +194,7 @@ def test_cov2_and_grid_precision_use_the_grid_cell():
     tilt = g[0] + 0.01 * np.array([0, 1, 0, 0])
     S_q = np.stack([tilt / np.linalg.norm(tilt), g[5], g[0]])
     sk = grid.keys(S_t, S_q)
-    assert cov2(rk, sk) == pytest.approx(2 / 4)
+    assert cell_coverage(rk, sk) == pytest.approx(2 / 4)
     assert grid_precision(rk, sk) == pytest.approx(2 / 3)
 
 
@@ -143,8 +225,12 @@ def test_coverage_report_keys_and_errors():
     rng = np.random.default_rng(5)
     t, q = rng.uniform(-0.01, 0.01, (50, 3)), rand_quats(rng, 50)
     out = coverage_report(t, q, t[:10], q[:10], [0.0, 0.1], grid=GridCells(0.005, so3_grid(0)))
-    assert out["cov1"]["0"] == pytest.approx(0.2) and out["cov3"] == pytest.approx(0.2)
-    assert out["samples"] == 10 and "rad" in out["rho_unit"]
+    assert out["cov1"]["0"] == pytest.approx(0.2) and out["assignment_coverage"] == pytest.approx(0.2)
+    d = rho_matrix(t, q, t[:10], q[:10]).min(axis=1)
+    assert out["cov2"] == pytest.approx(math.exp(-d.max())) and out["cov3"] == pytest.approx(math.exp(-d.mean()))
+    assert out["max_nearest_distance"] == pytest.approx(d.max()) and out["cell_coverage"] == pytest.approx(0.2)
+    assert out["samples"] == 10 and "rad" in out["rho_unit"] and out["omega"] == OMEGA_PAPER
+    assert coverage_report(t, q, t[:10], q[:10], [0.1], omega="graspgrid-v1")["omega"] == OMEGA_GRASPGRID_V1
     with pytest.raises(SpecError):
         PoseIndex(t, np.zeros((50, 4)))
 
@@ -203,7 +289,7 @@ def test_threshold_decisions_ties_exactly_at_eps():
 
     kind = np.arange(n) % 3
     frac = np.where(kind == 0, 1.0, np.where(kind == 1, 0.0, 0.5))
-    t1 = t2 + d * (frac * eps / OMEGA)[:, None]
+    t1 = t2 + d * (frac * eps / OMEGA)[:, None]  # OMEGA: the default weight PoseIndex and rho_matrix use
     q1 = turn(q2, (1 - frac) * eps)
     q1 = np.where((rng.random(n) < 0.5)[:, None], q1, -q1)  # either sign
     D = rho_matrix(t2, q2, t1, q1)
