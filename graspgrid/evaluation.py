@@ -16,19 +16,20 @@ Two pure steps, so the same code runs in one process and as a distributed job
    per-unit-of-computation as the fairer comparison and did not plot it), simulated
    precision, grid precision (share of samples whose grid cell is a successful grid
    grasp), robust coverage (cov1 against robust_{ε,γ}(R), :mod:`graspgrid.robustness`),
-   and the reference grasps farthest from the final sample set ("missed grasps").
+   and, from the final sample set: the paper's ε-free cov2 (exp of minus the largest
+   nearest-sample distance of R) and cov3 (exp of minus the mean one), against R and
+   against robust_{ε,γ}(R), and the reference grasps farthest from it ("missed grasps").
 
 What to compute is one :class:`~graspgrid.evaluation_spec.EvaluationSpec` (sampler, params,
 budget, seed, ε, robust set, gripper, ...), the same for both steps and both paths.
 :func:`evaluate_sampler` runs both in-process; :func:`plot_curves` draws Fig. 4-style
-PNGs (matplotlib Agg). ρ and ε in rad (1 mm ≙ 1°, :data:`graspgrid.metrics.RHO_UNIT`);
+PNGs (matplotlib Agg). ρ and ε in rad under the spec's weight ω [rad/m] (:mod:`graspgrid.metrics`);
 positions [m], quaternions (w, x, y, z) of the ACRONYM hand frame in the object frame.
 Curves at checkpoint n use the first n samples and are exact (:class:`PoseIndex`).
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -37,13 +38,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import SpecError
-from .metrics import RHO_UNIT, GridCells, PoseIndex, cell_keys, cov1, grid_precision, missed_grasps
+from .metrics import (OMEGA, GridCells, PoseIndex, cell_keys, cov1, cov2_from_distances, cov3_from_distances,
+                      grid_precision, missed_grasps, mm_deg, rho_unit, to_mm_deg)
 from .reference import ReferenceSet
 
 if TYPE_CHECKING:  # evaluation_spec imports DEFAULT_EPS from here
     from .evaluation_spec import EvaluationSpec
 
-DEFAULT_EPS = (math.radians(5.0), math.radians(10.0))  # cov1 radii [rad]: 5 and 10 mm-deg
+DEFAULT_EPS = (mm_deg(5.0, OMEGA), mm_deg(10.0, OMEGA))  # cov1 radii [rad]: 5 and 10 mm-deg under the default ω
 
 
 def log_checkpoints(n: int, count: int = 12, first: int = 10) -> list[int]:
@@ -115,13 +117,19 @@ class Evaluation:
     reference_labels: str = "simulated"
     sampling_cpu_seconds: list[float] | None = None  # cumulative, sampling + filtering only
     spec_hash: str | None = None  # EvaluationSpec.content_hash() of the spec the curves were computed for
+    omega: float = OMEGA  # ρ's weight [rad/m]
+    cov2: float | None = None  # the paper's cov2 / cov3 of the final sample set against R (NaN: empty R)
+    cov3: float | None = None
+    robust_cov2: float | None = None  # ... and against robust_{ε,γ}(R), if computed
+    robust_cov3: float | None = None
 
     def to_dict(self) -> dict:
         d = {k: getattr(self, k) for k in ("sampler", "params", "seed", "eps", "checkpoints", "cpu_seconds",
                                            "coverage", "robust_coverage", "precision", "grid_precision",
                                            "missed", "attempts", "robust_set_size", "references", "robust",
-                                           "reference_labels", "sampling_cpu_seconds", "spec_hash")}
-        d["rho_unit"] = RHO_UNIT
+                                           "reference_labels", "sampling_cpu_seconds", "spec_hash", "omega",
+                                           "cov2", "cov3", "robust_cov2", "robust_cov3")}
+        d["rho_unit"] = rho_unit(self.omega)
         d["samples"] = int(len(self.positions))
         return json_safe(d)
 
@@ -169,25 +177,27 @@ def coverage_curves(reference: ReferenceSet, chunks: Sequence[SampleChunk], spec
     if robust is not None:
         from .robustness import GridRobustness
 
-        gr = GridRobustness(reference.spec.step, grid_q, (reference.orientation, reference.ijk))
+        gr = GridRobustness(reference.spec.step, grid_q, (reference.orientation, reference.ijk), omega=spec.omega)
         keep = gr.robust_set(robust.eps, robust.gamma)
         robust_pos, robust_q = gr.ijk[keep] * reference.spec.step, gr.quats[gr.o[keep]]
         robust_size = int(len(keep))
 
     cov = {f"{e:.6g}": [] for e in eps}
     rcov = {f"{e:.6g}": [] for e in eps} if robust is not None else None
-    prec, gprec, d_final = ([] if S is not None else None), [], None
+    prec, gprec, d_final, rd_final = ([] if S is not None else None), [], None, None
     for c in cps:
-        idx = PoseIndex(P[:c], Q[:c], workers=workers)
+        idx = PoseIndex(P[:c], Q[:c], omega=spec.omega, workers=workers)
         last = c == cps[-1]  # exact and uncapped at the end (missed grasps); decisions only before
         d, _ = idx.nearest(reference.positions, reference.quats, max_distance=None if last else max(eps),
                            thresholds=None if last else eps)
         for e, v in zip(eps, np.atleast_1d(cov1(d, eps))):
             cov[f"{e:.6g}"].append(float(v))
         if rcov is not None:
-            rd, _ = idx.nearest(robust_pos, robust_q, max_distance=max(eps), thresholds=eps)
+            rd, _ = idx.nearest(robust_pos, robust_q, max_distance=None if last else max(eps),
+                                thresholds=None if last else eps)
             for e, v in zip(eps, np.atleast_1d(cov1(rd, eps))):
                 rcov[f"{e:.6g}"].append(float(v))
+            rd_final = rd
         if prec is not None:
             prec.append(float(S[:c].mean()))
         gprec.append(grid_precision(ref_keys, samp_keys[:c]))
@@ -202,7 +212,19 @@ def coverage_curves(reference: ReferenceSet, chunks: Sequence[SampleChunk], spec
                       missed=missed, positions=P, quats=Q, success=S, attempts=int(sum(c.attempts for c in chunks)),
                       robust_set_size=robust_size, references=len(reference),
                       robust=None if robust is None else robust.to_dict(),
-                      reference_labels=reference.labels, sampling_cpu_seconds=samp_at, spec_hash=spec.content_hash())
+                      reference_labels=reference.labels, sampling_cpu_seconds=samp_at, spec_hash=spec.content_hash(),
+                      omega=spec.omega, **_final_cov23(d_final, rd_final, len(reference), robust_size))
+
+
+def _final_cov23(d, rd, references: int, robust_size: int | None) -> dict:
+    """cov2 / cov3 of the final sample set from its exact, uncapped distances (no samples: 0; empty R: NaN)."""
+    inf = np.full(references, np.inf)
+    out = {"cov2": cov2_from_distances(inf if d is None else d), "cov3": cov3_from_distances(inf if d is None else d)}
+    if robust_size is not None:
+        rinf = np.full(robust_size, np.inf)
+        out["robust_cov2"] = cov2_from_distances(rinf if rd is None else rd)
+        out["robust_cov3"] = cov3_from_distances(rinf if rd is None else rd)
+    return out
 
 
 def evaluate_sampler(obj, reference: ReferenceSet, spec: EvaluationSpec, *, sim_spec=None, feasibility=None,
@@ -264,7 +286,9 @@ def plot_curves(evaluations: list[Evaluation], path, *, title: str = "", eps_key
         ax.set_xlabel(xl)
         ax.grid(True, which="both", alpha=0.3)
     key = eps_key or (next(iter(evaluations[0].coverage)) if evaluations else "")
-    axes[0].set_ylabel(f"coverage cov1 (ε = {key} rad ≙ {np.degrees(float(key)):.3g} mm-deg)" if key else "coverage cov1")
+    omega = evaluations[0].omega if evaluations else OMEGA
+    axes[0].set_ylabel(f"coverage cov1 (ε = {key} rad ≙ {float(to_mm_deg(float(key), omega)):.3g} mm-deg)" if key
+                       else "coverage cov1")
     axes[0].legend(fontsize=7)
     if title:
         fig.suptitle(title)

@@ -5,7 +5,7 @@ and its parameters (the paper's names, canonical: angles in rad, lengths in m), 
 budget ``n`` of feasible samples drawn in chunks of ``chunk_samples`` (chunk k from
 random stream ``SeedSequence([seed, k])``), the cov1 radii ``eps``, the robust set
 ``robust = {eps, gamma}``, how many missed grasps and curve checkpoints, whether the
-samples are simulated, and the gripper. Its :meth:`~EvaluationSpec.content_hash` names
+samples are simulated, the gripper, and ρ's weight ``omega`` [rad/m]. Its :meth:`~EvaluationSpec.content_hash` names
 the evaluation: the in-process :func:`graspgrid.evaluation.evaluate_sampler` and the
 distributed job compute the same curves from the same spec and reference.
 
@@ -14,7 +14,14 @@ the job ledger stores for an evaluation job (:data:`EVAL_JOB_VERSION`; a stored 
 without a version is the flat form of version 1, read by
 :meth:`EvaluationJobSpec.from_dict` too).
 
-ε and robust ε are ρ distances in rad (1 mm ≙ 1°, :data:`graspgrid.metrics.RHO_UNIT`).
+ε and robust ε are ρ distances in rad, under the spec's ω (:mod:`graspgrid.metrics`).
+
+Stored forms (:data:`EVAL_SPEC_VERSION`): version 2 carries ``omega``; version 1 has no
+such field and means ω = :data:`~graspgrid.metrics.OMEGA_GRASPGRID_V1` (π/180 rad per
+mm), the weight every evaluation had before ω became a field. A spec with that ω is
+written in the version-1 form, so stored evaluations read back as the same spec with the
+content hash they always had; any other ω (the default is the paper's literal reading,
+:data:`~graspgrid.metrics.OMEGA_PAPER`) is written as version 2.
 """
 
 from __future__ import annotations
@@ -30,9 +37,10 @@ from .errors import ChunkRangeError, SpecError
 from .evaluation import DEFAULT_EPS
 from .grid import GridSpec
 from .gripper import GripperDescription, get_gripper
+from .metrics import OMEGA, OMEGA_GRASPGRID_V1, omega_value
 from .simulation.spec import SimulationSpec, build_sim_spec
 
-EVAL_SPEC_VERSION = 1
+EVAL_SPEC_VERSION = 2  # version 1: no omega field, omega = OMEGA_GRASPGRID_V1
 EVAL_JOB_VERSION = 2  # version 1: the flat job spec (sampler, params, ... next to object_id, grid)
 MAX_SAMPLES = 10_000_000
 MAX_CHUNK_SAMPLES = 1_000_000
@@ -104,6 +112,8 @@ class EvaluationSpec:
     checkpoints : how many log-spaced sample counts the curves are evaluated at.
     simulate : label the samples in MuJoCo; None = as the reference (simulate when it was).
     gripper : name of the gripper description (:func:`graspgrid.gripper.get_gripper`).
+    omega : ρ's weight ω [rad/m] (or a reading's name, ``paper`` / ``graspgrid-v1``,
+        :func:`graspgrid.metrics.omega_value`); default the paper's literal reading.
     """
 
     sampler: str
@@ -117,6 +127,7 @@ class EvaluationSpec:
     checkpoints: int = 12
     simulate: bool | None = None
     gripper: str = "franka_panda"
+    omega: float = OMEGA
 
     def __post_init__(self) -> None:
         from .samplers import sampler_params
@@ -138,6 +149,7 @@ class EvaluationSpec:
         if not isinstance(self.gripper, str):
             raise SpecError(f"gripper must be a name, got {self.gripper!r}")
         get_gripper(self.gripper)  # SpecError naming the known grippers
+        object.__setattr__(self, "omega", omega_value(self.omega))
 
     def __hash__(self) -> int:  # params is a (read-only) dict, so hash the canonical form
         return hash(self.content_hash())
@@ -170,8 +182,9 @@ class EvaluationSpec:
     # --------------------------------------------------------------- identity
 
     def to_dict(self) -> dict:
-        return {
-            "version": EVAL_SPEC_VERSION,
+        """The stored form: version 1 (no omega) for ω = graspgrid-v1, else version 2 (see the module docstring)."""
+        d = {
+            "version": 1 if self.omega == OMEGA_GRASPGRID_V1 else EVAL_SPEC_VERSION,
             "sampler": self.sampler,
             "params": dict(self.params),
             "n": self.n,
@@ -185,6 +198,9 @@ class EvaluationSpec:
             "gripper": self.gripper,
             "gripper_hash": self.gripper_description().content_hash(),
         }
+        if d["version"] == EVAL_SPEC_VERSION:
+            d["omega"] = self.omega
+        return d
 
     @classmethod
     def from_dict(cls, d: Mapping) -> EvaluationSpec:
@@ -192,8 +208,12 @@ class EvaluationSpec:
             raise SpecError(f"evaluation spec must be an object of fields, got {type(d).__name__}")
         d = dict(d)
         version = d.pop("version", EVAL_SPEC_VERSION)
-        if version != EVAL_SPEC_VERSION:
-            raise SpecError(f"evaluation spec version {version!r} != {EVAL_SPEC_VERSION}")
+        if isinstance(version, bool) or version not in (1, EVAL_SPEC_VERSION):
+            raise SpecError(f"evaluation spec version {version!r} is not 1 or {EVAL_SPEC_VERSION}")
+        if version == 1:
+            if "omega" in d:
+                raise SpecError("a version-1 evaluation spec has no field omega (its omega is graspgrid-v1)")
+            d["omega"] = OMEGA_GRASPGRID_V1
         d.pop("gripper_hash", None)  # derived from the gripper's name
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
@@ -278,7 +298,8 @@ class EvaluationJobSpec:
                 evaluation = EvaluationSpec(
                     sampler=d["sampler"], params=d["params"], n=d["n"], chunk_samples=d["chunk_samples"],
                     seed=d["seed"], eps=d["eps"], robust=d.get("robust"), missed_k=d["missed_k"],
-                    checkpoints=d.get("checkpoints", 12), simulate=simulation is not None, gripper=grid.gripper)
+                    checkpoints=d.get("checkpoints", 12), simulate=simulation is not None, gripper=grid.gripper,
+                    omega=OMEGA_GRASPGRID_V1)
             else:
                 raise SpecError(f"evaluation job spec version {version!r} is not one of (1, {EVAL_JOB_VERSION})")
             return cls(evaluation=evaluation, object_id=d["object_id"], reference_job_id=d["reference_job_id"],

@@ -48,6 +48,14 @@ def test_evaluate_sampler_curves(box_reference, tmp_path):
     assert ev.params == {"alpha": np.pi / 6, "s_min": 0.0, "qmc": "none"}  # canonical on the object
     assert ev.spec_hash == replace(spec.with_canonical_params(obj), simulate=False).content_hash()
     assert len(ev.missed) == 5 and ev.missed[0]["distance"] >= ev.missed[-1]["distance"]
+    # the paper's cov2 / cov3 of the final set, from the exact distances (against R and the robust set)
+    from graspgrid.metrics import OMEGA_PAPER, rho_matrix
+
+    d = rho_matrix(ref.positions, ref.quats, ev.positions, ev.quats).min(axis=1)
+    assert ev.omega == OMEGA_PAPER and ev.cov2 == pytest.approx(np.exp(-d.max()), rel=1e-9)
+    assert ev.cov3 == pytest.approx(np.exp(-d.mean()), rel=1e-9) and ev.missed[0]["distance"] == pytest.approx(d.max())
+    assert 0 <= ev.robust_cov2 <= ev.robust_cov3 <= 1
+    assert {"cov2", "cov3", "robust_cov2", "robust_cov3", "omega"} <= set(ev.to_dict())
     json.dumps(ev.to_dict())
     png = tmp_path / "fig4.png"
     plot_curves([ev], png, title="box")

@@ -14,6 +14,7 @@ from graspgrid.errors import ChunkRangeError, SpecError
 from graspgrid.evaluation import DEFAULT_EPS
 from graspgrid.evaluation_spec import EVAL_JOB_VERSION, EvaluationJobSpec, EvaluationSpec, RobustSpec
 from graspgrid.grid import GridSpec
+from graspgrid.metrics import OMEGA_GRASPGRID_V1, OMEGA_PAPER
 from graspgrid.simulation.spec import SimulationSpec
 
 FULL = EvaluationSpec(sampler="antipodal", params={"alpha": "pi/6", "s_min": -0.01, "qmc": "sobol"}, n=2500,
@@ -61,7 +62,8 @@ def test_hash_is_stable_and_every_field_changes_it():
                    chunk_samples=dict(chunk_samples=999), seed=dict(seed=8), eps=dict(eps=(0.1, 0.2)),
                    robust=dict(robust=None), robust_eps=dict(robust=RobustSpec(eps=0.26, gamma=0.3)),
                    robust_gamma=dict(robust=RobustSpec(eps=0.25, gamma=0.31)), missed_k=dict(missed_k=5),
-                   checkpoints=dict(checkpoints=10), simulate=dict(simulate=False), simulate_none=dict(simulate=None))
+                   checkpoints=dict(checkpoints=10), simulate=dict(simulate=False), simulate_none=dict(simulate=None),
+                   omega=dict(omega="graspgrid-v1"), omega_number=dict(omega=20.0))
     hashes = {name: replace(FULL, **kw).content_hash() for name, kw in changes.items()}
     assert h not in hashes.values() and len(set(hashes.values())) == len(hashes), hashes
 
@@ -182,8 +184,36 @@ def test_reads_the_flat_stored_form_of_version_1():
               "robust": {"eps": 0.25, "gamma": 0.3}, "missed_k": 4, "checkpoints": 9,
               "simulation": SimulationSpec().to_dict()}
     job = EvaluationJobSpec.from_dict(stored)
-    assert job == _job() and job.num_sample_chunks == stored["num_sample_chunks"]
+    assert job == _job(evaluation=replace(FULL, omega=OMEGA_GRASPGRID_V1))  # stored before omega: graspgrid-v1
+    assert job.num_sample_chunks == stored["num_sample_chunks"]
     unsimulated = EvaluationJobSpec.from_dict({**stored, "simulation": None})
     assert unsimulated.evaluation.simulate is False and unsimulated.simulation is None
     with pytest.raises(SpecError, match="lacks field 'seed'"):
         EvaluationJobSpec.from_dict({k: v for k, v in stored.items() if k != "seed"})
+
+
+def test_omega_field_and_the_version_1_stored_form():
+    """New specs default to the paper's omega (version 2); a version-1 dict means graspgrid-v1 and keeps its hash."""
+    assert FULL.omega == OMEGA_PAPER and FULL.to_dict()["version"] == 2 and FULL.to_dict()["omega"] == OMEGA_PAPER
+    v1 = replace(FULL, omega="graspgrid-v1")
+    d1 = v1.to_dict()
+    assert v1.omega == OMEGA_GRASPGRID_V1 and d1["version"] == 1 and "omega" not in d1
+    again = EvaluationSpec.from_dict(json.loads(json.dumps(d1)))
+    assert again == v1 and again.content_hash() == v1.content_hash()
+    # the dict a ledger stored before omega existed: exactly the version-1 form, so the same hash
+    stored = {k: v for k, v in d1.items()}
+    assert EvaluationSpec.from_dict(stored).content_hash() == _hash_of(stored)
+    with pytest.raises(SpecError, match="version-1 evaluation spec has no field omega"):
+        EvaluationSpec.from_dict({**d1, "omega": OMEGA_PAPER})
+    assert EvaluationSpec.from_dict({k: v for k, v in FULL.to_dict().items() if k != "version"}) == FULL
+    for bad in (0, -3.0, "half", None, float("nan")):
+        with pytest.raises(SpecError, match="omega"):
+            replace(FULL, omega=bad)
+    job = _job(evaluation=v1)
+    assert EvaluationJobSpec.from_dict(json.loads(json.dumps(job.to_dict()))) == job
+
+
+def _hash_of(d: dict) -> str:
+    import hashlib
+
+    return hashlib.sha256(json.dumps(d, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
