@@ -1,8 +1,14 @@
 """``graspgrid coverage``: score a sample set against a dense reference (cov1 per ε, cov2, cov3, precision).
 
-ε values are ρ distances, in rad (ρ's unit), or with a suffix ``mm`` / ``deg`` meaning
-"that many mm-or-degrees" (ρ = ω·|Δt| + arccos|⟨q,q'⟩| with 1 mm ≙ 1°): ``--eps 10mm``
-is ε = 0.17453 rad. Output keys of ``cov1`` are the ε in rad.
+ρ = ω·|Δt| + arccos|⟨q,q'⟩| [rad] with ``--omega``: ``paper`` (default, π/360 rad per
+mm: 1 mm of translation ≙ a pure rotation by 1°), ``graspgrid-v1`` (π/180 rad per mm:
+1 mm ≙ 1° of the arccos term), or a number [rad/m]. ε values are ρ distances in rad, or
+with a suffix ``mm`` / ``deg``: the ρ of a pure translation of that many mm under the
+chosen ω (``--eps 10mm`` is 0.0872665 rad under ``paper``). Output keys of ``cov1`` are
+the ε in rad; ``cov2`` / ``cov3`` are the paper's (exp of minus the largest / the mean
+nearest-sample distance of R), ``cell_coverage`` / ``assignment_coverage`` this
+project's grid-cell and nearest-assignment coverages; with ``--robust-eps`` the same
+coverages against robust_{ε,γ}(R).
 """
 
 from __future__ import annotations
@@ -13,9 +19,12 @@ from pathlib import Path
 
 from graspgrid.errors import SpecError
 from graspgrid.evaluation import json_safe
+
 from .common import print_json
 
 DEFAULT_EPS = ("5mm", "10mm", "20mm")
+OMEGA_HELP = ("ρ's weight ω: 'paper' (default; π/360 rad/mm, 1 mm == a 1° rotation), 'graspgrid-v1' (π/180 rad/mm, "
+              "1 mm == 1° of arccos|<q,q'>|) or a number [rad/m]")
 
 
 def register(sub) -> None:
@@ -23,23 +32,26 @@ def register(sub) -> None:
     p.add_argument("--reference", type=Path, required=True, help="reference dataset: results directory or chunk file")
     p.add_argument("--samples", type=Path, required=True, help="samples: .npy (N,4,4) or .parquet pose table")
     p.add_argument("--eps", nargs="+", action="extend", default=None, metavar="E",
-                   help="cov1 radii: rad, or '<x>mm' / '<x>deg' (1 mm == 1 deg); repeatable, or several after one "
-                        "--eps; default 5mm 10mm 20mm")
+                   help="cov1 radii: rad, or '<x>mm' / '<x>deg' (the ρ of x mm under --omega); repeatable, or "
+                        "several after one --eps; default 5mm 10mm 20mm")
+    p.add_argument("--omega", default="paper", help=OMEGA_HELP)
     p.add_argument("--robust-eps", default=None, metavar="E", help="also report robust coverage with this robustness ε")
     p.add_argument("--gamma", type=float, default=0.5, help="robustness threshold γ of the robust set (default 0.5)")
     p.add_argument("--workers", type=int, default=-1, help="KD-tree query threads (-1: all cores)")
     p.set_defaults(func=run)
 
 
-def parse_eps(text: str) -> float:
-    from graspgrid.metrics import mm_deg
+def parse_eps(text: str, omega: float | None = None) -> float:
+    """ε [rad] from 'rad', '<x>mm' or '<x>deg' (the ρ of x mm of translation under ``omega``, default the paper's)."""
+    from graspgrid.metrics import OMEGA, mm_deg
 
+    w = OMEGA if omega is None else omega
     t = str(text).strip().lower()
     try:
         if t.endswith("mm"):
-            v = mm_deg(float(t[:-2]))
+            v = mm_deg(float(t[:-2]), w)
         elif t.endswith("deg"):
-            v = mm_deg(float(t[:-3]))
+            v = mm_deg(float(t[:-3]), w)
         else:
             v = float(t)
     except ValueError:
@@ -52,28 +64,30 @@ def parse_eps(text: str) -> float:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from graspgrid.metrics import GridCells, PoseIndex, coverage_report, cov1
+    from graspgrid.metrics import GridCells, PoseIndex, cov1, cov2_from_distances, cov3_from_distances, coverage_report, omega_value
     from graspgrid.poses_io import load_pose_set
     from graspgrid.reference import load_reference
 
-    eps = [parse_eps(e) for e in (args.eps or DEFAULT_EPS)]
+    omega = omega_value(args.omega)
+    eps = [parse_eps(e, omega) for e in (args.eps or DEFAULT_EPS)]
     t0 = time.perf_counter()
     ref = load_reference(args.reference)
     st, sq, success = load_pose_set(args.samples)
     grid = GridCells(ref.spec.step, ref.spec.orientations())
-    out = coverage_report(ref.positions, ref.quats, st, sq, eps, grid=grid, sample_success=success,
+    out = coverage_report(ref.positions, ref.quats, st, sq, eps, omega=omega, grid=grid, sample_success=success,
                           workers=args.workers)
     out.update({"reference": str(args.reference), "reference_labels": ref.labels, "object_id": ref.object_id,
                 "eps": eps, "samples_file": str(args.samples)})
     if args.robust_eps is not None:
-        from graspgrid.robustness import GridRobustness
+        from graspgrid.robustness import robust_reference
 
-        re = parse_eps(args.robust_eps)
-        gr = GridRobustness(ref.spec.step, ref.spec.orientations(), (ref.orientation, ref.ijk))
-        keep = gr.robust_set(re, args.gamma)
-        d = PoseIndex(st, sq, workers=args.workers).nearest(ref.positions[keep], ref.quats[keep], max_distance=max(eps))[0]
-        out["robust"] = {"eps": re, "gamma": args.gamma, "size": int(len(keep)),
-                         "coverage": {f"{e:.6g}": float(c) for e, c in zip(eps, np.atleast_1d(cov1(d, eps)))}}
+        re = parse_eps(args.robust_eps, omega)
+        rp, rq, _, _ = robust_reference(ref.spec.step, ref.spec.orientations(), ref.orientation, ref.ijk, re,
+                                        args.gamma, omega=omega)
+        d = PoseIndex(st, sq, omega=omega, workers=args.workers).nearest(rp, rq)[0]
+        out["robust"] = {"eps": re, "gamma": args.gamma, "size": int(len(rp)),
+                         "coverage": {f"{e:.6g}": float(c) for e, c in zip(eps, np.atleast_1d(cov1(d, eps)))},
+                         "cov2": cov2_from_distances(d), "cov3": cov3_from_distances(d)}
     out["seconds"] = time.perf_counter() - t0
     print_json(json_safe(out))
     return 0

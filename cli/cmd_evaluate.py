@@ -6,6 +6,8 @@ the same scheduler and workers (:mod:`scheduler.evaluations`, :mod:`workers.eval
 on an embedded two-worker Ray or ``--ray-address``, and writes under
 ``DIR/jobs/<evaluation id>/``: ``dataset/`` (the samples, Parquet, chunk schema) and
 ``evaluation/curves.json``, ``coverage.png`` (Fig. 4 style), ``missed.parquet``.
+``--omega`` (``paper`` by default, ``graspgrid-v1``, or rad/m) is ρ's weight, part of the
+evaluation spec; ``<x>mm`` ε values are converted under it (:mod:`cli.cmd_coverage`).
 ``POST /v1/evaluations`` is the same over REST.
 """
 
@@ -18,9 +20,10 @@ from pathlib import Path
 from rich.console import Console
 
 from graspgrid.errors import SpecError
-from graspgrid.evaluation import DEFAULT_EPS
 from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
-from .cmd_coverage import parse_eps
+from graspgrid.metrics import mm_deg, omega_value
+
+from .cmd_coverage import OMEGA_HELP, parse_eps
 from .cmd_run import DEFAULT_OUT
 from .cmd_sample import add_sampler_args, parse_params
 from .common import print_json
@@ -34,7 +37,8 @@ def register(sub) -> None:
     p.add_argument("--chunk-samples", type=int, default=1000, help="feasible samples per chunk / Ray task (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="random seed; chunk k draws from stream (seed, k)")
     p.add_argument("--eps", nargs="+", action="extend", default=None, metavar="E",
-                   help="cov1 radii: rad, or '<x>mm' / '<x>deg' (1 mm == 1 deg); default 5mm 10mm")
+                   help="cov1 radii: rad, or '<x>mm' / '<x>deg' (the ρ of x mm under --omega); default 5mm 10mm")
+    p.add_argument("--omega", default="paper", help=OMEGA_HELP)
     p.add_argument("--robust-eps", default=None, metavar="E", help="also compute robust coverage with this robustness ε")
     p.add_argument("--gamma", type=float, default=0.5, help="robust set threshold γ (default 0.5)")
     p.add_argument("--missed", type=int, default=20, help="list this many farthest reference grasps (default 20)")
@@ -49,16 +53,17 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from scheduler.evaluations import submit_evaluation
     from scheduler.ledger import Ledger
-
     from scheduler.store import ResultsStore
+
     from .scheduled import run_scheduled
 
     params = parse_params(args.param, args.sampler)  # before opening the ledger
-    eps = [parse_eps(e) for e in args.eps] if args.eps else list(DEFAULT_EPS)
-    robust = None if args.robust_eps is None else {"eps": parse_eps(args.robust_eps), "gamma": args.gamma}
+    omega = omega_value(args.omega)
+    eps = [parse_eps(e, omega) for e in args.eps] if args.eps else [mm_deg(5, omega), mm_deg(10, omega)]
+    robust = None if args.robust_eps is None else {"eps": parse_eps(args.robust_eps, omega), "gamma": args.gamma}
     spec = EvaluationSpec(sampler=args.sampler, params=params, n=args.n, chunk_samples=args.chunk_samples,
                           seed=args.seed, eps=eps, robust=robust, missed_k=args.missed,
-                          simulate=False if args.no_simulate else None, gripper=args.gripper)
+                          simulate=False if args.no_simulate else None, gripper=args.gripper, omega=omega)
     ledger_path = Path(args.out) / "ledger.sqlite"
     if not ledger_path.is_file():
         raise SpecError(f"{args.out} holds no ledger.sqlite: run the reference job there first (graspgrid run --out)")
@@ -72,13 +77,15 @@ def run(args: argparse.Namespace) -> int:
         f"{ev.num_sample_chunks} chunks vs reference {args.reference_job} on Ray ({info['mode']}, "
         f"{info['cpus']} CPUs), evaluation {job['job_id']}")
     out = {"evaluation_id": j["job_id"], "state": j["state"], "reference_job_id": args.reference_job,
-           "sampler": ev.sampler, "params": dict(ev.params), "n": ev.n, "spec_hash": ev.content_hash(),
+           "sampler": ev.sampler, "params": dict(ev.params), "n": ev.n, "omega": ev.omega,
+           "spec_hash": ev.content_hash(),
            "seconds": round(wall, 3), "error": j["error"]}
     if j["state"] == "succeeded":
         curves = json.loads(store.read_eval_file(j["job_id"], "curves.json"))
         base = Path(store.job_dir(j["job_id"]))
         out.update({
             "cov1": {e: v[-1] for e, v in curves["coverage"].items()},
+            "cov2": curves.get("cov2"), "cov3": curves.get("cov3"),
             "robust_coverage": {e: v[-1] for e, v in curves["robust_coverage"].items()}
             if curves["robust_coverage"] else None,
             "precision": curves["precision"][-1] if curves["precision"] else None,

@@ -38,8 +38,20 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import SpecError
-from .metrics import (OMEGA, GridCells, PoseIndex, cell_keys, cov1, cov2_from_distances, cov3_from_distances,
-                      grid_precision, missed_grasps, mm_deg, rho_unit, to_mm_deg)
+from .metrics import (
+    OMEGA,
+    GridCells,
+    PoseIndex,
+    cell_keys,
+    cov1,
+    cov2_from_distances,
+    cov3_from_distances,
+    grid_precision,
+    missed_grasps,
+    mm_deg,
+    rho_unit,
+    to_mm_deg,
+)
 from .reference import ReferenceSet
 
 if TYPE_CHECKING:  # evaluation_spec imports DEFAULT_EPS from here

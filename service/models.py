@@ -9,9 +9,10 @@ from pydantic import BaseModel, ConfigDict, Field, StringConstraints, Validation
 from graspgrid.errors import SpecError
 from graspgrid.evaluation import DEFAULT_EPS
 from graspgrid.grid import MAX_CHUNK, MAX_STEP, MIN_CHUNK, MIN_STEP
-from graspgrid.simulation.spec import SimulationSpec
+from graspgrid.metrics import MAX_OMEGA, OMEGA_PAPER
 from graspgrid.params import MAX_TEXT
 from graspgrid.samplers import PARAM_NAMES, sampler_params
+from graspgrid.simulation.spec import SimulationSpec
 from graspgrid.so3 import MAX_LEVEL
 
 OBJECT_ID = r"^[0-9a-f]{16}$"
@@ -167,7 +168,8 @@ ParamText = Annotated[str, StringConstraints(max_length=MAX_TEXT)]  # 'pi/6' (gr
 
 
 class RobustRequest(Strict):
-    eps: float = Field(ge=0, le=10, description="robustness radius ε of robust_ε(g) [rad of ρ; 1 mm == 1 deg]")
+    eps: float = Field(ge=0, le=10, description="robustness radius ε of robust_ε(g) [rad of ρ, under the request's "
+                                                "omega]")
     gamma: float = Field(0.5, ge=0, le=1, description="robust set threshold γ: robust_ε(r) ≥ γ")
 
 
@@ -183,7 +185,8 @@ class EvaluationRequest(Strict):
     chunk_samples: int = Field(1000, ge=1, le=1_000_000, description="feasible samples per chunk (one Ray task)")
     seed: int = Field(0, ge=0, le=2**63 - 1, description="chunk k draws from random stream (seed, k)")
     eps: list[float] = Field(list(DEFAULT_EPS), min_length=1, max_length=16,
-                             description="cov1 radii ε [rad of ρ; 1 mm == 1 deg]; default 5 and 10 mm-deg")
+                             description="cov1 radii ε [rad of ρ, under omega]; default 5 and 10 mm-deg under the "
+                                         "default omega (0.0436, 0.0873 rad)")
     robust: RobustRequest | None = Field(None, description="also compute robust coverage against robust_{ε,γ}(R)")
     missed_k: int = Field(20, ge=0, le=10_000, description="how many farthest ('missed') reference grasps to list")
     checkpoints: int = Field(12, ge=1, le=100, description="log-spaced checkpoints of the coverage curves")
@@ -191,6 +194,10 @@ class EvaluationRequest(Strict):
     gripper: str = Field("franka_panda", pattern=r"^[A-Za-z0-9_-]{1,64}$",
                          description="name of the samples' gripper description (no paths); must be the reference "
                                      "grid's gripper")
+    omega: Annotated[float, Field(gt=0, le=MAX_OMEGA)] | Literal["paper", "graspgrid-v1"] = Field(
+        OMEGA_PAPER, description="ρ's weight ω [rad/m] in ρ = ω|Δt| + arccos|<q,q'>|, or a reading's name: 'paper' "
+                                 "(default, π/360 rad per mm = 8.72665 rad/m: 1 mm of translation == a pure 1° "
+                                 "rotation) or 'graspgrid-v1' (π/180 rad per mm = 17.4533 rad/m); part of the spec")
 
     @field_validator("eps")
     @classmethod

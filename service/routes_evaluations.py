@@ -55,7 +55,7 @@ def evaluation_spec(req: EvaluationRequest) -> EvaluationSpec:
     return EvaluationSpec(
         sampler=req.sampler, params=req.params, n=req.n, chunk_samples=req.chunk_samples, seed=req.seed, eps=req.eps,
         robust=req.robust.model_dump() if req.robust else None, missed_k=req.missed_k, checkpoints=req.checkpoints,
-        simulate=req.simulate, gripper=req.gripper)
+        simulate=req.simulate, gripper=req.gripper, omega=req.omega)
 
 
 def _evaluation_or_404(ledger: Ledger, eid: str) -> dict:

@@ -134,13 +134,18 @@ def test_coverage_of_the_reference_by_itself_is_complete(tmp_path, capsys):
     )
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
-    assert out["cov1"] == {"0": 1.0, "0.0174533": 1.0, "0.5": 1.0}
+    assert out["cov1"] == {"0": 1.0, "0.00872665": 1.0, "0.5": 1.0}  # 1mm under the paper's omega (pi/360 rad)
     assert out["cov2"] == 1.0 and out["cov3"] == 1.0 and out["grid_precision"] == 1.0
+    assert out["cell_coverage"] == 1.0 and out["assignment_coverage"] == 1.0 and out["max_nearest_distance"] == 0.0
     assert out["precision"] is None and out["reference_labels"] == "feasible"
-    assert out["robust"]["size"] > 0 and out["robust"]["coverage"]["0"] == 1.0
-    # --eps repeated and --eps with several values mean the same
-    r = _main(capsys, "coverage", "--reference", str(ref), "--samples", str(samples), "--eps", "0", "--eps", "1mm", "0.5")
-    assert json.loads(r.stdout.strip().splitlines()[-1])["cov1"] == {"0": 1.0, "0.0174533": 1.0, "0.5": 1.0}
+    assert out["robust"]["size"] > 0 and out["robust"]["coverage"]["0"] == 1.0 and out["robust"]["cov2"] == 1.0
+    # --eps repeated and --eps with several values mean the same; --omega graspgrid-v1: 1mm = pi/180 rad
+    r = _main(capsys, "coverage", "--reference", str(ref), "--samples", str(samples), "--eps", "0", "--eps", "1mm", "0.5",
+              "--omega", "graspgrid-v1")
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["cov1"] == {"0": 1.0, "0.0174533": 1.0, "0.5": 1.0} and out["omega"] == pytest.approx(17.4532925)
+    r = _main(capsys, "coverage", "--reference", str(ref), "--samples", str(samples), "--omega", "sideways")
+    assert r.returncode == 2 and "omega" in r.stderr
     r = _main(capsys, "coverage", "--reference", str(ref), "--samples", str(samples), "--eps", "ten")
     assert r.returncode == 2 and "ε" in r.stderr
 

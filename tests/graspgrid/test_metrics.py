@@ -10,9 +10,30 @@ import pytest
 from graspgrid.errors import SpecError
 from graspgrid.evaluation import json_safe
 from graspgrid.metrics import (
-    OMEGA, OMEGA_GRASPGRID_V1, OMEGA_PAPER, GridCells, PoseIndex, assignment_coverage, cell_coverage, cell_keys, cov1,
-    cov2, cov2_from_distances, cov3, cov3_from_distances, coverage_report, grid_precision, missed_grasps, mm_deg,
-    nearest_sample_distance, omega_value, precision, rho, rho_matrix, to_mm_deg, within,
+    OMEGA,
+    OMEGA_GRASPGRID_V1,
+    OMEGA_PAPER,
+    GridCells,
+    PoseIndex,
+    assignment_coverage,
+    cell_coverage,
+    cell_keys,
+    cov1,
+    cov2,
+    cov2_from_distances,
+    cov3,
+    cov3_from_distances,
+    coverage_report,
+    grid_precision,
+    missed_grasps,
+    mm_deg,
+    nearest_sample_distance,
+    omega_value,
+    precision,
+    rho,
+    rho_matrix,
+    to_mm_deg,
+    within,
 )
 from graspgrid.so3 import so3_grid
 
@@ -43,7 +64,7 @@ def test_omega_paper_makes_one_mm_one_degree_of_rotation():
 
 
 def test_omega_graspgrid_v1_reading_and_parsing():
-    assert OMEGA_GRASPGRID_V1 == pytest.approx(17.453292519943, rel=1e-12) == 2 * OMEGA_PAPER
+    assert pytest.approx(17.453292519943, rel=1e-12) == OMEGA_GRASPGRID_V1 == 2 * OMEGA_PAPER
     w = OMEGA_GRASPGRID_V1
     assert rho([0, 0, 0], I, [0.001, 0, 0], I, omega=w) == pytest.approx(math.radians(1), abs=1e-15)
     assert rho([0, 0, 0], I, [0, 0.003, 0], -rotz(4), omega=w) == pytest.approx(math.radians(5), abs=1e-12)
@@ -62,7 +83,7 @@ def test_the_index_is_exact_for_its_omega(omega):
     rng = np.random.default_rng(7)
     t1, q1, t2, q2 = _sets(rng, 600, 200, True)
     D = rho_matrix(t2, q2, t1, q1, omega=omega)
-    d, j = PoseIndex(t1, q1, omega=omega, workers=1).nearest(t2, q2)
+    d, _ = PoseIndex(t1, q1, omega=omega, workers=1).nearest(t2, q2)
     np.testing.assert_allclose(d, D.min(axis=1), rtol=0, atol=1e-12)
     eps = np.quantile(D.min(axis=1), [0.2, 0.6]).tolist()
     _check_decisions(PoseIndex(t1, q1, omega=omega, workers=1), t2, q2, D, eps)

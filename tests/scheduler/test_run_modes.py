@@ -53,7 +53,8 @@ def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
     assert e.returncode == 0, e.stderr[-3000:]
     ev = json.loads(e.stdout.strip().splitlines()[-1])
     assert ev["state"] == "succeeded" and ev["references"] == summary["sim_succeeded"]
-    assert set(ev["cov1"]) == {"0.174533", "0.349066"} and 0 <= ev["precision"] <= 1
+    assert set(ev["cov1"]) == {"0.0872665", "0.174533"} and 0 <= ev["precision"] <= 1  # 10, 20 mm: omega = pi/360 rad/mm
+    assert 0 <= ev["cov2"] <= ev["cov3"] <= 1
     assert ev["attempts"] >= 300 and ev["cpu_seconds"] > 0
     curves = json.loads(open(ev["curves"]).read())
     assert curves["checkpoints"][-1] == 300 and curves["params"]["alpha"] == pytest.approx(1.5707963267948966)
