@@ -200,3 +200,15 @@ def test_bad_options():
         ExportOptions(quality_source="../x")
     with pytest.raises(SpecError, match="unknown export format"):
         export_grasps(None, "csv", "/nonexistent/x", None, simulation_spec=SIM, grid_spec=GRID.to_dict())
+
+
+def test_a_job_with_no_chunks_exports_valid_empty_files(box, tmp_path):
+    import pyarrow.fs as pafs
+
+    empty = export_mod.chunk_dataset(pafs.LocalFileSystem(), [])
+    for fmt, name in (("acronym", "e.h5"), ("graspgen", "e.json"), ("npz", "e.npz")):
+        assert _export(empty, box, fmt, tmp_path / name).rows == 0
+    with h5py.File(tmp_path / "e.h5", "r") as f:
+        assert f["grasps/transforms"].shape == (0, 4, 4)
+    assert json.loads((tmp_path / "e.json").read_text())["grasps"]["transforms"] == []
+    assert np.load(tmp_path / "e.npz")["transforms"].shape == (0, 4, 4)
