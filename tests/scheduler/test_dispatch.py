@@ -8,7 +8,7 @@ import time
 import pytest
 
 from graspgrid.catalog import resolve_object
-from graspgrid.grid import GridSpec
+from graspgrid.grid import GridPlan, GridSpec
 from scheduler.store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.jobs import register_object, submit_job
@@ -55,8 +55,9 @@ def test_job_end_to_end_exact(ray_cluster, tmp_path, box, feasible):
         j = sched.wait_job(job["job_id"], timeout=180)
     finally:
         sched.stop()
-    assert j["state"] == "succeeded" and j["chunks_done"] == 60 and j["rows"] == feasible
-    assert j["poses_done"] == j["total_poses"] == 15312
+    plan = GridPlan.build(box.bounds, GridSpec(**TINY))
+    assert j["state"] == "succeeded" and j["chunks_done"] == plan.num_chunks and j["rows"] == feasible
+    assert j["poses_done"] == j["total_poses"] == plan.total
     m = _check_results(ledger, store, job["job_id"], feasible)
     assert sched.max_in_flight_seen <= 3
     assert all(c["attempt"] == 1 for c in m["chunks"])
@@ -85,14 +86,15 @@ def test_resume_after_restart_skips_committed_and_reruns_uncommitted(ray_cluster
 
     ledger, store, job = _setup(tmp_path, box)
     jid, spec = job["job_id"], job["spec"]
-    # "after the rename, before the ledger commit": chunk 59's file exists, the ledger never heard of it
-    run_chunk(store.uri, jid, box.object_id, spec["grid"], None, False, 59)
+    last = job["num_chunks"] - 1
+    # "after the rename, before the ledger commit": the last chunk's file exists, the ledger never heard of it
+    run_chunk(store.uri, jid, box.object_id, spec["grid"], None, False, last)
     sched = Scheduler(ledger, store, max_in_flight=2).start()
     while ledger.get_job(jid)["chunks_done"] < 15:
         time.sleep(0.05)
     sched.stop()
     before = {m["chunk"] for m in ledger.committed(jid)}
-    assert 15 <= len(before) < 60
+    assert 15 <= len(before) < job["num_chunks"]
     ledger2 = Ledger(ledger.path)  # a new controller on the same ledger
     sched2 = Scheduler(ledger2, store, max_in_flight=2).start()
     try:
@@ -103,7 +105,7 @@ def test_resume_after_restart_skips_committed_and_reruns_uncommitted(ray_cluster
     m = _check_results(ledger2, store, jid, feasible)
     attempts = {c["chunk"]: c["attempt"] for c in m["chunks"]}
     assert all(attempts[k] == 1 for k in before)  # committed chunks were not redone
-    assert attempts[59] == 2  # the orphan file was replaced by a rerun, not duplicated
+    assert attempts[last] == 2  # the orphan file was replaced by a rerun, not duplicated
 
 
 def test_cancel_stops_dispatch_and_in_flight(ray_cluster, tmp_path, box):

@@ -12,7 +12,9 @@ import sys
 import pyarrow.dataset as ds
 import pytest
 
-from tests.ray_helpers import PROJECT_ROOT, free_port, stop_pid, wait_http, expected_feasible
+from graspgrid.catalog import resolve_object
+from graspgrid.grid import GridPlan, GridSpec
+from tests.ray_helpers import PROJECT_ROOT, expected_feasible, free_port, stop_pid, wait_http
 
 pytestmark = pytest.mark.cluster
 
@@ -28,7 +30,8 @@ def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
     )
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads(r.stdout.strip().splitlines()[-1])
-    assert summary["state"] == "succeeded" and summary["workers"] == 2 and summary["chunks"] == 8
+    plan = GridPlan.build(resolve_object("builtin:box").bounds, GridSpec(step=0.02, so3_level=0, chunk_size=2048))
+    assert summary["state"] == "succeeded" and summary["workers"] == 2 and summary["chunks"] == plan.num_chunks
     assert "results:" in r.stderr and "manifest:" in r.stderr
     dataset = tmp_path / "results" / "jobs" / summary["job_id"] / "dataset"  # relative --out: under the cwd
     assert summary["results"] == str(dataset)
