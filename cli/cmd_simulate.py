@@ -50,7 +50,8 @@ def register(sub) -> None:
 
 
 def sim_spec_from_args(args, acronym=None):
-    """The spec: --spec JSON or the defaults; then density / friction from the ACRONYM file, then from the command line."""
+    """The spec: --spec JSON, else the spec a graspgrid export recorded in the ACRONYM file, else the defaults;
+    then density / friction from the ACRONYM file, then from the command line."""
     from graspgrid.simulation.spec import SimulationSpec
 
     if args.spec is not None:
@@ -59,6 +60,8 @@ def sim_spec_from_args(args, acronym=None):
         except (OSError, ValueError) as e:
             raise SpecError(f"{args.spec}: not a readable JSON simulation spec ({e})") from None
         spec = SimulationSpec.from_dict(d)
+    elif acronym is not None and acronym.simulation_spec is not None:
+        spec = SimulationSpec.from_dict(acronym.simulation_spec)  # re-simulate as the exporting job did
     else:
         spec = SimulationSpec()
     over = {}

@@ -19,6 +19,7 @@ its base name beside the h5).
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,6 +58,7 @@ class AcronymGrasps:
     friction: float | None = None
     mass: float | None = None
     com: np.ndarray | None = None
+    simulation_spec: dict | None = None  # the SimulationSpec dict of a graspgrid export (root attribute), else None
 
     def __len__(self) -> int:
         return len(self.transforms)
@@ -107,6 +109,11 @@ def read_acronym(path: str | os.PathLike) -> AcronymGrasps:
                 flex[name] = a.astype(bool) if name == "object_in_gripper" else a.astype(np.float64)
         mesh_file = _scalar(f, "object/file")
         com = _scalar(f, "object/com")
+        spec_attr = f.attrs.get("simulation_spec")
+        try:
+            sim_spec = json.loads(spec_attr) if spec_attr is not None else None
+        except (TypeError, ValueError):
+            raise SpecError(f"{path}: root attribute simulation_spec is not JSON") from None
 
         def num(key):
             v = _scalar(f, key)
@@ -122,6 +129,7 @@ def read_acronym(path: str | os.PathLike) -> AcronymGrasps:
             friction=num("object/friction"),
             mass=num("object/mass"),
             com=None if com is None else np.asarray(com, np.float64).reshape(3),
+            simulation_spec=sim_spec if isinstance(sim_spec, dict) else None,
         )
     _check_rotations(rec.transforms, path)
     return rec

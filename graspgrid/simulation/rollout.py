@@ -44,7 +44,8 @@ object_motion_during_closing_linear / _angular : ∫|v| dt [m] and ∫|ω| dt [r
 object_motion_during_shaking_linear / _angular : the same over the shaking steps of the
     episode (over the linear shake only when the object was lost there); null when the
     object was lost during closing (no shaking step in its episode).
-final_opening : distance between the pads at the end of the episode [m].
+final_opening : distance between the pads at the end of the closing phase [m] (the grasp width
+    the gripper settled at; ACRONYM-style exports carry it).
 sim_unstable_reason : why an unstable grasp is unstable (null when ok).
 in_gripper_after_closing : (diagnostic, not written to chunk files) the object touched both
     fingers at the end of the closing phase; with object_in_gripper it tells grasps lost
@@ -260,9 +261,10 @@ def trajectory_labels(sens: np.ndarray, spec: SimulationSpec, max_opening: float
     n_close = spec.phase_steps[0]
     dp, dth = _step_motion(sens)
     last = sens[-1]
-    q = last[slice(*SENSOR_LAYOUT["fingers"])]
+    closed = sens[max(n_close - 1, 0)]
+    q_closed = closed[slice(*SENSOR_LAYOUT["fingers"])]
     touch = last[slice(*SENSOR_LAYOUT["touch"])]
-    touch_closed = sens[max(n_close - 1, 0), slice(*SENSOR_LAYOUT["touch"])]
+    touch_closed = closed[slice(*SENSOR_LAYOUT["touch"])]
     return {
         "object_in_gripper": bool(touch[0] > 0 and touch[1] > 0),
         "in_gripper_after_closing": bool(touch_closed[0] > 0 and touch_closed[1] > 0),
@@ -270,7 +272,7 @@ def trajectory_labels(sens: np.ndarray, spec: SimulationSpec, max_opening: float
         "closing_angular": float(dth[:n_close].sum()),
         "shaking_linear": float(dp[n_close:].sum()),
         "shaking_angular": float(dth[n_close:].sum()),
-        "final_opening": float(max(0.0, max_opening - q.sum())),
+        "final_opening": float(max(0.0, max_opening - q_closed.sum())),
     }
 
 
