@@ -30,6 +30,7 @@ from scheduler.ledger import ActiveJobLimitError
 
 from . import routes_evaluations, routes_export, routes_jobs, routes_objects
 from . import routes_ui
+from . import routes_selection
 from .deps import Authorized, ControllerDep
 from .middleware import BodySizeLimit
 from .models import Health
@@ -65,6 +66,7 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     app.include_router(routes_jobs.router)
     app.include_router(routes_evaluations.router)
     app.include_router(routes_export.router)
+    app.include_router(routes_selection.router)
     routes_ui.install(app)  # the dashboard at /ui and its viewer data routes
 
     if not settings.public_docs:  # the schema and docs need the token too
