@@ -29,7 +29,9 @@ are looked up where ``graspgrid`` looks (``$GRASPGRID_YCB_DIR``, ``../shared/dat
 ``~/.cache/graspgrid/ycb``); if one is missing the script exits with status 2 and says to
 run ``graspgrid fetch-ycb <names>``.
 
-ε in ρ's unit, rad with 1 mm ≙ 1° (``--eps`` in "mm-deg", default 10, 20, 30);
+ε in ρ's unit, rad, under ρ's weight ``--omega`` (default ``paper``: π/360 rad per mm, 1 mm ≙ a
+1° rotation; ``graspgrid-v1``: π/180 rad per mm, the weight docs/sampler_comparison.md was
+recorded with) (``--eps`` in "mm-deg" under that ω, default 10, 20, 30);
 ``--robust-eps`` (default 10 mm-deg) and ``--gamma`` (default 0.5) define robust_{ε,γ}(R);
 robust coverage is cov1 against that set at each ε.
 
@@ -202,7 +204,8 @@ def evaluate_one(task: dict) -> dict:
     t0 = time.perf_counter()
     obj, reference = _load(task["ref"], task["dataset"])
     spec = EvaluationSpec(sampler=task["sampler"], params=task["params"], n=task["n"], seed=task["seed"],
-                          eps=task["eps"], simulate=True, robust=RobustSpec(eps=task["robust_eps"], gamma=task["gamma"]))
+                          eps=task["eps"], simulate=True, robust=RobustSpec(eps=task["robust_eps"], gamma=task["gamma"]),
+                          omega=task["omega"])
     ev = evaluate_sampler(obj, reference, spec, workers=1)
     d = ev.to_dict()
     total_cpu = float(d["cpu_seconds"][-1])  # the last checkpoint is n: sampling + filtering + simulation
@@ -225,8 +228,11 @@ def _eps_key(e: float) -> str:
 
 def _as_eval(d: dict) -> SimpleNamespace:
     """Enough of an Evaluation for plot_curves, from its to_dict()."""
+    from graspgrid.metrics import OMEGA_GRASPGRID_V1
+
     return SimpleNamespace(sampler=d["sampler"], params=d["params"], checkpoints=d["checkpoints"],
-                           cpu_seconds=d["cpu_seconds"], coverage=d["coverage"])
+                           cpu_seconds=d["cpu_seconds"], coverage=d["coverage"],
+                           omega=d.get("omega", OMEGA_GRASPGRID_V1))  # curves without omega predate it
 
 
 def _fmt(v, pct=True, nd=1):
@@ -236,8 +242,10 @@ def _fmt(v, pct=True, nd=1):
 
 
 def write_table(path: Path, objects: list[dict], evals: dict, eps_mm: list[float], robust_mm: float,
-                gamma: float) -> str:
-    eps_keys = [_eps_key(math.radians(e)) for e in eps_mm]
+                gamma: float, omega: float) -> str:
+    from graspgrid.metrics import mm_deg, omega_name
+
+    eps_keys = [_eps_key(mm_deg(e, omega)) for e in eps_mm]
     mid = eps_keys[len(eps_keys) // 2]
     head = (["object", "sampler", "feasible samples / CPU-s", "attempts / feasible"]
             + [f"cov1 ε={e:g} (%)" for e in eps_mm]
@@ -252,7 +260,7 @@ def write_table(path: Path, objects: list[dict], evals: dict, eps_mm: list[float
                     _fmt(d["grid_precision"][-1])]
             lines.append("| " + " | ".join(row) + " |")
     n = next(iter(next(iter(evals.values())).values()))["n"]
-    note = (f"\nFinal values at N = {n:,} feasible samples per sampler. ε in mm-deg (ρ in rad, 1 mm ≙ 1°); robust "
+    note = (f"\nFinal values at N = {n:,} feasible samples per sampler. ε in mm-deg (ρ in rad, ω = {omega_name(omega) or f'{omega:g} rad/m'}); robust "
             f"coverage is cov1 at ε = {eps_mm[len(eps_mm) // 2]:g} against robust_{{ε={robust_mm:g}, γ={gamma:g}}}(R). "
             "Feasible samples / CPU-s counts sampling + filtering only (one thread).\n\n"
             "| object | grid poses | feasible | held in simulation (R) | robust set | reference wall s |\n"
@@ -312,6 +320,7 @@ def main() -> None:
     ap.add_argument("--eps", type=float, nargs="+", default=[10.0, 20.0, 30.0], help="cov1 radii [mm-deg]")
     ap.add_argument("--robust-eps", type=float, default=10.0, help="ε of robust_{ε,γ}(R) [mm-deg] (default 10)")
     ap.add_argument("--gamma", type=float, default=0.5, help="γ of robust_{ε,γ}(R) (default 0.5)")
+    ap.add_argument("--omega", default="paper", help="ρ's weight: paper (default), graspgrid-v1, or rad/m")
     ap.add_argument("--no-sobol", action="store_true", help="skip the Sobol variants")
     ap.add_argument("--jobs", type=int, default=2, help="parallel evaluation processes (default 2)")
     ap.add_argument("--workers", type=int, default=2, help="Ray workers of the reference jobs (default 2)")
@@ -326,7 +335,7 @@ def main() -> None:
     check_objects(refs)
 
     from graspgrid.evaluation import plot_curves
-    from graspgrid.metrics import mm_deg
+    from graspgrid.metrics import mm_deg, omega_value
     from graspgrid.reference import load_reference
     from graspgrid.samplers import CONFIGURATIONS
 
@@ -335,8 +344,9 @@ def main() -> None:
         for label in SOBOL_VARIANTS:
             s, p = CONFIGURATIONS[label]
             configs[f"{label}+sobol"] = (s, {**p, "qmc": "sobol"})
-    eps = [mm_deg(e) for e in args.eps]
-    robust_eps = mm_deg(args.robust_eps)
+    omega = omega_value(args.omega)
+    eps = [mm_deg(e, omega) for e in args.eps]
+    robust_eps = mm_deg(args.robust_eps, omega)
 
     # 1-2. references (sequential: each job already uses --workers CPUs)
     objects = []
@@ -358,7 +368,7 @@ def main() -> None:
 
     # 3. evaluations, cached per (object, configuration)
     setting = {"n": args.n, "seed": args.seed, "eps": eps, "robust_eps": robust_eps, "gamma": args.gamma,
-               "cache_version": 4}
+               "omega": omega, "cache_version": 5}
     evals: dict[str, dict] = {o["name"]: {} for o in objects}
     todo = []
     for o in objects:
@@ -402,14 +412,14 @@ def main() -> None:
                     title=f"{o['name']}: reference {args.step * 100:g} cm / L = {args.level}, |R| = "
                           f"{o['reference_size']:,}; ε = {args.eps[mid]:g} mm-deg", eps_key=key)
     plot_all(args.docs / "all_objects.png", objects, evals, key, f"{args.eps[mid]:g} mm-deg")
-    table = write_table(args.docs / "table.md", objects, evals, args.eps, args.robust_eps, args.gamma)
+    table = write_table(args.docs / "table.md", objects, evals, args.eps, args.robust_eps, args.gamma, omega)
     wall = time.perf_counter() - t_start
     out = {
         "bench": "compare_samplers",
         "command": " ".join([Path(sys.argv[0]).as_posix()] + sys.argv[1:]),
         "settings": {"objects": refs, "step": args.step, "level": args.level, "n": args.n, "seed": args.seed,
                      "eps_mm_deg": args.eps, "eps_rad": eps, "robust_eps_mm_deg": args.robust_eps,
-                     "robust_eps_rad": robust_eps, "gamma": args.gamma, "jobs": args.jobs,
+                     "robust_eps_rad": robust_eps, "gamma": args.gamma, "omega": omega, "jobs": args.jobs,
                      "configurations": {k: {"sampler": s, "params": p} for k, (s, p) in configs.items()}},
         "machine": {"cpus": os.cpu_count(), "loadavg_at_end": [round(x, 2) for x in os.getloadavg()]},
         "wall_s": {"total": round(wall, 1), "evaluations": round(eval_wall, 1),
