@@ -144,7 +144,7 @@ def test_a_stored_version_1_evaluation_runs_as_before(reference):
     """A job stored in the flat form of version 1 (a ledger written before the spec was versioned) runs unchanged."""
     ledger, store, sched, ref = reference["ledger"], reference["store"], reference["sched"], reference["job"]
     spec = EvaluationSpec(sampler="approach", params={"alpha": 0.2, "beta": 0.1}, n=60, chunk_samples=30, seed=5,
-                          eps=[0.3], missed_k=3)
+                          eps=[0.3], missed_k=3, omega="graspgrid-v1")  # what a spec stored without omega means
     new, _ = submit_evaluation(ledger, store, ref["job_id"], spec)
     job = EvaluationJobSpec.from_dict(new["spec"])
     ev = job.evaluation
