@@ -100,9 +100,8 @@ def _select(tmpdir: str, store, job: dict, req: SelectionRequest) -> dict:
     return {"job_id": job_id, **sel.summary(), "grasps": rows}
 
 
-@router.post("/{job_id}/selection", response_model=None, responses={
-    200: {"content": {"application/json": {"schema": SelectionResult.model_json_schema()},
-                      **{media: {} for _, media in FILES.values()}},
+@router.post("/{job_id}/selection", response_model=SelectionResult, responses={  # a file response skips the model
+    200: {"content": {media: {} for _, media in FILES.values()},
           "description": "the chosen grasps (json), or one file of the selection"},
     404: {"description": "unknown job"}, 409: {"description": "the job has not finished"},
     422: {"description": "bad selection, an empty robust set, too few grasps clear the support, or a job "
