@@ -62,7 +62,7 @@ class SelectionSpec:
             object.__setattr__(self, name, float(v))
         for name in ("n", "k"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not 1 <= v <= MAX_SELECT:
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not 1 <= int(v) <= MAX_SELECT:
                 raise SpecError(f"{name} must be an integer in [1, {MAX_SELECT:,}], got {v!r}")
             object.__setattr__(self, name, int(v))
         if self.k > self.n:
@@ -297,7 +297,7 @@ def plot_selection(path, mesh, sel: Selection, gripper) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection  # type: ignore[import-untyped]
 
     from .transforms import poses_to_matrices
 
@@ -312,12 +312,12 @@ def plot_selection(path, mesh, sel: Selection, gripper) -> None:
     ax = fig.add_subplot(projection="3d")
     ax.add_collection3d(Poly3DCollection(v[faces], facecolor="0.7", edgecolor="none", alpha=0.6))
     colors = plt.cm.tab10(np.arange(len(T)) % 10)
-    pts = [v]
+    parts = [v]
     for i, Ti in enumerate(T):
         s = seg @ Ti[:3, :3].T + Ti[:3, 3]
         ax.add_collection3d(Line3DCollection(s, colors=[colors[i]], linewidths=2, label=f"grasp {i}"))
-        pts.append(s.reshape(-1, 3))
-    pts = np.concatenate(pts)
+        parts.append(s.reshape(-1, 3))
+    pts = np.concatenate(parts)
     lo, hi = pts.min(0), pts.max(0)
     c, r = (lo + hi) / 2, (hi - lo).max() / 2 * 1.1
     if sel.rest is not None:  # the support plane z = 0
