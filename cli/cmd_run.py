@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     obj = object_from_args(args)
     spec = spec_from_args(args)
     store = ResultsStore(args.out)
-    simulation = None if args.no_simulate else SimulationSpec().to_dict()
+    simulation = None if args.no_simulate else SimulationSpec(gripper=spec.gripper).to_dict()
     if args.in_process:
         return _run_in_process(console, obj, spec, args.out, simulation)
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from graspgrid.atomicfile import write_parquet_atomic
 from graspgrid.errors import ChunkFileError, SpecError
-from .common import add_object_args, print_json
+from .common import add_gripper_arg, add_object_args, print_json
 
 
 def register(sub) -> None:
@@ -43,6 +43,7 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, help="output Parquet file (with --poses)")
     p.add_argument("--spec", type=Path, help="simulation spec JSON (SimulationSpec.to_dict()); overrides the defaults")
     p.add_argument("--timestep", type=float, default=None, help="integration step [s] (default 0.002)")
+    add_gripper_arg(p, default=None)
     p.add_argument("--threads", type=int, default=1, help="rollout threads (results do not depend on it)")
     p.add_argument("--batch-size", type=int, default=64, help="grasps per rollout call")
     p.add_argument("--cache-dir", type=Path, default=None, help="convex decomposition cache (default ~/.cache/graspgrid/coacd)")
@@ -64,13 +65,15 @@ def sim_spec_from_args(args, acronym=None):
         spec = SimulationSpec.from_dict(acronym.simulation_spec)  # re-simulate as the exporting job did
     else:
         spec = SimulationSpec()
-    over = {}
+    over: dict[str, object] = {}
     for name in ("density", "friction"):
         v = getattr(args, name, None)
         if v is None and acronym is not None:
             v = getattr(acronym, name)
         if v is not None:
             over[name] = float(v)
+    if getattr(args, "gripper", None) is not None:
+        over["gripper"] = args.gripper
     if over:
         spec = SimulationSpec.from_dict({**spec.to_dict(), **over})
     if args.timestep is not None:

@@ -27,6 +27,17 @@ def add_grid_args(p: argparse.ArgumentParser, *, step=DEFAULT_STEP, level=DEFAUL
     p.add_argument("--step", type=float, default=step, help=f"lattice spacing [m] (default {step})")
     p.add_argument("--level", type=int, default=level, help=f"SO(3) Hopf grid level L, 72*8^L rotations (default {level})")
     p.add_argument("--chunk-size", type=int, default=chunk_size, help=f"grasp ids per chunk (default {chunk_size})")
+    add_gripper_arg(p)
+
+
+def add_gripper_arg(p: argparse.ArgumentParser, default: str | None = "franka_panda") -> None:
+    p.add_argument(
+        "--gripper",
+        default=default,
+        metavar="NAME|FILE",
+        help="built-in gripper (franka_panda, franka_panda_boxes, robotiq_2f85, umi_gripper) or a gripper file (.yaml)"
+        + (f" (default {default})" if default else ""),
+    )
 
 
 def object_from_args(args) -> GraspObject:
@@ -34,7 +45,7 @@ def object_from_args(args) -> GraspObject:
 
 
 def spec_from_args(args) -> GridSpec:
-    return GridSpec(step=args.step, so3_level=args.level, chunk_size=args.chunk_size)
+    return GridSpec(step=args.step, so3_level=args.level, chunk_size=args.chunk_size, gripper=args.gripper)
 
 
 def parse_chunk_selection(chunks: list[str] | None, all_chunks: bool, num_chunks: int) -> list[int]:

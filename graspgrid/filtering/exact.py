@@ -10,10 +10,12 @@ For each hand pose (hand frame in the object frame) the outcome is
 
 "Intersects the solid" is decided exactly:
 
-1. FCL tests the part (a box) against the triangles of the object's BVH. This sees
-   surfaces only, so in addition
-2. a part wholly inside the object (its centre is contained in the solid), and
-3. an object wholly inside a part (an object vertex lies in the box)
+1. FCL tests the part (a box, or a convex polytope as an FCL ``Convex``) against the
+   triangles of the object's BVH (GJK per triangle: a triangle wholly inside the part
+   counts). This sees the object's surface only, so in addition
+2. a part wholly inside the object (its centre, an interior point, is contained in the
+   solid), and
+3. an object wholly inside a part (an object vertex lies in the part)
    also count as intersecting.
 
 A vectorised pre-pass avoids FCL where the answer is certain: the object surface is
@@ -34,7 +36,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from ..gripper import Box, GripperDescription
+from ..gripper import Box, GripperDescription, Part
 from ..objects import GraspObject
 from ..transforms import quat_to_matrix
 
@@ -161,11 +163,11 @@ class FeasibilityFilter:
 
     # ------------------------------------------------------------- internals
 
-    def _intersects(self, box: Box, co: fcl.CollisionObject, p: np.ndarray, R: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """(len(idx),) bool: does the box, at poses idx, intersect the object's solid?"""
+    def _intersects(self, box: Part, co: fcl.CollisionObject, p: np.ndarray, R: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """(len(idx),) bool: does the part (a box or convex part), at poses idx, intersect the object's solid?"""
         c_local = np.asarray(box.center)
         centers = p[idx] + (R[idx] @ c_local)
-        radius = float(np.linalg.norm(box.half_extents))
+        radius = box.bounding_radius
         d, _ = self._tree.query(centers, distance_upper_bound=radius + self._h + 1e-9)
         far = np.isinf(d)  # provably no surface point inside the box's bounding sphere
         result = np.zeros(len(idx), dtype=bool)
@@ -186,8 +188,13 @@ class FeasibilityFilter:
         return result
 
 
-def _box_object(box: Box) -> fcl.CollisionObject:
-    return fcl.CollisionObject(fcl.Box(*box.size), fcl.Transform())
+def _box_object(part: Part) -> fcl.CollisionObject:
+    """The FCL object of a part, in the part's frame: hand-frame axes, origin at ``part.center``."""
+    if isinstance(part, Box):
+        return fcl.CollisionObject(fcl.Box(*part.size), fcl.Transform())
+    v, f = part.mesh_arrays()
+    v = v - np.asarray(part.center)
+    return fcl.CollisionObject(fcl.Convex(v, len(f), np.hstack([np.full((len(f), 1), 3), f]).ravel()), fcl.Transform())
 
 
 def outcome_counts(outcomes: np.ndarray) -> dict[str, int]:

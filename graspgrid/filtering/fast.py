@@ -8,10 +8,15 @@ on the same FCL objects with bit-identical transforms.
 
 Definitions (the reference's semantics)
 ---------------------------------------
-For one gripper box ``B`` (closing region, palm, finger: axis-aligned in the hand frame)
-at a pose, the reference's ``intersects(B)`` is
+For one gripper part ``B`` (closing region, palm, finger: an axis-aligned box or a convex
+polytope in the hand frame) at a pose, the reference's ``intersects(B)`` is
 
     FCL(B vs the surface triangles) OR contains(centre of B) OR (mesh vertex 0 in B),
+
+(the centre of a convex part is the mean of its vertices, an interior point). A convex
+part is certified through axis-aligned boxes (:meth:`ConvexPart.inner_boxes`, inside it,
+for *hit*; :meth:`ConvexPart.cover_boxes`, whose union holds it, for *clear*), one per slab
+along its longest axis; a box part is its own inner and cover box.
 
 and the outcome is ``collision`` if intersects(part) for some part (collision takes
 precedence), else ``feasible`` if intersects(region), else ``empty``. Touching counts
@@ -30,9 +35,9 @@ a 3-D summed-area table (integral image); a pose at position ``p`` puts the obje
 surface at ``W - R^T p``, so "samples inside B" is an axis-aligned box query, 8 table
 look-ups, for every lattice position at once (:mod:`graspgrid.filtering.sat`).
 
-* **hit**: a sample lies in a cell wholly inside ``B`` shrunk by ``DELTA``. That
+* **hit**: a sample lies in a cell wholly inside ``B`` (an inner box of it) shrunk by ``DELTA``. That
   surface point is at depth >= DELTA inside B, so FCL reports contact: intersects.
-* **clear**: no sample lies in any cell meeting ``B`` grown by ``cover + DELTA``. Then
+* **clear**: no sample lies in any cell meeting ``B`` (each cover box of it) grown by ``cover + DELTA``. Then
   no surface point is within DELTA of B (FCL: no contact; vertex 0 is a surface point,
   so not in B) and B is wholly inside or wholly outside the solid; intersects =
   contains(centre of B). That is read from an object-frame label grid: connected
@@ -65,7 +70,7 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
-from ..gripper import Box, GripperDescription
+from ..gripper import Box, GripperDescription, Part
 from ..objects import GraspObject
 from ..transforms import quat_to_matrix
 from .exact import FeasibilityFilter, Outcome
@@ -208,7 +213,7 @@ class FastFeasibilityFilter:
                 break
             Xl = X[:, live]
             st.box_tests += len(live)
-            hit = table.any_inner(Xl, part.lo + DELTA, part.hi - DELTA)
+            hit = self._part_hit(table, Xl, part)
             out[live[hit]] = Outcome.COLLISION
             live, Xl = live[~hit], Xl[:, ~hit]
             rest = self._rest_union[k]
@@ -229,7 +234,7 @@ class FastFeasibilityFilter:
             if len(todo) == 0:
                 continue
             st.box_tests += len(todo)
-            clear = ~table.any_outer(X[:, todo], part.lo - grow, part.hi + grow)
+            clear = self._part_clear(table, X[:, todo], part)
             cl = todo[clear]
             out[cl[self._centre_inside(part, P[cl], R)]] = Outcome.COLLISION
             band.append((k, part, todo[~clear]))
@@ -256,7 +261,29 @@ class FastFeasibilityFilter:
                 out[amb[self._reference(region, ref.region_object, P[amb], R)]] = Outcome.FEASIBLE
         return out
 
-    def _reference(self, box: Box, co: fcl.CollisionObject, P: np.ndarray, R: np.ndarray) -> np.ndarray:
+    def _part_hit(self, table: _SummedAreaTable, X: np.ndarray, part: Part) -> np.ndarray:
+        """(m,) bool: a sample lies DELTA deep in one of the part's inner boxes (the box itself for a box)."""
+        boxes = part.inner_boxes()
+        hit = table.any_inner(X, boxes[0].lo + DELTA, boxes[0].hi - DELTA)
+        for b in boxes[1:]:
+            rest = np.flatnonzero(~hit)
+            if len(rest) == 0:
+                break
+            hit[rest] = table.any_inner(X[:, rest], b.lo + DELTA, b.hi - DELTA)
+        return hit
+
+    def _part_clear(self, table: _SummedAreaTable, X: np.ndarray, part: Part) -> np.ndarray:
+        """(m,) bool: no sample meets any of the part's cover boxes grown by cover + DELTA (the box itself for a box)."""
+        boxes = part.cover_boxes()
+        clear = ~table.any_outer(X, boxes[0].lo - self._grow, boxes[0].hi + self._grow)
+        for b in boxes[1:]:
+            ok = np.flatnonzero(clear)
+            if len(ok) == 0:
+                break
+            clear[ok] = ~table.any_outer(X[:, ok], b.lo - self._grow, b.hi + self._grow)
+        return clear
+
+    def _reference(self, box: Part, co: fcl.CollisionObject, P: np.ndarray, R: np.ndarray) -> np.ndarray:
         """The reference's intersects(box) at poses P (m,3) of rotation R (3,3): the band.
 
         The same FCL call as :meth:`FeasibilityFilter._intersects`, on the same objects
@@ -289,7 +316,7 @@ class FastFeasibilityFilter:
             result[free] = inside | box.contains(v_local)
         return result
 
-    def _centre_inside(self, box: Box, P: np.ndarray, R: np.ndarray) -> np.ndarray:
+    def _centre_inside(self, box: Part, P: np.ndarray, R: np.ndarray) -> np.ndarray:
         """contains(centre of box) at poses P (m,3), rotation R (3,3), where the box keeps DELTA off the surface."""
         return self._labels.contains(P + R @ np.asarray(box.center))
 

@@ -3,10 +3,11 @@
 Sampler poses are all different, so the per-orientation bulk certificates of
 :mod:`graspgrid.filtering.fast` do not apply and every near-surface box goes to FCL.
 :class:`CertifiedFilter` proves many *collisions* first, vectorised: each solid part
-(palm, fingers) is covered by a few balls inscribed in the box shrunk by ``DELTA``; if a
+(palm, fingers) is covered by a few balls inscribed in its inner boxes (the box itself, or
+boxes inside a convex part: :meth:`~graspgrid.gripper.ConvexPart.inner_boxes`) shrunk by ``DELTA``; if a
 surface sample (a vertex of a midpoint subdivision of the mesh: a point of the surface)
 lies in such a ball, it lies in the part at depth >= DELTA, so the triangle through it
-meets the box and FCL — hence the reference filter — reports contact: the outcome is
+meets the part and FCL — hence the reference filter — reports contact: the outcome is
 ``collision`` (collision takes precedence over everything). One KD-tree query per ball
 and pose (k = 1 with a distance bound). All other poses go to the wrapped filter, so
 outcomes equal the reference filter's exactly; the certificates only save FCL calls.
@@ -57,7 +58,13 @@ class CertifiedFilter:
         v, _ = trimesh.remesh.subdivide_to_size(obj.mesh.vertices, obj.mesh.faces, max_edge=SAMPLE_EDGE)
         pts = np.asarray(v, np.float64)
         self._tree = cKDTree(pts)
-        self._balls = [inscribed_balls(part.lo, part.hi) for part in gripper.collision_parts]
+        self._balls = [inscribed_balls(b.lo, b.hi) for part in gripper.collision_parts for b in part.inner_boxes()]
+        for part in gripper.collision_parts:  # every ball DELTA deep inside its convex part (the halfspaces say so)
+            A, b = part.halfspaces()
+            for box in part.inner_boxes():
+                c, r = inscribed_balls(box.lo, box.hi)
+                if not np.all(c @ A.T + r <= b - DELTA + 1e-12):
+                    raise AssertionError(f"an inscribed ball of {part.name!r} leaves the part")
         self._centres = np.concatenate([c for c, _ in self._balls])  # (B,3) in the hand frame
         self._radii = np.concatenate([np.full(len(c), r) for c, r in self._balls])  # (B,)
         self._build_grid(pts, float(self._radii.max()))

@@ -1,13 +1,15 @@
 """An independent feasibility check for testing the FCL filter: dense surface points, no FCL.
 
-For each gripper box (and the closing region) at a pose, it answers True / False /
-None (undecided) to "does the box meet the object's solid?":
+For each gripper part (a box or a convex polytope, and the closing region) at a pose, it
+answers True / False / None (undecided) to "does the part meet the object's solid?", from
+the part's halfspaces {x : A x <= b} alone (no FCL, no GJK):
 
-* True  — a point sampled *on the object surface* lies strictly inside the box;
-* False — no surface point lies within the box inflated by the sampling spacing s
-  (so the box cannot meet the surface: every surface point is within s of a
-  sample), the box centre is outside the solid (pure-numpy ray-parity test,
-  not the embree one the filter uses), and the object is not inside the box;
+* True  — a point sampled *on the object surface* lies strictly inside the part;
+* False — no surface point lies within the part's halfspaces relaxed by the sampling
+  spacing s (a superset of the part grown by s, so the part cannot meet the surface:
+  every surface point is within s of a sample), the part's centre is outside the solid
+  (pure-numpy ray-parity test, not the embree one the filter uses), and the object is
+  not inside the part;
 * None  — anything in between (the surface passes within s of the box boundary).
 """
 
@@ -17,7 +19,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from graspgrid.gripper import Box, GripperDescription
+from graspgrid.gripper import GripperDescription, Part
 from graspgrid.transforms import quat_to_matrix
 
 
@@ -32,21 +34,23 @@ class IndependentCheck:
         self.ray = trimesh.ray.ray_triangle.RayMeshIntersector(mesh)
         self.gripper = gripper
 
-    def _box(self, box: Box, p: np.ndarray, R: np.ndarray) -> np.ndarray:
+    def _box(self, box: Part, p: np.ndarray, R: np.ndarray) -> np.ndarray:
         n = len(p)
         out = np.full(n, None, dtype=object)
         center = p + np.einsum("nij,j->ni", R, np.asarray(box.center))
-        r = float(np.linalg.norm(box.half_extents)) + self.s
+        r = box.bounding_radius + self.s
+        A, b = box.halfspaces()  # the part (a box or a convex polytope) is {x : A x <= b}, |A_i| = 1
         needs_contain = []
         for i in range(n):
             idx = self.tree.query_ball_point(center[i], r)  # one pose at a time: memory stays bounded
             if idx:
                 local = (self.points[idx] - p[i]) @ R[i]  # object points in the hand frame
-                if np.any(np.all((local > box.lo + 1e-9) & (local < box.hi - 1e-9), axis=1)):
+                depth = (local @ A.T - b).max(axis=1)  # < 0 inside the part, > s farther than s from it
+                if np.any(depth < -1e-9):
                     out[i] = True
                     continue
-                if np.any(np.all((local >= box.lo - self.s) & (local <= box.hi + self.s), axis=1)):
-                    continue  # undecided: surface within s of the box
+                if np.any(depth <= self.s):
+                    continue  # undecided: surface within s of the part
             needs_contain.append(i)
         if needs_contain:
             ids = np.asarray(needs_contain)

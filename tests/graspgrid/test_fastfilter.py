@@ -16,7 +16,7 @@ from graspgrid.catalog import resolve_object
 from graspgrid.filtering.fast import COVER_FACTOR, MIN_GROUP, FastFeasibilityFilter
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome, outcome_counts
 from graspgrid.grid import GridPlan, GridSpec
-from graspgrid.gripper import franka_panda
+from graspgrid.gripper import franka_panda, get_gripper
 from graspgrid.objects import load_object
 from graspgrid.transforms import xyzw_to_wxyz
 
@@ -43,9 +43,9 @@ def _plate():
     return _obj(trimesh.creation.box(extents=(0.16, 0.05, 0.002)), "plate")
 
 
-def _grid_orientations(obj, n, seed, level=3, step=0.005):
+def _grid_orientations(obj, n, seed, level=3, step=0.005, gripper="franka_panda"):
     """(positions, quats) of all lattice positions of n random orientations of the grid."""
-    plan = GridPlan.build(obj.bounds, GridSpec(step=step, so3_level=level))
+    plan = GridPlan.build(obj.bounds, GridSpec(step=step, so3_level=level, gripper=gripper))
     rng = np.random.default_rng(seed)
     ps, qs = [], []
     for o in rng.choice(plan.num_orientations, n, replace=False):
@@ -73,22 +73,29 @@ def _assert_same(obj, p, q, fast=None, exact=None):
 @pytest.mark.parametrize(
     "make,n_orient", [(lambda: resolve_object("builtin:box"), 4), (_cup, 3), (_plate, 4)], ids=["box", "cup", "plate"]
 )
-def test_grid_orientations_agree_exactly(make, n_orient):
-    obj = make()
-    p, q = _grid_orientations(obj, n_orient, seed=11)
-    r, fast = _assert_same(obj, p, q)
+@pytest.mark.parametrize("gripper", ["franka_panda", "franka_panda_boxes", "umi_gripper", "robotiq_2f85"])
+def test_grid_orientations_agree_exactly(make, n_orient, gripper):
+    obj, g = make(), get_gripper(gripper)
+    p, q = _grid_orientations(obj, n_orient, seed=11, gripper=gripper)
+    exact = FeasibilityFilter(obj, g)
+    r, fast = _assert_same(obj, p, q, FastFeasibilityFilter(obj, g, reference=exact), exact)
     assert fast.stats.reference_poses == 0
     counts = outcome_counts(r)
     assert counts["collision"] > 0 and counts["empty"] > 0, counts
 
 
-def test_the_fast_path_decides_almost_everything_in_bulk():
+# the band (poses a certificate cannot decide) is wider for convex parts, certified through boxes
+BAND_LIMIT = {"franka_panda": 0.2, "franka_panda_boxes": 0.15}
+
+
+@pytest.mark.parametrize("gripper", sorted(BAND_LIMIT))
+def test_the_fast_path_decides_almost_everything_in_bulk(gripper):
     obj = _cup()
     p, q = _grid_orientations(obj, 2, seed=5)
-    fast = FastFeasibilityFilter(obj, G)
+    fast = FastFeasibilityFilter(obj, get_gripper(gripper))
     fast.classify(p, q)
     assert fast.stats.reference_poses == 0
-    assert fast.stats.band_total() < 0.15 * len(p), fast.stats
+    assert fast.stats.band_total() < BAND_LIMIT[gripper] * len(p), fast.stats
 
 
 def _touching_offsets(touch: float) -> np.ndarray:

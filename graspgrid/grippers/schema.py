@@ -1,0 +1,295 @@
+"""The gripper file format (YAML), validated by pydantic, and its conversion to a GripperDescription.
+
+A gripper file describes one parallel-jaw gripper in its *open* pose::
+
+    format: graspgrid-gripper/1
+    name: my_gripper                 # 1-64 of [A-Za-z0-9_-]
+    scale: 1.0                       # file units -> metres (0.001 for millimetres)
+    frame:                           # where the hand frame is, in file coordinates
+      origin: [0, 0, 0]              #   hand base
+      approach: [0, 0, 1]            #   approach axis (becomes +z)
+      closing: [1, 0, 0]             #   from the right finger to the left one (becomes +x)
+    tcp: [0, 0, 0.1034]              # tool centre point (must lie between the pads)
+    parts:                           # convex collision parts, each a box, a mesh file or inline vertices
+      - {name: palm, body: palm, box: {lo: [...], hi: [...]}}
+      - {name: left_finger, body: left_finger, mesh: left.stl}        # path relative to this file
+      - {name: right_finger, body: right_finger, vertices: [[x, y, z], ...]}   # convex hull of the points
+    pads:                            # the contact faces, as boxes on a finger part's inner face
+      left: {part: left_finger, lo: [...], hi: [...]}
+      right: {part: right_finger, lo: [...], hi: [...]}
+    kinematics: {type: prismatic, travel: 0.04}         # each finger's stroke [file units]
+    # or {type: linkage, joints: [...], pad_path: [[x, y, z], ...]}  left pad centre, open -> closed
+    max_opening: 0.08                # checked against the pads' distance (1 mm)
+    grasp_force: 70                  # [N]
+    closing_speed: 0.05              # [m/s], optional
+    masses: {hand: 0.73, finger: 0.015}   # [kg]
+    simulation: {model: generated}   # or {model: mjcf, mjcf: gripper.xml}
+
+Unknown keys are errors. Every check that fails raises :class:`~graspgrid.errors.SpecError`
+naming the field: fingers that overlap when open, a zero or negative opening, a mesh part
+that is not closed or not convex, pads outside their finger, pads that are not mirror images.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError
+
+from ..errors import SpecError
+from ..gripper import Box, ConvexPart, GripperDescription, Part
+
+FORMAT = "graspgrid-gripper/1"
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+NAME_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
+CONVEX_TOLERANCE = 1e-3  # a mesh part's volume must be within 0.1 % of its hull's
+PAD_TOLERANCE = 1e-3  # m: a pad must lie within 1 mm of its finger's bounding box
+MAX_VERTICES = 4096  # per part (inline or mesh)
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class BoxSpec(_Strict):
+    lo: Vec3
+    hi: Vec3
+
+
+class PartSpec(_Strict):
+    name: str = Field(pattern=NAME_PATTERN)
+    body: Literal["palm", "left_finger", "right_finger"]
+    box: BoxSpec | None = None
+    mesh: str | None = Field(None, max_length=256)
+    vertices: list[Vec3] | None = Field(None, min_length=4, max_length=MAX_VERTICES)
+
+
+class FrameSpec(_Strict):
+    origin: Vec3 = [0.0, 0.0, 0.0]
+    approach: Vec3 = [0.0, 0.0, 1.0]
+    closing: Vec3 = [1.0, 0.0, 0.0]
+
+
+class PadSpec(_Strict):
+    part: str
+    lo: Vec3
+    hi: Vec3
+
+
+class PadsSpec(_Strict):
+    left: PadSpec
+    right: PadSpec
+
+
+class PrismaticSpec(_Strict):
+    type: Literal["prismatic"]
+    travel: PositiveFloat
+
+
+class LinkageSpec(_Strict):
+    type: Literal["linkage"]
+    joints: list[str] = Field(default_factory=list, max_length=32)
+    pad_path: list[Vec3] = Field(min_length=2, max_length=1024)
+
+
+class MassesSpec(_Strict):
+    hand: PositiveFloat
+    finger: PositiveFloat
+
+
+class SimulationModelSpec(_Strict):
+    model: Literal["generated", "mjcf"] = "generated"
+    mjcf: str | None = None
+
+
+class GripperFile(_Strict):
+    format: Literal["graspgrid-gripper/1"]
+    name: str = Field(pattern=NAME_PATTERN)
+    description: str = ""
+    source: str = ""
+    scale: PositiveFloat = 1.0
+    frame: FrameSpec = FrameSpec()
+    tcp: Vec3
+    parts: list[PartSpec] = Field(min_length=2, max_length=64)
+    pads: PadsSpec
+    kinematics: Annotated[Union[PrismaticSpec, LinkageSpec], Field(discriminator="type")]
+    max_opening: float
+    grasp_force: PositiveFloat
+    closing_speed: PositiveFloat | None = None
+    masses: MassesSpec
+    simulation: SimulationModelSpec = SimulationModelSpec()
+
+
+def parse_gripper_file(data: object) -> GripperFile:
+    """The validated file contents of ``data`` (a parsed YAML mapping); SpecError naming the field."""
+    try:
+        return GripperFile.model_validate(data)
+    except ValidationError as e:
+        first = e.errors()[0]
+        where = ".".join(str(x) for x in first["loc"]) or "(file)"
+        raise SpecError(f"gripper file: {where}: {first['msg']}") from None
+
+
+class _Frame:
+    """File coordinates -> hand frame: x_h = scale * R (x_f - origin)."""
+
+    def __init__(self, f: FrameSpec, scale: float):
+        ez, ex = np.asarray(f.approach, float), np.asarray(f.closing, float)
+        if np.linalg.norm(ez) < 1e-12 or np.linalg.norm(ex) < 1e-12:
+            raise SpecError("gripper file: frame: approach and closing must be non-zero vectors")
+        ez, ex = ez / np.linalg.norm(ez), ex / np.linalg.norm(ex)
+        if abs(ez @ ex) > 1e-6:
+            raise SpecError("gripper file: frame: approach and closing must be perpendicular")
+        self.R = np.vstack([ex, np.cross(ez, ex), ez])  # rows: the hand axes in file coordinates
+        self.origin, self.scale = np.asarray(f.origin, float), float(scale)
+        # a signed permutation keeps boxes axis-aligned
+        self.keeps_boxes = bool(np.allclose(np.abs(self.R), np.round(np.abs(self.R)), atol=1e-12))
+
+    def points(self, p) -> np.ndarray:
+        return self.scale * (np.asarray(p, float).reshape(-1, 3) - self.origin) @ self.R.T
+
+    def box(self, name: str, lo, hi) -> Part:
+        c = self.points(np.array(np.meshgrid(*zip(lo, hi), indexing="ij")).reshape(3, -1).T)
+        if self.keeps_boxes:
+            return Box.from_bounds(name, tuple(np.round(c.min(0), 12)), tuple(np.round(c.max(0), 12)))
+        return ConvexPart.from_points(name, c)
+
+
+def _mesh_part(spec: PartSpec, base_dir: Path | None, meshes: dict[str, bytes] | None, frame: _Frame) -> ConvexPart:
+    import io
+
+    import trimesh
+
+    where = f"parts.{spec.name}.mesh"
+    name = spec.mesh or ""
+    if meshes is not None and name in meshes:
+        data, ext = meshes[name], Path(name).suffix.lstrip(".").lower()
+    else:
+        if base_dir is None:
+            raise SpecError(f"gripper file: {where}: mesh {name!r} was not supplied")
+        path = (base_dir / name).resolve()
+        if not path.is_file():
+            raise SpecError(f"gripper file: {where}: no mesh file {str(path)!r}")
+        data, ext = path.read_bytes(), path.suffix.lstrip(".").lower()
+    try:
+        m = trimesh.load(io.BytesIO(data), file_type=ext, force="mesh", process=True)
+    except Exception as e:  # trimesh raises many types for bad files
+        raise SpecError(f"gripper file: {where}: unreadable mesh ({e.__class__.__name__}: {e})") from None
+    if len(m.faces) == 0 or len(m.vertices) > 4 * MAX_VERTICES:
+        raise SpecError(f"gripper file: {where}: a part mesh needs 1..{4 * MAX_VERTICES} vertices")
+    if not m.is_watertight:
+        raise SpecError(f"gripper file: {where}: the part mesh is not closed (watertight)")
+    hull_volume = float(m.convex_hull.volume)
+    if hull_volume <= 0 or abs(abs(float(m.volume)) - hull_volume) > CONVEX_TOLERANCE * hull_volume:
+        raise SpecError(
+            f"gripper file: {where}: the part mesh is not convex (volume {abs(m.volume):.3e} vs hull {hull_volume:.3e}); "
+            "split it into convex parts"
+        )
+    return ConvexPart.from_points(spec.name, frame.points(m.vertices))
+
+
+def _part(spec: PartSpec, base_dir, meshes, frame: _Frame) -> Part:
+    given = [k for k in ("box", "mesh", "vertices") if getattr(spec, k) is not None]
+    if len(given) != 1:
+        raise SpecError(f"gripper file: parts.{spec.name}: give exactly one of box, mesh, vertices (got {given or 'none'})")
+    try:
+        if spec.box is not None:
+            return frame.box(spec.name, spec.box.lo, spec.box.hi)
+        if spec.vertices is not None:
+            return ConvexPart.from_points(spec.name, frame.points(spec.vertices))
+    except ValueError as e:
+        raise SpecError(f"gripper file: parts.{spec.name}: {e}") from None
+    return _mesh_part(spec, base_dir, meshes, frame)
+
+
+def _overlap(a: Part, b: Part) -> bool:
+    """Do two parts share interior points? (FCL on their convex shapes; bounding boxes first.)"""
+    import fcl
+
+    if np.any(np.minimum(a.hi, b.hi) - np.maximum(a.lo, b.lo) <= 0):
+        return False
+    cos = []
+    for p in (a, b):
+        v, f = p.mesh_arrays()
+        shape = fcl.Convex(v, len(f), np.hstack([np.full((len(f), 1), 3), f]).ravel())
+        cos.append(fcl.CollisionObject(shape, fcl.Transform()))
+    return fcl.collide(cos[0], cos[1], fcl.CollisionRequest(), fcl.CollisionResult()) > 0
+
+
+def build_description(
+    f: GripperFile, base_dir: Path | None = None, meshes: dict[str, bytes] | None = None
+) -> GripperDescription:
+    """The GripperDescription of a validated file; mesh paths relative to ``base_dir`` or from ``meshes``."""
+    frame = _Frame(f.frame, f.scale)
+    names = [p.name for p in f.parts]
+    if len(set(names)) != len(names):
+        raise SpecError("gripper file: parts: part names must be unique")
+    built = {p.name: _part(p, base_dir, meshes, frame) for p in f.parts}
+    body = {p.name: p.body for p in f.parts}
+    sides = {}
+    for side in ("left", "right"):
+        pad = getattr(f.pads, side)
+        if body.get(pad.part) != f"{side}_finger":
+            raise SpecError(f"gripper file: pads.{side}.part: {pad.part!r} is not a part of body {side}_finger")
+        sides[side] = (built[pad.part], frame.box(f"{side}_pad", pad.lo, pad.hi))
+    left, right = (b.name for b, _ in sides.values())
+    palm = tuple(built[n] for n in names if body[n] == "palm")
+    left_links = tuple(built[n] for n in names if body[n] == "left_finger" and n != left)
+    right_links = tuple(built[n] for n in names if body[n] == "right_finger" and n != right)
+
+    for side, (part, pad) in sides.items():
+        if (pad.lo[0] + pad.hi[0]) / 2 * (1 if side == "left" else -1) <= 0:
+            raise SpecError(f"gripper file: pads.{side}: the {side} pad must lie at {'+' if side == 'left' else '-'}x (the closing axis)")
+        if np.any(pad.lo < part.lo - PAD_TOLERANCE) or np.any(pad.hi > part.hi + PAD_TOLERANCE):
+            raise SpecError(f"gripper file: pads.{side}: the pad lies outside its finger part {part.name!r}")
+    (lp, lpad), (rp, rpad) = sides["left"], sides["right"]
+    if not (np.allclose(lpad.lo[1:], rpad.lo[1:], atol=1e-6) and np.allclose(lpad.hi[1:], rpad.hi[1:], atol=1e-6)):
+        raise SpecError("gripper file: pads: the two pads must be mirror images (the same y and z ranges in the hand frame)")
+    for a in (lp, *left_links):
+        for b in (rp, *right_links):
+            if _overlap(a, b):
+                raise SpecError(f"gripper file: parts: fingers overlap when open ({a.name!r} and {b.name!r})")
+    opening = float(lp.lo[0] - rp.hi[0])
+    if opening <= 0:
+        raise SpecError(f"gripper file: max_opening: the open fingers leave no gap between the pad parts ({opening:.4g} m)")
+    if abs(opening - f.scale * f.max_opening) > 1e-3:
+        raise SpecError(f"gripper file: max_opening: {f.scale * f.max_opening:.4g} m stated, the pad parts are {opening:.4g} m apart")
+    pad_y = (float(lpad.lo[1]), float(lpad.hi[1]))
+    pad_z = (float(lpad.lo[2]), float(lpad.hi[2]))
+    tcp = frame.points(f.tcp)[0]
+    if abs(tcp[0]) > opening / 2 or not (pad_y[0] - 1e-3 <= tcp[1] <= pad_y[1] + 1e-3) or not (pad_z[0] - 1e-3 <= tcp[2] <= pad_z[1] + 1e-3):
+        raise SpecError(f"gripper file: tcp: {tcp.round(5).tolist()} (hand frame) does not lie between the pads")
+
+    swept, path = None, ()
+    if isinstance(f.kinematics, PrismaticSpec):
+        travel = f.scale * f.kinematics.travel
+    else:
+        centres = frame.points(f.kinematics.pad_path)
+        shift = centres - centres[0]
+        mirrored = shift * [-1.0, 1.0, 1.0]  # the right pad moves as the left one's mirror image in x
+        lo = np.minimum((lpad.lo + shift).min(0), (rpad.lo + mirrored).min(0))
+        hi = np.maximum((lpad.hi + shift).max(0), (rpad.hi + mirrored).max(0))
+        swept = Box.from_bounds("closing_region", tuple(lo), tuple(hi))
+        travel = float(abs(shift[-1, 0]))
+        path = tuple(tuple(float(x) for x in c) for c in centres)
+    return GripperDescription(
+        name=f.name,
+        palm=palm,
+        left_finger=lp,
+        right_finger=rp,
+        pad_y=pad_y,
+        pad_z=pad_z,
+        finger_travel=float(travel),
+        max_grasp_force=float(f.grasp_force),
+        hand_mass=float(f.masses.hand),
+        finger_mass=float(f.masses.finger),
+        notes=(f.description + (" Source: " + f.source if f.source else "")).strip(),
+        left_links=left_links,
+        right_links=right_links,
+        kinematics=f.kinematics.type,
+        closing_speed=float(f.closing_speed or 0.0),
+        swept_region=swept,
+        pad_path=path,
+    )
