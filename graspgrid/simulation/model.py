@@ -59,7 +59,7 @@ import mujoco
 import numpy as np
 
 from ..errors import MeshError
-from ..gripper import Box, GripperDescription, get_gripper
+from ..gripper import ConvexPart, GripperDescription, LinkageSimulationUnsupported, Part, get_gripper
 from ..objects import GraspObject
 from ..transforms import matrix_to_quat
 from .decomposition import Decomposition, decompose
@@ -131,6 +131,11 @@ def build_model(
     """Compile the gripper-and-object model of ``obj`` (decomposing it if needed)."""
     spec = spec or SimulationSpec()
     gripper = get_gripper(spec.gripper)
+    if gripper.kinematics != "prismatic":
+        raise LinkageSimulationUnsupported(
+            f"gripper {gripper.name!r}: linkage simulation not supported yet (its filter and grid work; "
+            "simulate a prismatic gripper such as franka_panda or umi_gripper)"
+        )
     dec = decomposition or decompose(obj.mesh, spec.decomposition, cache_dir=cache_dir)
     xml = model_xml(obj, spec, gripper, dec)
     try:
@@ -148,9 +153,34 @@ def _f(*vals) -> str:
     return " ".join(repr(float(v)) for v in vals)
 
 
-def _box_geom(box: Box, name: str, body_offset=(0.0, 0.0, 0.0)) -> str:
+def _box_geom(box: Part, name: str, body_offset=(0.0, 0.0, 0.0)) -> str:
+    """A hand geom for a gripper part: a box geom, or a mesh geom on the part's asset (:func:`_part_mesh_asset`)."""
+    if isinstance(box, ConvexPart):
+        return f'<geom name="{name}" type="mesh" mesh="{name}_mesh" pos="{_f(*(-np.asarray(body_offset)))}" class="hand"/>'
     c = np.asarray(box.center) - np.asarray(body_offset)
     return f'<geom name="{name}" type="box" pos="{_f(*c)}" size="{_f(*box.half_extents)}" class="hand"/>'
+
+
+def _part_mesh_asset(part: ConvexPart, name: str) -> str:
+    """The mesh asset of a convex gripper part (hand-frame vertices: the hand and finger bodies sit at the origin)."""
+    v, f = part.mesh_arrays()
+    return f'<mesh name="{name}_mesh" vertex="{_f(*v.ravel())}" face="{" ".join(str(int(x)) for x in f.ravel())}"/>'
+
+
+def _hand_geoms(gripper: GripperDescription) -> tuple[list[str], list[str], dict[str, list[str]]]:
+    """(mesh assets, palm geoms, finger geoms per side) of every collision part."""
+    assets: list[str] = []
+    named = [(b, f"palm{i}") for i, b in enumerate(gripper.palm)]
+    sides: dict[str, list[str]] = {}
+    for side in ("left", "right"):
+        parts = gripper.finger_parts(side)
+        names = [f"{side}_finger_geom"] + [f"{side}_link{i}" for i in range(1, len(parts))]
+        named += list(zip(parts, names))
+        sides[side] = [_box_geom(p, n) for p, n in zip(parts, names)]
+    for part, name in named:
+        if isinstance(part, ConvexPart):
+            assets.append(_part_mesh_asset(part, name))
+    return assets, [_box_geom(b, n) for b, n in named[: len(gripper.palm)]], sides
 
 
 def _box_inertia(mass: float, half: np.ndarray) -> np.ndarray:
@@ -166,8 +196,7 @@ def _object_inertial(obj: GraspObject, density: float) -> str:
     # keep the tensor positive definite after rounding (thin objects)
     I = 0.5 * (I + I.T)
     return (  # at the body origin: the body frame is the centre of mass (module docstring)
-        f'<inertial pos="0 0 0" mass="{_f(mass)}" '
-        f'fullinertia="{_f(I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])}"/>'
+        f'<inertial pos="0 0 0" mass="{_f(mass)}" fullinertia="{_f(I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])}"/>'
     )
 
 
@@ -194,11 +223,12 @@ def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescriptio
     travel = gripper.finger_travel
 
     meshes, geoms = [], []
+    part_assets, palm_list, finger_geoms = _hand_geoms(gripper)
+    meshes.extend(part_assets)
     com = np.asarray(obj.mass_properties.center_of_mass, np.float64)
     for i, (v, f) in enumerate(dec.hulls):
         meshes.append(
-            f'<mesh name="hull{i}" inertia="convex" vertex="{_f(*(v - com).ravel())}" '
-            f'face="{" ".join(str(int(x)) for x in f.ravel())}"/>'
+            f'<mesh name="hull{i}" inertia="convex" vertex="{_f(*(v - com).ravel())}" face="{" ".join(str(int(x)) for x in f.ravel())}"/>'
         )
         geoms.append(f'<geom name="object_hull{i}" type="mesh" mesh="hull{i}" class="object"/>')
 
@@ -212,16 +242,16 @@ def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescriptio
         <joint name="{side}" type="slide" axis="{_f(axis, 0, 0)}" range="0 {travel!r}" limited="true"
                damping="{damping!r}" armature="{spec.finger_armature!r}"
                solreflimit="{solref}" solimplimit="{solimp}"/>
-        {_box_geom(box, side + "_finger_geom")}
+        {(chr(10) + "        ").join(finger_geoms[side])}
       </body>"""
         )
 
-    palm_geoms = "\n      ".join(_box_geom(b, f"palm{i}") for i, b in enumerate(gripper.palm))
+    palm_geoms = "\n      ".join(palm_list)
     fr = spec.friction
     return f"""<mujoco model="graspgrid_{gripper.name}_{obj.object_id}">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
   <option timestep="{spec.timestep!r}" gravity="0 0 0" integrator="implicitfast" cone="{spec.cone}">
-    <flag autoreset="disable"{'' if spec.multiccd else ' multiccd="disable"'}/>
+    <flag autoreset="disable"{"" if spec.multiccd else ' multiccd="disable"'}/>
   </option>
   <size memory="8M"/>
   <default>
@@ -276,11 +306,7 @@ def _controls(spec: SimulationSpec, m: mujoco.MjModel) -> np.ndarray:
     u[:, 0] = u[:, 1] = 1.0  # fingers squeeze from the first step to the end
     dt = spec.timestep
     t_lin = np.arange(n_lin) * dt
-    u[n_close : n_close + n_lin, 2] = 0.5 * spec.linear_shake_amplitude * (
-        1 - np.cos(2 * math.pi * spec.linear_shake_frequency * t_lin)
-    )
+    u[n_close : n_close + n_lin, 2] = 0.5 * spec.linear_shake_amplitude * (1 - np.cos(2 * math.pi * spec.linear_shake_frequency * t_lin))
     t_ang = np.arange(n_ang) * dt
-    u[n_close + n_lin :, 3] = 0.5 * spec.angular_shake_amplitude * (
-        1 - np.cos(2 * math.pi * spec.angular_shake_frequency * t_ang)
-    )
+    u[n_close + n_lin :, 3] = 0.5 * spec.angular_shake_amplitude * (1 - np.cos(2 * math.pi * spec.angular_shake_frequency * t_ang))
     return u

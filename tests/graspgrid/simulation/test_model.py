@@ -20,8 +20,14 @@ def test_model_geometry_is_the_gripper_description(box, sim_cache):
     mujoco.mj_forward(m, d)
     for b, name in [(g.palm[0], "palm0"), (g.left_finger, "left_finger_geom"), (g.right_finger, "right_finger_geom")]:
         i = _geom(m, name)
-        assert np.allclose(m.geom_size[i], b.half_extents)
-        assert np.allclose(d.geom_xpos[i], b.center)  # open fingers, hand at the origin
+        if m.geom_type[i] == mujoco.mjtGeom.mjGEOM_MESH:  # convex parts: the mesh's vertices are the part's
+            mid = m.geom_dataid[i]
+            v = m.mesh_vert[m.mesh_vertadr[mid] : m.mesh_vertadr[mid] + m.mesh_vertnum[mid]]
+            world = v @ d.geom_xmat[i].reshape(3, 3).T + d.geom_xpos[i]  # open fingers, hand at the origin
+            assert np.allclose(world.min(0), b.lo, atol=1e-6) and np.allclose(world.max(0), b.hi, atol=1e-6), name
+        else:
+            assert np.allclose(m.geom_size[i], b.half_extents)
+            assert np.allclose(d.geom_xpos[i], b.center)  # open fingers, hand at the origin
     for side in ("left", "right"):
         j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, side)
         assert np.allclose(m.jnt_range[j], [0.0, g.finger_travel])
@@ -34,7 +40,7 @@ def test_model_geometry_is_the_gripper_description(box, sim_cache):
 def test_fingers_close_to_travel(box, sim_cache):
     """Fully closed (joint at travel) the pads meet: opening max_opening - 2 * travel = 0."""
     g = franka_panda()
-    assert abs(g.max_opening - 2 * g.finger_travel) < 1e-9
+    assert abs(g.max_opening - 2 * g.finger_travel) < 3e-4  # the real fingers' inner faces: 0.13 mm inside the stroke
 
 
 def test_object_mass_uses_spec_density(box, sim_cache):
@@ -64,7 +70,7 @@ def test_controls_follow_the_protocol():
     from graspgrid.simulation.model import _controls
 
     spec = SimulationSpec()
-    n_close, n_lin, n_ang = spec.phase_steps
+    n_close, n_lin, _n_ang = spec.phase_steps
 
     class _M:
         nu = 4
