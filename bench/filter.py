@@ -18,7 +18,7 @@ divided by the measured fast-path rate (mean over the benchmarked poses) = core-
 
 The last line printed is one JSON object (``skipped`` without the YCB meshes). Usage::
 
-    .venv/bin/python bench/filter.py [--orientations 50] [--objects 025_mug 035_power_drill]
+    .venv/bin/python bench/filter.py [--orientations 50] [--objects 025_mug 035_power_drill] [--gripper NAME|FILE]
 """
 
 from __future__ import annotations
@@ -52,9 +52,9 @@ class _NoPrepassTree:
         return np.zeros(len(x)), None
 
 
-def bench_object(name: str, n_orient: int, pure_every: int, seed: int) -> dict:
+def bench_object(name: str, n_orient: int, pure_every: int, seed: int, gripper_name: str = "franka_panda") -> dict:
     obj = resolve_object(f"ycb:{name}")
-    spec = GridSpec()
+    spec = GridSpec(gripper=gripper_name)
     gripper = spec.gripper_description()
     plan = GridPlan.build(obj.bounds, spec)
     t = time.perf_counter()
@@ -116,8 +116,8 @@ def bench_object(name: str, n_orient: int, pure_every: int, seed: int) -> dict:
     }
 
 
-def grid_totals() -> dict[str, int]:
-    spec = GridSpec()
+def grid_totals(gripper_name: str = "franka_panda") -> dict[str, int]:
+    spec = GridSpec(gripper=gripper_name)
     return {n: GridPlan.build(resolve_object(f"ycb:{n}").bounds, spec).total for n in YCB_VIDEO_OBJECTS}
 
 
@@ -127,6 +127,7 @@ def main(argv=None) -> int:
     ap.add_argument("--orientations", type=int, default=50)
     ap.add_argument("--pure-every", type=int, default=5, help="time pure per-pose FCL on every k-th orientation (0: never)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--gripper", default="franka_panda", help="built-in gripper name or gripper file (default franka_panda)")
     ap.add_argument("--no-projection", action="store_true", help="skip the 21-object core-hour projection (loads all 21 meshes)")
     a = ap.parse_args(argv)
     try:
@@ -138,7 +139,7 @@ def main(argv=None) -> int:
 
     per = []
     for name in a.objects:
-        r = bench_object(name, a.orientations, a.pure_every, a.seed)
+        r = bench_object(name, a.orientations, a.pure_every, a.seed, a.gripper)
         print(json.dumps(r), flush=True)
         per.append(r)
     poses = sum(r["poses"] for r in per)
@@ -157,11 +158,12 @@ def main(argv=None) -> int:
         "pure_fcl_poses_per_s": round(pure_poses / tp, 1) if tp else None,
         "speedup_vs_pure_fcl": round((tp / pure_poses) / (tf / poses), 2) if tp else None,
         "objects": a.objects,
+        "gripper": a.gripper,
         "orientations_per_object": a.orientations,
         "grid": "5 mm / L=3 (all lattice positions of each sampled orientation)",
     }
     if not a.no_projection:
-        totals = grid_totals()
+        totals = grid_totals(a.gripper)
         total = sum(totals.values())
         out["ycb21_grid_poses"] = total
         out["ycb21_core_hours_fast"] = round(total / fast_rate / 3600, 1)
