@@ -20,8 +20,9 @@ from pathlib import Path
 from rich.console import Console
 
 from graspgrid.errors import SpecError
+from graspgrid.evaluation import sampler_label
 from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
-from graspgrid.metrics import mm_deg, omega_value
+from graspgrid.metrics import omega_value, to_mm_deg
 
 from .cmd_coverage import OMEGA_HELP, parse_eps
 from .cmd_run import DEFAULT_OUT
@@ -36,8 +37,15 @@ def register(sub) -> None:
     p.add_argument("--n", type=int, required=True, help="budget: feasible samples to draw")
     p.add_argument("--chunk-samples", type=int, default=1000, help="feasible samples per chunk / Ray task (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="random seed; chunk k draws from stream (seed, k)")
-    p.add_argument("--eps", nargs="+", action="extend", default=None, metavar="E",
-                   help="cov1 radii: rad, or '<x>mm' / '<x>deg' (the ρ of x mm under --omega); default 5mm 10mm")
+    p.add_argument(
+        "--eps",
+        nargs="+",
+        action="extend",
+        default=None,
+        metavar="E",
+        help="cov1 radii: rad, or '<x>mm' / '<x>deg' (the ρ of x mm under --omega); default 1x and 2x the "
+        "reference's resolution, omega*step + (60°/2^L)/2",
+    )
     p.add_argument("--omega", default="paper", help=OMEGA_HELP)
     p.add_argument("--robust-eps", default=None, metavar="E", help="also compute robust coverage with this robustness ε")
     p.add_argument("--gamma", type=float, default=0.5, help="robust set threshold γ (default 0.5)")
@@ -57,45 +65,85 @@ def run(args: argparse.Namespace) -> int:
 
     from .scheduled import run_scheduled
 
-    params = parse_params(args.param, args.sampler)  # before opening the ledger
+    parse_params(args.param, args.sampler)  # checked before opening the ledger
+    params = dict(p.split("=", 1) for p in args.param)  # as written: the spec keeps 'pi/6' as the label
+    params = {k.strip(): v.strip() for k, v in params.items()}
     omega = omega_value(args.omega)
-    eps = [parse_eps(e, omega) for e in args.eps] if args.eps else [mm_deg(5, omega), mm_deg(10, omega)]
+    eps = [parse_eps(e, omega) for e in args.eps] if args.eps else None  # None: from the reference's resolution
     robust = None if args.robust_eps is None else {"eps": parse_eps(args.robust_eps, omega), "gamma": args.gamma}
-    spec = EvaluationSpec(sampler=args.sampler, params=params, n=args.n, chunk_samples=args.chunk_samples,
-                          seed=args.seed, eps=eps, robust=robust, missed_k=args.missed,
-                          simulate=False if args.no_simulate else None, gripper=args.gripper, omega=omega)
+    spec = EvaluationSpec(
+        sampler=args.sampler,
+        params=params,
+        n=args.n,
+        chunk_samples=args.chunk_samples,
+        seed=args.seed,
+        eps=eps,
+        robust=robust,
+        missed_k=args.missed,
+        simulate=False if args.no_simulate else None,
+        gripper=args.gripper,
+        omega=omega,
+    )
     ledger_path = Path(args.out) / "ledger.sqlite"
     if not ledger_path.is_file():
         raise SpecError(f"{args.out} holds no ledger.sqlite: run the reference job there first (graspgrid run --out)")
     console = Console(stderr=True)
     ledger, store = Ledger(str(ledger_path), owner=True), ResultsStore(args.out)  # one dispatcher per ledger
     job, _ = submit_evaluation(ledger, store, args.reference_job, spec)
-    ev = EvaluationJobSpec.from_dict(job["spec"]).evaluation  # canonical params, simulate resolved
-    j, info, wall = run_scheduled(
-        ledger, store, job["job_id"], console, ray_address=args.ray_address, workers=args.workers,
-        headline=lambda info: f"[bold]graspgrid evaluate[/]: {ev.sampler} {dict(ev.params)} × {ev.n:,} samples in "
-        f"{ev.num_sample_chunks} chunks vs reference {args.reference_job} on Ray ({info['mode']}, "
-        f"{info['cpus']} CPUs), evaluation {job['job_id']}")
-    out = {"evaluation_id": j["job_id"], "state": j["state"], "reference_job_id": args.reference_job,
-           "sampler": ev.sampler, "params": dict(ev.params), "n": ev.n, "omega": ev.omega,
-           "spec_hash": ev.content_hash(),
-           "seconds": round(wall, 3), "error": j["error"]}
+    ev = EvaluationJobSpec.from_dict(job["spec"]).evaluation  # canonical params, simulate and eps resolved
+    label = sampler_label(ev.sampler, dict(ev.params), dict(ev.param_labels))
+    j, _info, wall = run_scheduled(
+        ledger,
+        store,
+        job["job_id"],
+        console,
+        ray_address=args.ray_address,
+        workers=args.workers,
+        headline=lambda info: (
+            f"[bold]graspgrid evaluate[/]: {label} × {ev.n:,} samples in "
+            f"{ev.num_sample_chunks} chunks vs reference {args.reference_job} on Ray ({info['mode']}, "
+            f"{info['cpus']} CPUs), evaluation {job['job_id']}"
+        ),
+    )
+    out = {
+        "evaluation_id": j["job_id"],
+        "state": j["state"],
+        "reference_job_id": args.reference_job,
+        "sampler": ev.sampler,
+        "params": dict(ev.params),
+        "n": ev.n,
+        "label": label,
+        "omega": ev.omega,
+        "eps": list(ev.eps or ()),
+        "eps_mm_deg": [float(to_mm_deg(e, ev.omega)) for e in ev.eps or ()],
+        "eps_source": ev.eps_source or "given",
+        "spec_hash": ev.content_hash(),
+        "seconds": round(wall, 3),
+        "error": j["error"],
+    }
     if j["state"] == "succeeded":
         curves = json.loads(store.read_eval_file(j["job_id"], "curves.json"))
         base = Path(store.job_dir(j["job_id"]))
-        out.update({
-            "cov1": {e: v[-1] for e, v in curves["coverage"].items()},
-            "cov2": curves.get("cov2"), "cov3": curves.get("cov3"),
-            "robust_coverage": {e: v[-1] for e, v in curves["robust_coverage"].items()}
-            if curves["robust_coverage"] else None,
-            "precision": curves["precision"][-1] if curves["precision"] else None,
-            "grid_precision": curves["grid_precision"][-1], "references": curves["references"],
-            "attempts": curves["attempts"], "cpu_seconds": curves["cpu_seconds"][-1],
-            "curves": str(base / "evaluation" / "curves.json"), "plot": str(base / "evaluation" / "coverage.png"),
-            "missed": str(base / "evaluation" / "missed.parquet"), "samples": str(base / "dataset"),
-        })
-        console.print(f"{j['state']} in {wall:.1f} s: cov1 {out['cov1']}, precision {out['precision']}\n"
-                      f"curves: {out['curves']}\nplot: {out['plot']}")
+        out.update(
+            {
+                "cov1": {e: v[-1] for e, v in curves["coverage"].items()},
+                "cov2": curves.get("cov2"),
+                "cov3": curves.get("cov3"),
+                "robust_coverage": {e: v[-1] for e, v in curves["robust_coverage"].items()} if curves["robust_coverage"] else None,
+                "precision": curves["precision"][-1] if curves["precision"] else None,
+                "grid_precision": curves["grid_precision"][-1],
+                "references": curves["references"],
+                "attempts": curves["attempts"],
+                "cpu_seconds": curves["cpu_seconds"][-1],
+                "curves": str(base / "evaluation" / "curves.json"),
+                "plot": str(base / "evaluation" / "coverage.png"),
+                "missed": str(base / "evaluation" / "missed.parquet"),
+                "samples": str(base / "dataset"),
+            }
+        )
+        console.print(
+            f"{j['state']} in {wall:.1f} s: cov1 {out['cov1']}, precision {out['precision']}\ncurves: {out['curves']}\nplot: {out['plot']}"
+        )
     else:
         console.print(f"[red]{j['state']}[/] in {wall:.1f} s: {j['error']}")
     print_json(out)

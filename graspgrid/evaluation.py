@@ -48,16 +48,42 @@ from .metrics import (
     cov3_from_distances,
     grid_precision,
     missed_grasps,
-    mm_deg,
     rho_unit,
     to_mm_deg,
 )
 from .reference import ReferenceSet
 
-if TYPE_CHECKING:  # evaluation_spec imports DEFAULT_EPS from here
+if TYPE_CHECKING:  # evaluation_spec imports default_eps from here
     from .evaluation_spec import EvaluationSpec
 
-DEFAULT_EPS = (mm_deg(5.0, OMEGA), mm_deg(10.0, OMEGA))  # cov1 radii [rad]: 5 and 10 mm-deg under the default ω
+DEFAULT_EPS_MULTIPLES = (1.0, 2.0)  # default cov1 radii, in units of the reference's resolution
+
+
+def reference_resolution(step: float, so3_level: int, omega: float = OMEGA) -> float:
+    """ρ [rad] of one cell of a grid reference: ω·step + half the SO(3) level's nominal angle (60°/2^L)/2.
+
+    The ρ between a grid pose and a neighbour one lattice step [m] and one orientation
+    step of level L away (the arccos term is half the rotation angle). A cov1 radius
+    below it asks whether samples land near the lattice points rather than in the cells.
+    """
+    from .so3 import nominal_resolution
+
+    return float(omega) * float(step) + nominal_resolution(int(so3_level)) / 2.0
+
+
+def default_eps(step: float, so3_level: int, omega: float = OMEGA) -> tuple[tuple[float, ...], str]:
+    """The cov1 radii of an evaluation that names none: 1× and 2× :func:`reference_resolution`, with their source.
+
+    Returns (radii [rad], a one-line statement of how they were derived, for outputs).
+    """
+    r = reference_resolution(step, so3_level, omega)
+    eps = tuple(m * r for m in DEFAULT_EPS_MULTIPLES)
+    source = (
+        f"reference resolution ({', '.join(f'{m:g}x' for m in DEFAULT_EPS_MULTIPLES)} of "
+        f"omega*step + (60deg/2^L)/2 = {r:.6g} rad = {float(to_mm_deg(r, omega)):.4g} mm-deg; "
+        f"step {float(step) * 1e3:g} mm, so3_level {int(so3_level)})"
+    )
+    return eps, source
 
 
 def log_checkpoints(n: int, count: int = 12, first: int = 10) -> list[int]:
@@ -82,8 +108,9 @@ class SampleChunk:
     sim_columns: dict | None = None  # the chunk schema's simulation columns, when simulated
 
 
-def draw_sample_chunk(obj, spec: EvaluationSpec, chunk: int, *, feasibility, simulator=None,
-                      max_attempts: int | None = None) -> SampleChunk:
+def draw_sample_chunk(
+    obj, spec: EvaluationSpec, chunk: int, *, feasibility, simulator=None, max_attempts: int | None = None
+) -> SampleChunk:
     """Sample chunk ``chunk`` of ``spec``: its feasible samples from stream SeedSequence([spec.seed, chunk]).
 
     ``spec.params`` should be canonical (:meth:`EvaluationSpec.with_canonical_params`); the
@@ -93,8 +120,9 @@ def draw_sample_chunk(obj, spec: EvaluationSpec, chunk: int, *, feasibility, sim
     from .samplers import draw_feasible, make_sampler
 
     c0 = time.process_time()
-    s = make_sampler(spec.sampler, obj, spec.gripper_description(),
-                     seed=np.random.SeedSequence([spec.seed, int(chunk)]), params=spec.params)
+    s = make_sampler(
+        spec.sampler, obj, spec.gripper_description(), seed=np.random.SeedSequence([spec.seed, int(chunk)]), params=spec.params
+    )
     r = draw_feasible(s, feasibility, spec.samples_in_chunk(int(chunk)), max_attempts=max_attempts)
     c1 = time.process_time()
     success = cols = None
@@ -134,13 +162,41 @@ class Evaluation:
     cov3: float | None = None
     robust_cov2: float | None = None  # ... and against robust_{ε,γ}(R), if computed
     robust_cov3: float | None = None
+    eps_source: str = "given"  # how the radii were chosen: "given", or derived from the reference's resolution
+    param_labels: dict = field(default_factory=dict)  # the parameters as the user wrote them ('pi/6'), for display
 
     def to_dict(self) -> dict:
-        d = {k: getattr(self, k) for k in ("sampler", "params", "seed", "eps", "checkpoints", "cpu_seconds",
-                                           "coverage", "robust_coverage", "precision", "grid_precision",
-                                           "missed", "attempts", "robust_set_size", "references", "robust",
-                                           "reference_labels", "sampling_cpu_seconds", "spec_hash", "omega",
-                                           "cov2", "cov3", "robust_cov2", "robust_cov3")}
+        d = {
+            k: getattr(self, k)
+            for k in (
+                "sampler",
+                "params",
+                "seed",
+                "eps",
+                "checkpoints",
+                "cpu_seconds",
+                "coverage",
+                "robust_coverage",
+                "precision",
+                "grid_precision",
+                "missed",
+                "attempts",
+                "robust_set_size",
+                "references",
+                "robust",
+                "reference_labels",
+                "sampling_cpu_seconds",
+                "spec_hash",
+                "omega",
+                "cov2",
+                "cov3",
+                "robust_cov2",
+                "robust_cov3",
+                "eps_source",
+                "param_labels",
+            )
+        }
+        d["eps_mm_deg"] = [float(to_mm_deg(e, self.omega)) for e in self.eps]
         d["rho_unit"] = rho_unit(self.omega)
         d["samples"] = int(len(self.positions))
         return json_safe(d)
@@ -157,8 +213,7 @@ def json_safe(x):
     return x
 
 
-def coverage_curves(reference: ReferenceSet, chunks: Sequence[SampleChunk], spec: EvaluationSpec, *,
-                    workers: int = -1) -> Evaluation:
+def coverage_curves(reference: ReferenceSet, chunks: Sequence[SampleChunk], spec: EvaluationSpec, *, workers: int = -1) -> Evaluation:
     """Curves of the sample ``chunks`` (in chunk order) against ``reference``, as ``spec`` asks; see the module docstring.
 
     Each chunk brings its poses, candidate count and CPU-seconds; precision needs every
@@ -194,38 +249,64 @@ def coverage_curves(reference: ReferenceSet, chunks: Sequence[SampleChunk], spec
         robust_pos, robust_q = gr.ijk[keep] * reference.spec.step, gr.quats[gr.o[keep]]
         robust_size = int(len(keep))
 
-    cov = {f"{e:.6g}": [] for e in eps}
-    rcov = {f"{e:.6g}": [] for e in eps} if robust is not None else None
-    prec, gprec, d_final, rd_final = ([] if S is not None else None), [], None, None
+    cov: dict[str, list[float]] = {f"{e:.6g}": [] for e in eps}
+    rcov: dict[str, list[float]] | None = {f"{e:.6g}": [] for e in eps} if robust is not None else None
+    prec: list[float] | None = [] if S is not None else None
+    gprec, d_final, rd_final = [], None, None
     for c in cps:
         idx = PoseIndex(P[:c], Q[:c], omega=spec.omega, workers=workers)
         last = c == cps[-1]  # exact and uncapped at the end (missed grasps); decisions only before
-        d, _ = idx.nearest(reference.positions, reference.quats, max_distance=None if last else max(eps),
-                           thresholds=None if last else eps)
+        d, _ = idx.nearest(reference.positions, reference.quats, max_distance=None if last else max(eps), thresholds=None if last else eps)
         for e, v in zip(eps, np.atleast_1d(cov1(d, eps))):
             cov[f"{e:.6g}"].append(float(v))
         if rcov is not None:
-            rd, _ = idx.nearest(robust_pos, robust_q, max_distance=None if last else max(eps),
-                                thresholds=None if last else eps)
+            rd, _ = idx.nearest(robust_pos, robust_q, max_distance=None if last else max(eps), thresholds=None if last else eps)
             for e, v in zip(eps, np.atleast_1d(cov1(rd, eps))):
                 rcov[f"{e:.6g}"].append(float(v))
             rd_final = rd
         if prec is not None:
+            assert S is not None  # prec is a list only when S is
             prec.append(float(S[:c].mean()))
         gprec.append(grid_precision(ref_keys, samp_keys[:c]))
         d_final = d
     missed = []
     if d_final is not None and len(d_final):
         for i in missed_grasps(d_final, spec.missed_k):
-            missed.append({"index": int(i), "distance": float(d_final[i]),
-                           "position": reference.positions[i].tolist(), "quat": reference.quats[i].tolist()})
-    return Evaluation(sampler=spec.sampler, params=dict(spec.params), seed=spec.seed, eps=eps, checkpoints=cps,
-                      cpu_seconds=cpu_at, coverage=cov, robust_coverage=rcov, precision=prec, grid_precision=gprec,
-                      missed=missed, positions=P, quats=Q, success=S, attempts=int(sum(c.attempts for c in chunks)),
-                      robust_set_size=robust_size, references=len(reference),
-                      robust=None if robust is None else robust.to_dict(),
-                      reference_labels=reference.labels, sampling_cpu_seconds=samp_at, spec_hash=spec.content_hash(),
-                      omega=spec.omega, **_final_cov23(d_final, rd_final, len(reference), robust_size))
+            missed.append(
+                {
+                    "index": int(i),
+                    "distance": float(d_final[i]),
+                    "position": reference.positions[i].tolist(),
+                    "quat": reference.quats[i].tolist(),
+                }
+            )
+    return Evaluation(
+        sampler=spec.sampler,
+        params=dict(spec.params),
+        seed=spec.seed,
+        eps=eps,
+        checkpoints=cps,
+        cpu_seconds=cpu_at,
+        coverage=cov,
+        robust_coverage=rcov,
+        precision=prec,
+        grid_precision=gprec,
+        missed=missed,
+        positions=P,
+        quats=Q,
+        success=S,
+        attempts=int(sum(c.attempts for c in chunks)),
+        robust_set_size=robust_size,
+        references=len(reference),
+        robust=None if robust is None else robust.to_dict(),
+        reference_labels=reference.labels,
+        sampling_cpu_seconds=samp_at,
+        spec_hash=spec.content_hash(),
+        omega=spec.omega,
+        eps_source=spec.eps_source or "given",
+        param_labels=dict(spec.param_labels),
+        **_final_cov23(d_final, rd_final, len(reference), robust_size),
+    )
 
 
 def _final_cov23(d, rd, references: int, robust_size: int | None) -> dict:
@@ -239,8 +320,9 @@ def _final_cov23(d, rd, references: int, robust_size: int | None) -> dict:
     return out
 
 
-def evaluate_sampler(obj, reference: ReferenceSet, spec: EvaluationSpec, *, sim_spec=None, feasibility=None,
-                     workers: int = -1) -> Evaluation:
+def evaluate_sampler(
+    obj, reference: ReferenceSet, spec: EvaluationSpec, *, sim_spec=None, feasibility=None, workers: int = -1
+) -> Evaluation:
     """Evaluate the sampler of ``spec`` on ``obj`` against ``reference``, in this process.
 
     Chunk k of ``spec.n`` feasible samples is drawn from stream (seed, k), as the
@@ -252,10 +334,9 @@ def evaluate_sampler(obj, reference: ReferenceSet, spec: EvaluationSpec, *, sim_
     from .filtering import make_filter
 
     if spec.gripper != reference.spec.gripper:
-        raise SpecError(f"gripper: the evaluation names {spec.gripper!r}, but the reference was computed with "
-                        f"{reference.spec.gripper!r}")
+        raise SpecError(f"gripper: the evaluation names {spec.gripper!r}, but the reference was computed with {reference.spec.gripper!r}")
     simulate = spec.simulate if spec.simulate is not None else reference.labels == "simulated"
-    spec = replace(spec.with_canonical_params(obj), simulate=simulate)
+    spec = replace(spec.with_canonical_params(obj).with_reference_eps(reference.spec), simulate=simulate)
     filt = feasibility if feasibility is not None else make_filter(obj, spec.gripper_description(), poses="scattered")
     sim = None
     if simulate:
@@ -263,45 +344,61 @@ def evaluate_sampler(obj, reference: ReferenceSet, spec: EvaluationSpec, *, sim_
 
         sim = GraspSimulator(obj, sim_spec)
     try:
-        parts = [draw_sample_chunk(obj, spec, k, feasibility=filt, simulator=sim)
-                 for k in range(spec.num_sample_chunks)]
+        parts = [draw_sample_chunk(obj, spec, k, feasibility=filt, simulator=sim) for k in range(spec.num_sample_chunks)]
     finally:
         if sim is not None:
             sim.close()
     return coverage_curves(reference, parts, spec, workers=workers)
 
 
-def sampler_label(sampler: str, params: dict) -> str:
-    """'antipodal(0.524,0)' / 'uniform [sobol]': a legend label from a sampler's canonical params."""
+def sampler_label(sampler: str, params: dict, labels: dict | None = None) -> str:
+    """'antipodal(π/6,0)' / 'uniform [sobol]': a legend label from a sampler's canonical params.
+
+    ``labels`` are the parameters as the user wrote them ('pi/6'), shown instead of the
+    canonical float (``pi`` rendered as π); the others are shown to 3 significant digits.
+    """
+    labels = labels or {}
     shown = {k: v for k, v in params.items() if k != "qmc"}
-    label = sampler + ("(" + ",".join(f"{v:.3g}" for v in shown.values()) + ")" if shown else "")
+    text = [str(labels[k]).replace(" ", "").replace("pi", "π") if k in labels else f"{v:.3g}" for k, v in shown.items()]
+    label = sampler + ("(" + ", ".join(text) + ")" if shown else "")
     if params.get("qmc", "none") != "none":
         label += f" [{params['qmc']}]"
     return label
 
 
+def eps_label(key: str, omega: float) -> str:
+    """'ε = 0.436 rad (50 mm-deg)': a radius key of :attr:`Evaluation.coverage` in both units."""
+    return f"ε = {float(key):.3g} rad ({float(to_mm_deg(float(key), omega)):.3g} mm-deg)"
+
+
 def plot_curves(evaluations: list[Evaluation], path, *, title: str = "", eps_key: str | None = None) -> None:
-    """PNG of coverage vs number of samples and vs CPU-seconds (log x), one line per sampler (Fig. 4 style)."""
+    """PNG of coverage vs number of samples and vs CPU-seconds (log x), one line per sampler and ε (Fig. 4 style).
+
+    Every ε of each evaluation is drawn (one line style per ε), or only ``eps_key``; the
+    legend names each ε in rad and mm-deg.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    styles = ("-", "--", ":", "-.")
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
-    for ev in evaluations:
-        key = eps_key or next(iter(ev.coverage))
-        label = sampler_label(ev.sampler, ev.params)
-        axes[0].plot(ev.checkpoints, ev.coverage[key], marker="o", ms=3, label=label)
-        axes[1].plot(np.maximum(ev.cpu_seconds, 1e-6), ev.coverage[key], marker="o", ms=3, label=label)
+    for i, ev in enumerate(evaluations):
+        color = f"C{i % 10}"
+        keys = [eps_key] if eps_key else list(ev.coverage)
+        for j, key in enumerate(keys):
+            label = f"{sampler_label(ev.sampler, ev.params, getattr(ev, 'param_labels', None))}, {eps_label(key, ev.omega)}"
+            kw = dict(marker="o", ms=3, color=color, linestyle=styles[j % len(styles)], label=label)
+            axes[0].plot(ev.checkpoints, ev.coverage[key], **kw)
+            axes[1].plot(np.maximum(ev.cpu_seconds, 1e-6), ev.coverage[key], **kw)
     for ax, xl in zip(axes, ("number of feasible samples", "CPU-seconds (sampling + filtering + simulation)")):
         ax.set_xscale("log")
         ax.set_xlabel(xl)
         ax.grid(True, which="both", alpha=0.3)
-    key = eps_key or (next(iter(evaluations[0].coverage)) if evaluations else "")
-    omega = evaluations[0].omega if evaluations else OMEGA
-    axes[0].set_ylabel(f"coverage cov1 (ε = {key} rad ≙ {float(to_mm_deg(float(key), omega)):.3g} mm-deg)" if key
-                       else "coverage cov1")
-    axes[0].legend(fontsize=7)
+    axes[0].set_ylabel("coverage cov1")
+    if evaluations:
+        axes[0].legend(fontsize=7)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -15,6 +15,11 @@ without a version is the flat form of version 1, read by
 :meth:`EvaluationJobSpec.from_dict` too).
 
 ε and robust ε are ρ distances in rad, under the spec's ω (:mod:`graspgrid.metrics`).
+A spec without ``eps`` (None) takes its radii from the reference it is bound to:
+:meth:`EvaluationSpec.with_reference_eps` resolves them to 1× and 2× the reference's
+resolution (:func:`graspgrid.evaluation.default_eps`), so a stored job spec always names
+its radii. Two display fields are stored but not hashed: ``eps_source`` (how the radii
+were chosen) and ``param_labels`` (the parameters as the user wrote them, e.g. 'pi/6').
 
 Stored forms (:data:`EVAL_SPEC_VERSION`): version 2 carries ``omega``; version 1 has no
 such field and means ω = :data:`~graspgrid.metrics.OMEGA_GRASPGRID_V1` (π/180 rad per
@@ -32,9 +37,10 @@ import math
 import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
+from typing import cast
 
 from .errors import ChunkRangeError, SpecError
-from .evaluation import DEFAULT_EPS
+from .evaluation import default_eps
 from .grid import GridSpec
 from .gripper import GripperDescription, get_gripper
 from .metrics import OMEGA, OMEGA_GRASPGRID_V1, omega_value
@@ -106,7 +112,8 @@ class EvaluationSpec:
         parameter, checked against the object) after :meth:`with_canonical_params`.
     chunk_samples : feasible samples per chunk (one task of the distributed job).
     seed : chunk k draws from random stream SeedSequence([seed, k]).
-    eps : cov1 radii ε [rad], 1 to 16 of them, each in [0, 10).
+    eps : cov1 radii ε [rad], 1 to 16 of them, each in [0, 10); None: derived from the
+        reference when bound to it (:meth:`with_reference_eps`).
     robust : the robust set to also score against, or None.
     missed_k : how many reference grasps farthest from the samples to list.
     checkpoints : how many log-spaced sample counts the curves are evaluated at.
@@ -114,6 +121,9 @@ class EvaluationSpec:
     gripper : name of the gripper description (:func:`graspgrid.gripper.get_gripper`).
     omega : ρ's weight ω [rad/m] (or a reading's name, ``paper`` / ``graspgrid-v1``,
         :func:`graspgrid.metrics.omega_value`); default the paper's literal reading.
+    eps_source : how ``eps`` was chosen, when derived (display only, not hashed).
+    param_labels : the text parameter values as given ('pi/6'), kept for titles and
+        legends while ``params`` holds the floats (display only, not hashed).
     """
 
     sampler: str
@@ -121,13 +131,15 @@ class EvaluationSpec:
     params: Mapping = field(default_factory=dict)
     chunk_samples: int = 1000
     seed: int = 0
-    eps: tuple[float, ...] = DEFAULT_EPS
+    eps: tuple[float, ...] | None = None
     robust: RobustSpec | None = None
     missed_k: int = 20
     checkpoints: int = 12
     simulate: bool | None = None
     gripper: str = "franka_panda"
     omega: float = OMEGA
+    eps_source: str | None = field(default=None, compare=False)  # display fields: not compared, not hashed
+    param_labels: Mapping = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         from .samplers import sampler_params
@@ -136,12 +148,22 @@ class EvaluationSpec:
             raise SpecError(f"sampler must be a name, got {self.sampler!r}")
         if not isinstance(self.params, Mapping):
             raise SpecError(f"params must be an object of parameter values, got {self.params!r}")
-        object.__setattr__(self, "params", FrozenParams(sampler_params(self.sampler, dict(self.params))))
-        for name, lo, hi in (("n", 1, MAX_SAMPLES), ("chunk_samples", 1, MAX_CHUNK_SAMPLES), ("seed", 0, MAX_SEED),
-                             ("missed_k", 0, MAX_MISSED), ("checkpoints", 1, MAX_CHECKPOINTS)):
+        raw = dict(self.params)
+        parsed = sampler_params(self.sampler, raw)
+        object.__setattr__(self, "params", FrozenParams(parsed))
+        object.__setattr__(self, "param_labels", FrozenParams(_param_labels(self.sampler, self.param_labels, raw, parsed)))
+        for name, lo, hi in (
+            ("n", 1, MAX_SAMPLES),
+            ("chunk_samples", 1, MAX_CHUNK_SAMPLES),
+            ("seed", 0, MAX_SEED),
+            ("missed_k", 0, MAX_MISSED),
+            ("checkpoints", 1, MAX_CHECKPOINTS),
+        ):
             label = "n (feasible samples)" if name == "n" else name
             object.__setattr__(self, name, _integer(label, getattr(self, name), lo, hi))
-        object.__setattr__(self, "eps", _radii(self.eps))
+        object.__setattr__(self, "eps", None if self.eps is None else _radii(self.eps))
+        if self.eps_source is not None and not isinstance(self.eps_source, str):
+            raise SpecError(f"eps_source must be text, got {self.eps_source!r}")
         if self.robust is not None:
             object.__setattr__(self, "robust", RobustSpec.from_dict(self.robust))
         if self.simulate is not None and not isinstance(self.simulate, bool):
@@ -169,6 +191,13 @@ class EvaluationSpec:
     def gripper_description(self) -> GripperDescription:
         return get_gripper(self.gripper)
 
+    def with_reference_eps(self, grid: GridSpec) -> EvaluationSpec:
+        """The spec with explicit radii: unchanged if it names ``eps``, else :func:`~graspgrid.evaluation.default_eps` of ``grid``."""
+        if self.eps is not None:
+            return self
+        eps, source = default_eps(grid.step, grid.so3_level, self.omega)
+        return replace(self, eps=eps, eps_source=source)
+
     def with_canonical_params(self, obj) -> EvaluationSpec:
         """The spec with the sampler's canonical parameters on ``obj`` (every parameter, ranges checked).
 
@@ -190,7 +219,7 @@ class EvaluationSpec:
             "n": self.n,
             "chunk_samples": self.chunk_samples,
             "seed": self.seed,
-            "eps": list(self.eps),
+            "eps": None if self.eps is None else list(self.eps),
             "robust": None if self.robust is None else self.robust.to_dict(),
             "missed_k": self.missed_k,
             "checkpoints": self.checkpoints,
@@ -200,6 +229,10 @@ class EvaluationSpec:
         }
         if d["version"] == EVAL_SPEC_VERSION:
             d["omega"] = self.omega
+        if self.eps_source is not None:
+            d["eps_source"] = self.eps_source
+        if self.param_labels:
+            d["param_labels"] = dict(self.param_labels)
         return d
 
     @classmethod
@@ -225,8 +258,8 @@ class EvaluationSpec:
         return cls(**d)
 
     def content_hash(self) -> str:
-        """Stable 16-hex-digit hash of every field (and the gripper's geometry)."""
-        return _hash(self.to_dict())
+        """Stable 16-hex-digit hash of every field but the display ones (and the gripper's geometry)."""
+        return _hash(_identity(self.to_dict()))
 
 
 @dataclass(frozen=True)
@@ -256,15 +289,21 @@ class EvaluationJobSpec:
                 raise SpecError(f"{name} must be a non-empty string, got {getattr(self, name)!r}")
         if self.evaluation.simulate is None:
             raise SpecError("evaluation.simulate must be true or false in a job (resolved against the reference)")
+        if self.evaluation.eps is None:
+            raise SpecError("evaluation.eps must be explicit in a job (resolved against the reference)")
         if self.evaluation.simulate and self.simulation is None:
-            raise SpecError(f"simulate: reference job {self.reference_job_id} was not simulated, so there is no "
-                            "simulation spec to label the samples with; submit with simulate=false "
-                            "(coverage of the feasible set)")
+            raise SpecError(
+                f"simulate: reference job {self.reference_job_id} was not simulated, so there is no "
+                "simulation spec to label the samples with; submit with simulate=false "
+                "(coverage of the feasible set)"
+            )
         if not self.evaluation.simulate and self.simulation is not None:
             raise SpecError("simulation: an evaluation that does not simulate carries no simulation spec")
         if self.evaluation.gripper != self.grid.gripper:
-            raise SpecError(f"gripper: the evaluation names {self.evaluation.gripper!r}, but reference job "
-                            f"{self.reference_job_id} was computed with {self.grid.gripper!r}")
+            raise SpecError(
+                f"gripper: the evaluation names {self.evaluation.gripper!r}, but reference job "
+                f"{self.reference_job_id} was computed with {self.grid.gripper!r}"
+            )
 
     @property
     def num_sample_chunks(self) -> int:
@@ -296,24 +335,59 @@ class EvaluationJobSpec:
                 evaluation = EvaluationSpec.from_dict(d["evaluation"])
             elif version == 1:
                 evaluation = EvaluationSpec(
-                    sampler=d["sampler"], params=d["params"], n=d["n"], chunk_samples=d["chunk_samples"],
-                    seed=d["seed"], eps=d["eps"], robust=d.get("robust"), missed_k=d["missed_k"],
-                    checkpoints=d.get("checkpoints", 12), simulate=simulation is not None, gripper=grid.gripper,
-                    omega=OMEGA_GRASPGRID_V1)
+                    sampler=d["sampler"],
+                    params=d["params"],
+                    n=d["n"],
+                    chunk_samples=d["chunk_samples"],
+                    seed=d["seed"],
+                    eps=d["eps"],
+                    robust=d.get("robust"),
+                    missed_k=d["missed_k"],
+                    checkpoints=d.get("checkpoints", 12),
+                    simulate=simulation is not None,
+                    gripper=grid.gripper,
+                    omega=OMEGA_GRASPGRID_V1,
+                )
             else:
                 raise SpecError(f"evaluation job spec version {version!r} is not one of (1, {EVAL_JOB_VERSION})")
-            return cls(evaluation=evaluation, object_id=d["object_id"], reference_job_id=d["reference_job_id"],
-                       grid=grid, simulation=simulation)
+            return cls(
+                evaluation=evaluation, object_id=d["object_id"], reference_job_id=d["reference_job_id"], grid=grid, simulation=simulation
+            )
         except KeyError as e:
             raise SpecError(f"evaluation job spec (version {version}) lacks field {e.args[0]!r}") from None
 
     def content_hash(self) -> str:
-        return _hash(self.to_dict())
+        d = self.to_dict()
+        return _hash({**d, "evaluation": _identity(d["evaluation"])})
 
 
 def _hash(d: dict) -> str:
     blob = json.dumps(d, sort_keys=True, separators=(",", ":")).encode()
     return hashlib.sha256(blob).hexdigest()[:16]
+
+
+DISPLAY_FIELDS = ("eps_source", "param_labels")  # stored, not part of the content hash
+
+
+def _identity(d: dict) -> dict:
+    """A stored spec dict without its display fields: what the content hash covers."""
+    return {k: v for k, v in d.items() if k not in DISPLAY_FIELDS}
+
+
+def _param_labels(sampler: str, given: Mapping, raw: Mapping, parsed: Mapping) -> dict[str, str]:
+    """Text labels of the parameters: those given as text now, plus earlier ones whose value still parses the same."""
+    from .samplers import sampler_params
+
+    if not isinstance(given, Mapping):
+        raise SpecError(f"param_labels must be an object of texts, got {given!r}")
+    labels = {}
+    for k, text in given.items():
+        if not isinstance(text, str):
+            raise SpecError(f"param_labels.{k} must be text, got {text!r}")
+        if k in parsed and sampler_params(sampler, {k: text}).get(k) == parsed[k]:  # stale labels are dropped
+            labels[k] = text
+    labels.update({k: v.strip() for k, v in raw.items() if isinstance(v, str) and parsed.get(k) != v})
+    return labels
 
 
 def _radii(eps) -> tuple[float, ...]:
@@ -332,7 +406,8 @@ def _radii(eps) -> tuple[float, ...]:
 def _number(name: str, v, lo: float, hi: float, *, hi_open: bool = False) -> float:
     if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
         raise SpecError(f"{name} must be a finite number, got {v!r}")
-    if not (lo <= v < hi if hi_open else lo <= v <= hi):
+    x = cast(float, v)  # any Real (numpy scalars too) compares with floats
+    if not (lo <= x < hi if hi_open else lo <= x <= hi):
         raise SpecError(f"{name} must be in [{lo:g}, {hi:g}{')' if hi_open else ']'}, got {v}")
     return float(v)
 
@@ -340,6 +415,6 @@ def _number(name: str, v, lo: float, hi: float, *, hi_open: bool = False) -> flo
 def _integer(name: str, v, lo: int, hi: int) -> int:
     if isinstance(v, bool) or not isinstance(v, numbers.Integral):
         raise SpecError(f"{name} must be an integer, got {v!r}")
-    if not lo <= v <= hi:
+    if not lo <= cast(int, v) <= hi:  # any Integral (numpy integers too) compares with ints
         raise SpecError(f"{name} must be in [{lo:,}, {hi:,}], got {v}")
     return int(v)

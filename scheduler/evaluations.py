@@ -12,7 +12,7 @@ committed. Its stored spec is :meth:`EvaluationJobSpec.to_dict()
 
     {"kind": "evaluation", "version": 2, "object_id", "reference_job_id", "grid": the reference's GridSpec dict,
      "simulation": the reference's SimulationSpec dict | None, "evaluation": EvaluationSpec dict (canonical params,
-     simulate resolved)}
+     simulate and eps resolved)}
 
 Chunk k's samples come from random stream (seed, k) (:mod:`graspgrid.evaluation`),
 so the job's results do not depend on scheduling, retries or the number of workers.
@@ -45,21 +45,33 @@ class ReferenceNotReadyError(RetryableError):
 def bind_to_reference(reference: dict, spec: EvaluationSpec) -> EvaluationJobSpec:
     """The job spec of ``spec`` against a succeeded grid job's ledger row; ``simulate`` None -> as the reference.
 
+    ``eps`` None -> 1x and 2x the reference grid's resolution (:meth:`EvaluationSpec.with_reference_eps`),
+    so the stored spec names its radii.
+
     SpecError when the spec asks to simulate a reference that was not simulated, or names
     another gripper than the reference's grid.
     """
     ref_spec = reference["spec"]
     simulation = build_sim_spec(ref_spec.get("simulation"))
     simulate = simulation is not None if spec.simulate is None else spec.simulate
+    grid = GridSpec.from_dict(ref_spec["grid"])
     return EvaluationJobSpec(
-        evaluation=replace(spec, simulate=simulate), object_id=reference["object_id"],
-        reference_job_id=reference["job_id"], grid=GridSpec.from_dict(ref_spec["grid"]),
-        simulation=simulation if simulate else None)
+        evaluation=replace(spec.with_reference_eps(grid), simulate=simulate),
+        object_id=reference["object_id"],
+        reference_job_id=reference["job_id"],
+        grid=grid,
+        simulation=simulation if simulate else None,
+    )
 
 
 def submit_evaluation(
-    ledger: Ledger, store: ResultsStore, reference_job_id: str, spec: EvaluationSpec, *,
-    idempotency_key: str | None = None, max_samples: int = MAX_SAMPLES,
+    ledger: Ledger,
+    store: ResultsStore,
+    reference_job_id: str,
+    spec: EvaluationSpec,
+    *,
+    idempotency_key: str | None = None,
+    max_samples: int = MAX_SAMPLES,
 ) -> tuple[dict, bool]:
     """Validate ``spec`` against the reference job and enqueue it; returns (ledger row, created).
 
@@ -74,8 +86,9 @@ def submit_evaluation(
     if ref is None or ref.get("kind", "grid") != "grid":
         raise UnknownJobError(f"unknown reference job {reference_job_id!r} (a grid job id from POST /v1/jobs)")
     if ref["state"] in ("queued", "running"):
-        raise ReferenceNotReadyError(f"reference job {reference_job_id} is still {ref['state']}: "
-                                     f"{ref['chunks_done']}/{ref['num_chunks']} chunks done")
+        raise ReferenceNotReadyError(
+            f"reference job {reference_job_id} is still {ref['state']}: {ref['chunks_done']}/{ref['num_chunks']} chunks done"
+        )
     if ref["state"] != "succeeded":
         raise SpecError(f"reference job {reference_job_id} ended {ref['state']}; an evaluation needs a succeeded one")
     if ref["manifest_at"] is None:
@@ -90,9 +103,16 @@ def submit_evaluation(
     stored = replace(job_spec, evaluation=canonical).to_dict()
     request_hash = hashlib.sha256(json.dumps(stored, sort_keys=True).encode()).hexdigest()
     job, created = ledger.create_job(
-        object_id=ref["object_id"], spec=stored, grid_hash=ref["grid_hash"], num_chunks=canonical.num_sample_chunks + 1,
-        total_poses=canonical.n, idempotency_key=idempotency_key, request_hash=request_hash, kind="evaluation",
-        gated=True)
+        object_id=ref["object_id"],
+        spec=stored,
+        grid_hash=ref["grid_hash"],
+        num_chunks=canonical.num_sample_chunks + 1,
+        total_poses=canonical.n,
+        idempotency_key=idempotency_key,
+        request_hash=request_hash,
+        kind="evaluation",
+        gated=True,
+    )
     if not created and job["request_hash"] != request_hash:
         raise IdempotencyConflictError("this Idempotency-Key was already used for a different request")
     return job, created

@@ -7,7 +7,6 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, field_validator, model_validator
 
 from graspgrid.errors import SpecError
-from graspgrid.evaluation import DEFAULT_EPS
 from graspgrid.grid import MAX_CHUNK, MAX_STEP, MIN_CHUNK, MIN_STEP
 from graspgrid.metrics import MAX_OMEGA, OMEGA_PAPER
 from graspgrid.params import MAX_TEXT
@@ -50,10 +49,13 @@ class JobRequest(Strict):
     simulation: dict[str, Any] | None = Field(
         default_factory=_default_simulation,
         description="MuJoCo simulation spec (graspgrid.simulation.SimulationSpec fields). Omitted: the default "
-                    "SimulationSpec, as `graspgrid run` does; null: filter only, no simulation",
+        "SimulationSpec, as `graspgrid run` does; null: filter only, no simulation",
     )
-    simulate: bool = Field(True, description="simulate the feasible poses (default); false: filter only, like "
-                                             "`graspgrid run --no-simulate` (then leave `simulation` out or null)")
+    simulate: bool = Field(
+        True,
+        description="simulate the feasible poses (default); false: filter only, like "
+        "`graspgrid run --no-simulate` (then leave `simulation` out or null)",
+    )
     include_rejected: bool = Field(False, description="also write collision/empty poses (default: feasible only)")
 
     @field_validator("simulation")
@@ -64,7 +66,7 @@ class JobRequest(Strict):
         return v
 
     @model_validator(mode="after")
-    def _simulate_or_not(self) -> "JobRequest":
+    def _simulate_or_not(self) -> JobRequest:
         if not self.simulate:
             if "simulation" in self.model_fields_set and self.simulation is not None:
                 raise ValueError("simulate is false but a simulation spec was given: drop one of them")
@@ -168,8 +170,7 @@ ParamText = Annotated[str, StringConstraints(max_length=MAX_TEXT)]  # 'pi/6' (gr
 
 
 class RobustRequest(Strict):
-    eps: float = Field(ge=0, le=10, description="robustness radius ε of robust_ε(g) [rad of ρ, under the request's "
-                                                "omega]")
+    eps: float = Field(ge=0, le=10, description="robustness radius ε of robust_ε(g) [rad of ρ, under the request's omega]")
     gamma: float = Field(0.5, ge=0, le=1, description="robust set threshold γ: robust_ε(r) ≥ γ")
 
 
@@ -177,43 +178,57 @@ class EvaluationRequest(Strict):
     reference_job_id: str = Field(pattern=JOB_ID, description="a succeeded grid job of the object (the dense reference)")
     sampler: SamplerName
     params: dict[ParamName, float | ParamText] = Field(
-        default_factory=dict, max_length=8,
+        default_factory=dict,
+        max_length=8,
         description="sampler parameters by the paper's names: alpha, beta [rad], s_min [m], spacing [m] (zhou), "
-                    "qmc = none | sobol | halton; a number, or a string of numbers, pi, + - * / and parentheses "
-                    "('pi/6'; at most 64 characters, |every value| <= 1e6)")
+        "qmc = none | sobol | halton; a number, or a string of numbers, pi, + - * / and parentheses "
+        "('pi/6'; at most 64 characters, |every value| <= 1e6)",
+    )
     n: int = Field(ge=1, le=10_000_000, description="budget: feasible samples to draw")
     chunk_samples: int = Field(1000, ge=1, le=1_000_000, description="feasible samples per chunk (one Ray task)")
     seed: int = Field(0, ge=0, le=2**63 - 1, description="chunk k draws from random stream (seed, k)")
-    eps: list[float] = Field(list(DEFAULT_EPS), min_length=1, max_length=16,
-                             description="cov1 radii ε [rad of ρ, under omega]; default 5 and 10 mm-deg under the "
-                                         "default omega (0.0436, 0.0873 rad)")
+    eps: list[float] | None = Field(
+        None,
+        min_length=1,
+        max_length=16,
+        description="cov1 radii ε [rad of ρ, under omega]; default (null): 1x and 2x the reference's resolution "
+        "omega*step + (60°/2^L)/2, resolved at submission (the stored spec names them, with eps_source)",
+    )
     robust: RobustRequest | None = Field(None, description="also compute robust coverage against robust_{ε,γ}(R)")
     missed_k: int = Field(20, ge=0, le=10_000, description="how many farthest ('missed') reference grasps to list")
     checkpoints: int = Field(12, ge=1, le=100, description="log-spaced checkpoints of the coverage curves")
     simulate: bool | None = Field(None, description="simulate the samples (default: when the reference was simulated)")
-    gripper: str = Field("franka_panda", pattern=r"^[A-Za-z0-9_-]{1,64}$",
-                         description="name of the samples' gripper description (no paths); must be the reference "
-                                     "grid's gripper")
+    gripper: str = Field(
+        "franka_panda",
+        pattern=r"^[A-Za-z0-9_-]{1,64}$",
+        description="name of the samples' gripper description (no paths); must be the reference grid's gripper",
+    )
     omega: Annotated[float, Field(gt=0, le=MAX_OMEGA)] | Literal["paper", "graspgrid-v1"] = Field(
-        OMEGA_PAPER, description="ρ's weight ω [rad/m] in ρ = ω|Δt| + arccos|<q,q'>|, or a reading's name: 'paper' "
-                                 "(default, π/360 rad per mm = 8.72665 rad/m: 1 mm of translation == a pure 1° "
-                                 "rotation) or 'graspgrid-v1' (π/180 rad per mm = 17.4533 rad/m); part of the spec")
+        OMEGA_PAPER,
+        description="ρ's weight ω [rad/m] in ρ = ω|Δt| + arccos|<q,q'>|, or a reading's name: 'paper' "
+        "(default, π/360 rad per mm = 8.72665 rad/m: 1 mm of translation == a pure 1° "
+        "rotation) or 'graspgrid-v1' (π/180 rad per mm = 17.4533 rad/m); part of the spec",
+    )
 
     @field_validator("eps")
     @classmethod
     def _eps_range(cls, v):
-        if any(not (0 <= e <= 10) for e in v):
+        if v is not None and any(not (0 <= e <= 10) for e in v):
             raise ValueError("every ε must be in [0, 10] rad")
         return v
 
     @field_validator("params")
     @classmethod
     def _parsed_params(cls, v, info: ValidationInfo):
-        """Parse the values here (bounded grammar, graspgrid.params), before any reference lookup."""
+        """Parse the values here (bounded grammar, graspgrid.params), before any reference lookup.
+
+        The values stay as written: the spec parses them again and keeps the texts ('pi/6') as labels.
+        """
         if "sampler" not in info.data:
             return v  # the sampler name itself is invalid, and reported
         try:
-            return sampler_params(info.data["sampler"], v)
+            sampler_params(info.data["sampler"], v)
+            return v
         except SpecError as e:
             raise ValueError(str(e)) from None
 

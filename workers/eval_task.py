@@ -44,8 +44,7 @@ from graspgrid.store import load_stored_object
 from .cache import ProcessCache
 from .chunk_task import _store
 
-CONTEXTS: "ProcessCache[dict]" = ProcessCache(
-    2, close=lambda ctx: ctx["simulator"].close() if ctx["simulator"] is not None else None)
+CONTEXTS: ProcessCache[dict] = ProcessCache(2, close=lambda ctx: ctx["simulator"].close() if ctx["simulator"] is not None else None)
 
 
 def _context(store, job: EvaluationJobSpec) -> dict:
@@ -88,10 +87,20 @@ def run_sample_chunk(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict
     ctx = _context(store, job)
     part = draw_sample_chunk(ctx["obj"], ev, k, feasibility=ctx["filter"], simulator=ctx["simulator"])
     n = len(part.positions)
-    meta = {"evaluation": job_id, "sampler": ev.sampler, "params": dict(ev.params), "seed": ev.seed,
-            "chunk": k, "first_sample": k * ev.chunk_samples, "n": n, "attempts": part.attempts,
-            "object_id": job.object_id, "gripper": ev.gripper, "spec_hash": ev.content_hash(),
-            "simulation": None if job.simulation is None else job.simulation.to_dict()}
+    meta = {
+        "evaluation": job_id,
+        "sampler": ev.sampler,
+        "params": dict(ev.params),
+        "seed": ev.seed,
+        "chunk": k,
+        "first_sample": k * ev.chunk_samples,
+        "n": n,
+        "attempts": part.attempts,
+        "object_id": job.object_id,
+        "gripper": ev.gripper,
+        "spec_hash": ev.content_hash(),
+        "simulation": None if job.simulation is None else job.simulation.to_dict(),
+    }
     # no CPU times in the file (they go to the manifest): a rerun must write the same bytes
     table = sample_table(part.positions, part.quats, meta, part.sim_columns)
     sink = pa.BufferOutputStream()
@@ -99,11 +108,21 @@ def run_sample_chunk(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict
     stored = store.write_chunk_bytes(job_id, sample_relpath(job.object_id, k), sink.getvalue().to_pybytes(), k)
     succeeded = int(part.success.sum()) if part.success is not None else 0
     return {
-        "chunk": int(k), "relpath": stored.relpath, "sha256": stored.sha256, "bytes": stored.bytes,
-        "rows": n, "poses": n, "counts": {"feasible": n}, "simulated": n if part.success is not None else 0,
-        "sim_succeeded": succeeded, "attempt": attempt, "attempts_drawn": int(part.attempts),
-        "cpu_seconds": round(part.cpu_seconds, 6), "sampling_cpu_seconds": round(part.sampling_cpu_seconds, 6),
-        "pid": os.getpid(), "seconds": round(time.perf_counter() - t0, 6),
+        "chunk": int(k),
+        "relpath": stored.relpath,
+        "sha256": stored.sha256,
+        "bytes": stored.bytes,
+        "rows": n,
+        "poses": n,
+        "counts": {"feasible": n},
+        "simulated": n if part.success is not None else 0,
+        "sim_succeeded": succeeded,
+        "attempt": attempt,
+        "attempts_drawn": int(part.attempts),
+        "cpu_seconds": round(part.cpu_seconds, 6),
+        "sampling_cpu_seconds": round(part.sampling_cpu_seconds, 6),
+        "pid": os.getpid(),
+        "seconds": round(time.perf_counter() - t0, 6),
     }
 
 
@@ -143,16 +162,37 @@ def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: in
         success = None
         if job.simulation is not None:
             success = table.column("object_in_gripper").to_numpy(zero_copy_only=False).astype(bool)
-        chunks.append(SampleChunk(positions=p, quats=q, attempts=m["attempts_drawn"], cpu_seconds=m["cpu_seconds"],
-                                  sampling_cpu_seconds=m["sampling_cpu_seconds"], success=success))
+        chunks.append(
+            SampleChunk(
+                positions=p,
+                quats=q,
+                attempts=m["attempts_drawn"],
+                cpu_seconds=m["cpu_seconds"],
+                sampling_cpu_seconds=m["sampling_cpu_seconds"],
+                success=success,
+            )
+        )
     ref = load_reference_from_store(store, job.reference_job_id)
     ev = coverage_curves(ref, chunks, job.evaluation, workers=1)
-    result = {**ev.to_dict(), "evaluation_id": job_id, "reference_job_id": job.reference_job_id,
-              "object_id": job.object_id, "label": sampler_label(ev.sampler, ev.params),
-              "simulated": job.simulation is not None, "spec": job.evaluation.to_dict(),
-              "chunks": [{"chunk": m["chunk"], "samples": m["rows"], "attempts": m["attempts_drawn"],
-                          "cpu_seconds": m["cpu_seconds"], "sampling_cpu_seconds": m["sampling_cpu_seconds"]}
-                         for m in parts]}
+    result = {
+        **ev.to_dict(),
+        "evaluation_id": job_id,
+        "reference_job_id": job.reference_job_id,
+        "object_id": job.object_id,
+        "label": sampler_label(ev.sampler, ev.params, ev.param_labels),
+        "simulated": job.simulation is not None,
+        "spec": job.evaluation.to_dict(),
+        "chunks": [
+            {
+                "chunk": m["chunk"],
+                "samples": m["rows"],
+                "attempts": m["attempts_drawn"],
+                "cpu_seconds": m["cpu_seconds"],
+                "sampling_cpu_seconds": m["sampling_cpu_seconds"],
+            }
+            for m in parts
+        ],
+    }
     curves = store.write_eval_file(job_id, "curves.json", json.dumps(result, sort_keys=True, indent=1).encode())
     with tempfile.TemporaryDirectory(prefix="graspgrid-eval-") as d:
         png = os.path.join(d, "coverage.png")
@@ -162,14 +202,28 @@ def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: in
     store.write_eval_file(job_id, "missed.parquet", missed_table_bytes(ev.missed))
     final = {e: v[-1] for e, v in ev.coverage.items()} if ev.checkpoints else {}
     return {
-        "chunk": int(k), "relpath": curves.relpath, "sha256": curves.sha256, "bytes": curves.bytes, "rows": 0,
-        "poses": 0, "counts": {}, "attempt": attempt, "kind": "final",
-        "summary": json_safe({"cov1": final, "samples": int(len(ev.positions)), "references": ev.references,
-                    "precision": ev.precision[-1] if ev.precision else None,
-                    "grid_precision": ev.grid_precision[-1] if ev.grid_precision else None,
-                    "robust_coverage": {e: v[-1] for e, v in ev.robust_coverage.items()} if ev.robust_coverage else None,
-                    "cpu_seconds": ev.cpu_seconds[-1] if ev.cpu_seconds else 0.0}),
-        "cpu_seconds": round(time.process_time() - c0, 6), "pid": os.getpid(),
+        "chunk": int(k),
+        "relpath": curves.relpath,
+        "sha256": curves.sha256,
+        "bytes": curves.bytes,
+        "rows": 0,
+        "poses": 0,
+        "counts": {},
+        "attempt": attempt,
+        "kind": "final",
+        "summary": json_safe(
+            {
+                "cov1": final,
+                "samples": int(len(ev.positions)),
+                "references": ev.references,
+                "precision": ev.precision[-1] if ev.precision else None,
+                "grid_precision": ev.grid_precision[-1] if ev.grid_precision else None,
+                "robust_coverage": {e: v[-1] for e, v in ev.robust_coverage.items()} if ev.robust_coverage else None,
+                "cpu_seconds": ev.cpu_seconds[-1] if ev.cpu_seconds else 0.0,
+            }
+        ),
+        "cpu_seconds": round(time.process_time() - c0, 6),
+        "pid": os.getpid(),
         "seconds": round(time.perf_counter() - t0, 6),
     }
 
@@ -178,15 +232,18 @@ def missed_table_bytes(missed: list[dict]) -> bytes:
     """The missed grasps as Parquet: rank, reference_index, distance [rad], pose columns (m; w,x,y,z)."""
     P = np.array([m["position"] for m in missed], np.float64).reshape(-1, 3)
     Q = np.array([m["quat"] for m in missed], np.float64).reshape(-1, 4)
-    cols = {"rank": pa.array(np.arange(len(missed)), pa.int64()),
-            "reference_index": pa.array([m["index"] for m in missed], pa.int64()),
-            "distance": pa.array([m["distance"] for m in missed], pa.float64())}
+    cols = {
+        "rank": pa.array(np.arange(len(missed)), pa.int64()),
+        "reference_index": pa.array([m["index"] for m in missed], pa.int64()),
+        "distance": pa.array([m["distance"] for m in missed], pa.float64()),
+    }
     for i, c in enumerate(("position_x", "position_y", "position_z")):
         cols[c] = pa.array(P[:, i], pa.float64())
     for i, c in enumerate(("quat_w", "quat_x", "quat_y", "quat_z")):
         cols[c] = pa.array(Q[:, i], pa.float64())
     table = pa.table(cols).replace_schema_metadata(
-        {b"graspgrid.units": b'"distance: rho [rad], 1 mm == 1 deg; m; quaternions w,x,y,z; ACRONYM hand frame"'})
+        {b"graspgrid.units": b'"distance: rho [rad], 1 mm == 1 deg; m; quaternions w,x,y,z; ACRONYM hand frame"'}
+    )
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)
     return sink.getvalue().to_pybytes()

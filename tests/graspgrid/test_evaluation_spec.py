@@ -11,20 +11,29 @@ import numpy as np
 import pytest
 
 from graspgrid.errors import ChunkRangeError, SpecError
-from graspgrid.evaluation import DEFAULT_EPS
 from graspgrid.evaluation_spec import EVAL_JOB_VERSION, EvaluationJobSpec, EvaluationSpec, RobustSpec
 from graspgrid.grid import GridSpec
 from graspgrid.metrics import OMEGA_GRASPGRID_V1, OMEGA_PAPER
 from graspgrid.simulation.spec import SimulationSpec
 
-FULL = EvaluationSpec(sampler="antipodal", params={"alpha": "pi/6", "s_min": -0.01, "qmc": "sobol"}, n=2500,
-                      chunk_samples=1000, seed=7, eps=(0.1, 0.2, 0.3), robust=RobustSpec(eps=0.25, gamma=0.3),
-                      missed_k=4, checkpoints=9, simulate=True, gripper="franka_panda")
+FULL = EvaluationSpec(
+    sampler="antipodal",
+    params={"alpha": "pi/6", "s_min": -0.01, "qmc": "sobol"},
+    n=2500,
+    chunk_samples=1000,
+    seed=7,
+    eps=(0.1, 0.2, 0.3),
+    robust=RobustSpec(eps=0.25, gamma=0.3),
+    missed_k=4,
+    checkpoints=9,
+    simulate=True,
+    gripper="franka_panda",
+)
 
 
 def test_defaults_and_parsing():
     s = EvaluationSpec(sampler="approach", n=10, params={"alpha": "pi/2", "beta": 0})
-    assert s.eps == DEFAULT_EPS and s.chunk_samples == 1000 and s.seed == 0 and s.robust is None
+    assert s.eps is None and s.chunk_samples == 1000 and s.seed == 0 and s.robust is None
     assert s.missed_k == 20 and s.checkpoints == 12 and s.simulate is None and s.gripper == "franka_panda"
     assert s.params == {"alpha": math.pi / 2, "beta": 0.0} and isinstance(s.params["beta"], float)
     assert s.gripper_description().name == "franka_panda"
@@ -55,15 +64,27 @@ def test_hash_is_stable_and_every_field_changes_it():
     assert len(h) == 16 and int(h, 16) >= 0
     assert EvaluationSpec.from_dict(FULL.to_dict()).content_hash() == h
     # same values written differently: same spec
-    same = replace(FULL, params={"qmc": "sobol", "s_min": -0.01, "alpha": math.pi / 6}, eps=[0.1, 0.2, 0.3],
-                   robust={"eps": 0.25, "gamma": 0.3})
+    same = replace(
+        FULL, params={"qmc": "sobol", "s_min": -0.01, "alpha": math.pi / 6}, eps=[0.1, 0.2, 0.3], robust={"eps": 0.25, "gamma": 0.3}
+    )
     assert same == FULL and same.content_hash() == h
-    changes = dict(sampler=dict(sampler="uniform", params={}), params=dict(params={"alpha": 0.5}), n=dict(n=2501),
-                   chunk_samples=dict(chunk_samples=999), seed=dict(seed=8), eps=dict(eps=(0.1, 0.2)),
-                   robust=dict(robust=None), robust_eps=dict(robust=RobustSpec(eps=0.26, gamma=0.3)),
-                   robust_gamma=dict(robust=RobustSpec(eps=0.25, gamma=0.31)), missed_k=dict(missed_k=5),
-                   checkpoints=dict(checkpoints=10), simulate=dict(simulate=False), simulate_none=dict(simulate=None),
-                   omega=dict(omega="graspgrid-v1"), omega_number=dict(omega=20.0))
+    changes = dict(
+        sampler=dict(sampler="uniform", params={}),
+        params=dict(params={"alpha": 0.5}),
+        n=dict(n=2501),
+        chunk_samples=dict(chunk_samples=999),
+        seed=dict(seed=8),
+        eps=dict(eps=(0.1, 0.2)),
+        robust=dict(robust=None),
+        robust_eps=dict(robust=RobustSpec(eps=0.26, gamma=0.3)),
+        robust_gamma=dict(robust=RobustSpec(eps=0.25, gamma=0.31)),
+        missed_k=dict(missed_k=5),
+        checkpoints=dict(checkpoints=10),
+        simulate=dict(simulate=False),
+        simulate_none=dict(simulate=None),
+        omega=dict(omega="graspgrid-v1"),
+        omega_number=dict(omega=20.0),
+    )
     hashes = {name: replace(FULL, **kw).content_hash() for name, kw in changes.items()}
     assert h not in hashes.values() and len(set(hashes.values())) == len(hashes), hashes
 
@@ -90,34 +111,37 @@ def test_the_gripper_is_part_of_the_spec(monkeypatch):
         replace(FULL, gripper="no_such_gripper")
 
 
-@pytest.mark.parametrize("field, value, match", [
-    ("sampler", "gaussian", "unknown sampler 'gaussian'"),
-    ("sampler", 3, "sampler must be a name"),
-    ("params", {"beta": 0}, "no parameter"),
-    ("params", {"alpha": "__import__('os')"}, "parameter 'alpha'"),
-    ("params", ["alpha"], "params must be an object"),
-    ("n", 0, r"n \(feasible samples\) must be in \[1, 10,000,000\]"),
-    ("n", 10_000_001, r"n \(feasible samples\)"),
-    ("n", 2.5, r"n \(feasible samples\) must be an integer"),
-    ("n", True, r"n \(feasible samples\) must be an integer"),
-    ("chunk_samples", 0, "chunk_samples must be in"),
-    ("seed", -1, "seed must be in"),
-    ("eps", [], "eps needs 1 to 16 radii"),
-    ("eps", [0.1] * 17, "eps needs 1 to 16 radii"),
-    ("eps", [-0.1], r"eps must be in \[0, 10\)"),
-    ("eps", [10.0], r"eps must be in \[0, 10\)"),
-    ("eps", [float("nan")], "eps must be a finite number"),
-    ("eps", "0.1", "eps must be a list"),
-    ("robust", {"eps": 0.1, "gamma": 2}, r"robust.gamma must be in \[0, 1\]"),
-    ("robust", {"eps": -1}, "robust.eps must be in"),
-    ("robust", {"gamma": 0.5}, "robust.eps is required"),
-    ("robust", {"eps": 0.1, "delta": 1}, "robust has unknown fields"),
-    ("missed_k", 10_001, "missed_k must be in"),
-    ("checkpoints", 0, "checkpoints must be in"),
-    ("simulate", "yes", "simulate must be true, false or null"),
-    ("gripper", "no_such_gripper", "unknown gripper 'no_such_gripper'"),
-    ("gripper", None, "gripper must be a name"),
-])
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("sampler", "gaussian", "unknown sampler 'gaussian'"),
+        ("sampler", 3, "sampler must be a name"),
+        ("params", {"beta": 0}, "no parameter"),
+        ("params", {"alpha": "__import__('os')"}, "parameter 'alpha'"),
+        ("params", ["alpha"], "params must be an object"),
+        ("n", 0, r"n \(feasible samples\) must be in \[1, 10,000,000\]"),
+        ("n", 10_000_001, r"n \(feasible samples\)"),
+        ("n", 2.5, r"n \(feasible samples\) must be an integer"),
+        ("n", True, r"n \(feasible samples\) must be an integer"),
+        ("chunk_samples", 0, "chunk_samples must be in"),
+        ("seed", -1, "seed must be in"),
+        ("eps", [], "eps needs 1 to 16 radii"),
+        ("eps", [0.1] * 17, "eps needs 1 to 16 radii"),
+        ("eps", [-0.1], r"eps must be in \[0, 10\)"),
+        ("eps", [10.0], r"eps must be in \[0, 10\)"),
+        ("eps", [float("nan")], "eps must be a finite number"),
+        ("eps", "0.1", "eps must be a list"),
+        ("robust", {"eps": 0.1, "gamma": 2}, r"robust.gamma must be in \[0, 1\]"),
+        ("robust", {"eps": -1}, "robust.eps must be in"),
+        ("robust", {"gamma": 0.5}, "robust.eps is required"),
+        ("robust", {"eps": 0.1, "delta": 1}, "robust has unknown fields"),
+        ("missed_k", 10_001, "missed_k must be in"),
+        ("checkpoints", 0, "checkpoints must be in"),
+        ("simulate", "yes", "simulate must be true, false or null"),
+        ("gripper", "no_such_gripper", "unknown gripper 'no_such_gripper'"),
+        ("gripper", None, "gripper must be a name"),
+    ],
+)
 def test_validation_names_the_field(field, value, match):
     kw = {"sampler": "antipodal", "n": 10, field: value}
     with pytest.raises(SpecError, match=match):
@@ -143,8 +167,13 @@ def test_chunks():
 
 
 def _job(**kw) -> EvaluationJobSpec:
-    base = dict(evaluation=FULL, object_id="ab" * 8, reference_job_id="cd" * 16,
-                grid=GridSpec(step=0.02, so3_level=0, chunk_size=4096), simulation=SimulationSpec())
+    base = dict(
+        evaluation=FULL,
+        object_id="ab" * 8,
+        reference_job_id="cd" * 16,
+        grid=GridSpec(step=0.02, so3_level=0, chunk_size=4096),
+        simulation=SimulationSpec(),
+    )
     return EvaluationJobSpec(**{**base, **kw})
 
 
@@ -178,11 +207,23 @@ def test_job_spec_gripper_must_be_the_references(monkeypatch):
 def test_reads_the_flat_stored_form_of_version_1():
     """An evaluation job a ledger already holds (flat fields, no version) reads as the same spec."""
     grid = GridSpec(step=0.02, so3_level=0, chunk_size=4096)
-    stored = {"kind": "evaluation", "object_id": "ab" * 8, "reference_job_id": "cd" * 16, "grid": grid.to_dict(),
-              "sampler": "antipodal", "params": {"alpha": math.pi / 6, "s_min": -0.01, "qmc": "sobol"}, "seed": 7,
-              "n": 2500, "chunk_samples": 1000, "num_sample_chunks": 3, "eps": [0.1, 0.2, 0.3],
-              "robust": {"eps": 0.25, "gamma": 0.3}, "missed_k": 4, "checkpoints": 9,
-              "simulation": SimulationSpec().to_dict()}
+    stored = {
+        "kind": "evaluation",
+        "object_id": "ab" * 8,
+        "reference_job_id": "cd" * 16,
+        "grid": grid.to_dict(),
+        "sampler": "antipodal",
+        "params": {"alpha": math.pi / 6, "s_min": -0.01, "qmc": "sobol"},
+        "seed": 7,
+        "n": 2500,
+        "chunk_samples": 1000,
+        "num_sample_chunks": 3,
+        "eps": [0.1, 0.2, 0.3],
+        "robust": {"eps": 0.25, "gamma": 0.3},
+        "missed_k": 4,
+        "checkpoints": 9,
+        "simulation": SimulationSpec().to_dict(),
+    }
     job = EvaluationJobSpec.from_dict(stored)
     assert job == _job(evaluation=replace(FULL, omega=OMEGA_GRASPGRID_V1))  # stored before omega: graspgrid-v1
     assert job.num_sample_chunks == stored["num_sample_chunks"]
@@ -201,7 +242,7 @@ def test_omega_field_and_the_version_1_stored_form():
     again = EvaluationSpec.from_dict(json.loads(json.dumps(d1)))
     assert again == v1 and again.content_hash() == v1.content_hash()
     # the dict a ledger stored before omega existed: exactly the version-1 form, so the same hash
-    stored = {k: v for k, v in d1.items()}
+    stored = {k: v for k, v in d1.items() if k != "param_labels"}  # display fields are not hashed
     assert EvaluationSpec.from_dict(stored).content_hash() == _hash_of(stored)
     with pytest.raises(SpecError, match="version-1 evaluation spec has no field omega"):
         EvaluationSpec.from_dict({**d1, "omega": OMEGA_PAPER})
