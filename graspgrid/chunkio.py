@@ -48,6 +48,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pyarrow as pa
@@ -192,7 +193,7 @@ def chunk_table(
     if len(outcomes) != len(chunk):
         raise ValueError(f"{len(outcomes)} outcomes for a chunk of {len(chunk)} poses")
     keep = slice(None) if include_rejected else outcomes == Outcome.FEASIBLE
-    n = int(np.count_nonzero(keep)) if not include_rejected else len(chunk)
+    n = int(np.count_nonzero(cast(np.ndarray, keep))) if not include_rejected else len(chunk)  # keep is the mask here
     names = np.asarray(OUTCOME_NAMES, dtype=object)
     cols = {
         "grasp_id": chunk.ids[keep],

@@ -53,7 +53,7 @@ import zipfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import numpy as np
 import pyarrow as pa
@@ -132,7 +132,7 @@ class ExportObject:
         k = spec.density / mp.density  # constant density: mass and inertia scale with it
         return cls(object_id=obj.object_id, name=obj.name, file=file or f"objects/{obj.object_id}.ply", scale=1.0,
                    density=float(spec.density), friction=float(spec.friction), mass=float(mp.volume * spec.density),
-                   volume=float(mp.volume), com=tuple(float(v) for v in mp.center_of_mass),
+                   volume=float(mp.volume), com=cast("tuple[float, float, float]", tuple(float(v) for v in mp.center_of_mass)),
                    inertia=tuple(tuple(float(v) * k for v in row) for row in mp.inertia))
 
 
@@ -198,7 +198,9 @@ def export_grasps(dataset, fmt: str, out: str | os.PathLike, obj: ExportObject, 
     if fmt == "graspgen" and options.include_unsimulated and not options.successes_only:
         raise SpecError("graspgen's object_in_gripper is a boolean mask: unsimulated poses cannot be exported to it")
     if simulation_spec is not None:  # the full spec, defaults filled in
-        simulation_spec = build_sim_spec(simulation_spec).to_dict()
+        full_spec = build_sim_spec(simulation_spec)
+        assert full_spec is not None  # a dict builds a spec
+        simulation_spec = full_spec.to_dict()
     out = Path(out)
     if out.exists() and not overwrite:
         raise ExportExistsError(f"{out} exists (overwrite it with --force)")
@@ -396,7 +398,7 @@ class _AcronymWriter(_Writer):
 def _json_values(a: np.ndarray) -> str:
     """Comma-separated JSON of ``a``'s elements (NaN as null), no brackets."""
     if a.dtype.kind == "f" and np.isnan(a).any():
-        a = np.where(np.isnan(a), None, a.astype(object))
+        a = np.where(np.isnan(a), None, a.astype(object))  # type: ignore[call-overload]  # numpy's stubs reject a None fill; an object array takes it
     return json.dumps(a.tolist())[1:-1]
 
 

@@ -20,6 +20,8 @@ import ast
 import math
 import operator
 import re
+from collections.abc import Callable
+from typing import SupportsFloat, cast
 
 from .errors import SpecError
 
@@ -31,8 +33,13 @@ _CHARS = frozenset("0123456789.eE+-*/() pi")  # after 'π' -> 'pi'; rejects unic
 _LITERAL = re.compile(r"(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # what the grammar calls a number
 _LEADING_ZEROS = re.compile(r"(?<![0-9.eE])0+(?=[0-9])")  # Python's grammar rejects '01'
 _NOT_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
-_BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
-_UNARY = {ast.UAdd: operator.pos, ast.USub: operator.neg}
+_BINARY: dict[type[ast.operator], Callable[[float, float], float]] = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+}
+_UNARY: dict[type[ast.unaryop], Callable[[float], float]] = {ast.UAdd: operator.pos, ast.USub: operator.neg}
 _NAMES = {"pi": math.pi}
 
 
@@ -73,7 +80,7 @@ def _evaluate(name: str, text: str, node: ast.AST, depth: int) -> float:
             raise _error(name, f"{source or node.value!r} is not a decimal number")
         # An int literal has at most MAX_TEXT digits here, so float() of it is cheap; it may overflow to inf.
         try:
-            value = float(node.value)
+            value = float(cast("int | float", node.value))  # type() checked above
         except OverflowError:
             value = math.inf
         return _bounded(name, value, f"number {source}")
@@ -107,7 +114,7 @@ def _bounded(name: str, value: float, what: str) -> float:
     return value
 
 
-def check_number(name: str, value: int | float) -> float:
+def check_number(name: str, value: SupportsFloat) -> float:
     """A parameter given as a number (JSON, Python): finite, ``|x| <= MAX_ABS`` -> float."""
     try:
         v = float(value)

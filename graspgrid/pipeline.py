@@ -105,6 +105,7 @@ class ChunkProcessor:
         t1 = time.perf_counter()
         sim_cols, sim_dict, simulated, succeeded, unstable = None, None, 0, 0, 0
         if self.simulator is not None:
+            assert self.sim_spec is not None  # __init__ builds the simulator from it
             feas = np.asarray(outcomes) == Outcome.FEASIBLE
             res = self.simulator.simulate(poses_to_matrices(chunk.positions[feas], chunk.quats[feas]))
             sim_cols, sim_dict = res.columns(), self.sim_spec.to_dict()

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -24,7 +26,7 @@ from .base import DrawResult, draw_feasible
 from .uniform import UniformSampler
 from .zhou import ZhouSampler
 
-SAMPLERS = {
+SAMPLERS: dict[str, type[UniformSampler] | type[ZhouSampler] | type[ApproachSampler] | type[AntipodalSampler]] = {
     "uniform": UniformSampler,
     "zhou": ZhouSampler,
     "approach": ApproachSampler,
@@ -64,7 +66,7 @@ def parse_param(name: str, value) -> float | str:
     return check_number(name, value)
 
 
-def sampler_params(name: str, params: dict | None) -> dict[str, float | str]:
+def sampler_params(name: str, params: Mapping | None) -> dict[str, float | str]:
     """Check sampler ``name`` and its parameter names, and parse every value (:func:`parse_param`).
 
     Cheap (no object needed): the REST model and the CLI call it before any other work.
@@ -79,13 +81,13 @@ def sampler_params(name: str, params: dict | None) -> dict[str, float | str]:
     return {k: parse_param(k, v) for k, v in params.items()}
 
 
-def make_sampler(name: str, obj, gripper, *, seed: int = 0, params: dict | None = None):
+def make_sampler(name: str, obj, gripper, *, seed: int | np.random.SeedSequence = 0, params: Mapping | None = None):
     """Build sampler ``name`` for ``obj`` with a seeded Generator; ``params`` by the paper's names.
 
     Raises SpecError for an unknown sampler, an unknown parameter or a value out of range.
     """
-    params = sampler_params(name, params)
-    return SAMPLERS[name](obj, gripper, np.random.default_rng(seed), **params)
+    parsed: dict[str, Any] = sampler_params(name, params)  # each sampler checks its own values
+    return SAMPLERS[name](obj, gripper, np.random.default_rng(seed), **parsed)
 
 
 __all__ = ["CONFIGURATIONS", "PARAM_NAMES", "SAMPLERS", "TEXT_PARAMS", "DrawResult", "draw_feasible", "make_sampler",

@@ -171,7 +171,7 @@ def _save(path: Path, dec: Decomposition) -> None:
     tmp = path.parent / f".{path.name}.tmp-{uuid.uuid4().hex}.npz"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(tmp, **arrays)
+        np.savez(tmp, allow_pickle=True, **arrays)  # numpy's default, named so mypy does not match **arrays to it
         os.replace(tmp, path)
     except OSError as e:  # an unwritable cache only costs time
         log.warning("cannot write decomposition cache %s: %s", path, e)

@@ -104,7 +104,7 @@ class EpisodeRunner:
         rec = np.empty((B, self.nstep + 1, m.nsensordata))  # + the end-of-phase row of the last phase
         state = np.array(states, np.float64, copy=True).reshape(B, self.nstate)
         warm = np.zeros((B, m.nv))
-        messages = [[set() for _ in self.segments] for _ in range(B)]
+        messages: list[list[set[str]]] = [[set() for _ in self.segments] for _ in range(B)]  # grasp -> phase -> warnings
         n_phases = np.full(B, len(self.segments))  # phases in each grasp's episode
         open_ = np.ones(B, bool)
         for s, (a, b) in enumerate(self.segments):
@@ -112,9 +112,9 @@ class EpisodeRunner:
             self._segment(run, s, state, warm, rec, messages)
             if s == len(self.segments) - 1:
                 break
-            for i in np.flatnonzero(open_):
-                if decided(rec[i, : b + 1], _warning_text(messages[i][: s + 1])):
-                    open_[i], n_phases[i] = False, s + 1
+            for g in np.flatnonzero(open_):
+                if decided(rec[g, : b + 1], _warning_text(messages[g][: s + 1])):
+                    open_[g], n_phases[g] = False, s + 1
         out = []
         for i, k in enumerate(n_phases.tolist()):
             steps = self.segments[k - 1][1] if k else 0

@@ -93,7 +93,14 @@ class SimulationResult:
     def empty(cls, n: int) -> "SimulationResult":
         nan = np.full(n, np.nan)
         return cls(
-            np.full(n, STATUS_OK, object), np.zeros(n, bool), *(nan.copy() for _ in range(5)), np.zeros(n, bool),
+            status=np.full(n, STATUS_OK, object),
+            object_in_gripper=np.zeros(n, bool),
+            closing_linear=nan.copy(),
+            closing_angular=nan.copy(),
+            shaking_linear=nan.copy(),
+            shaking_angular=nan.copy(),
+            final_opening=nan.copy(),
+            in_gripper_after_closing=np.zeros(n, bool),
             episode_steps=np.zeros(n, np.int64),
         )
 
@@ -152,7 +159,7 @@ class GraspSimulator:
         self.nthread = int(nthread)
         self.batch_size = int(batch_size)
         self.early_stop = bool(early_stop)
-        self._episodes = EpisodeRunner(self.gm.model, self.gm.controls, self.spec.phase_steps, self.nthread)
+        self._episodes: EpisodeRunner | None = EpisodeRunner(self.gm.model, self.gm.controls, self.spec.phase_steps, self.nthread)
 
     def close(self) -> None:
         if self._episodes is not None:
@@ -182,13 +189,15 @@ class GraspSimulator:
             raise SpecError(f"hand pose {bad} has NaN/inf entries")
         res = SimulationResult.empty(len(T))
         max_opening = self.gm.gripper.max_opening
+        runner = self._episodes
+        assert runner is not None, "GraspSimulator.simulate after close()"
 
         def decided(record: np.ndarray, warning: str | None) -> bool:
             return episode_decided(record, self.spec, max_opening, warning)
 
         for a in range(0, len(T), self.batch_size):
             idx = np.arange(a, min(a + self.batch_size, len(T)))
-            episodes = self._episodes.run(self.gm.initial_states(T[idx]), decided, early_stop=self.early_stop)
+            episodes = runner.run(self.gm.initial_states(T[idx]), decided, early_stop=self.early_stop)
             for i, ep in zip(idx, episodes):
                 self._label(res, i, ep.record, ep.warning, ep.steps)
         res.seconds = time.perf_counter() - t0
@@ -196,8 +205,10 @@ class GraspSimulator:
 
     # ----------------------------------------------------------------- private
 
-    def _label(self, res: SimulationResult, i: int, sens: np.ndarray, warning: str | None, steps: int) -> None:
+    def _label(self, res: SimulationResult, i: int | np.integer, sens: np.ndarray, warning: str | None, steps: int) -> None:
         """Labels of grasp ``i`` from its episode's record ``sens`` (T_i, nsensor) of ``steps`` steps into ``res``."""
+        # SimulationResult.empty, which made ``res``, fills both diagnostic arrays.
+        assert res.episode_steps is not None and res.in_gripper_after_closing is not None
         res.episode_steps[i] = steps
         try:
             check_trajectory(sens, self.spec, warning)
