@@ -230,6 +230,7 @@ def coverage_curves(reference: ReferenceSet, chunks: Sequence[SampleChunk], spec
     cum_n = np.concatenate([[0], np.cumsum([len(c.positions) for c in chunks])]).astype(np.float64)
     cum_cpu = np.concatenate([[0.0], np.cumsum([c.cpu_seconds for c in chunks])])
     cum_s = np.concatenate([[0.0], np.cumsum([c.sampling_cpu_seconds for c in chunks])])
+    assert spec.eps is not None  # both callers resolve the radii (with_reference_eps; a job spec requires them)
     eps = list(spec.eps)
     cps = [c for c in log_checkpoints(n, spec.checkpoints) if 1 <= c <= n]
     cpu_at = [float(np.interp(c, cum_n, cum_cpu)) for c in cps]
