@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from graspgrid.pipeline import ChunkProcessor
+
 from .common import add_grid_args, add_object_args, object_from_args, parse_chunk_selection, print_json, spec_from_args
 
 

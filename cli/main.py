@@ -10,11 +10,34 @@ import argparse
 import sys
 
 from graspgrid.errors import DeterministicError, GraspGridError, RetryableError
-from . import cmd_coverage, cmd_evaluate, cmd_export, cmd_filter, cmd_grid, cmd_run, cmd_sample, cmd_serve, cmd_simulate, cmd_view
-from . import cmd_select
 
-COMMANDS = [cmd_grid, cmd_filter, cmd_run, cmd_simulate, cmd_serve, cmd_sample, cmd_coverage, cmd_evaluate, cmd_export, cmd_view,
-            cmd_select]
+from . import (
+    cmd_coverage,
+    cmd_evaluate,
+    cmd_export,
+    cmd_filter,
+    cmd_grid,
+    cmd_run,
+    cmd_sample,
+    cmd_select,
+    cmd_serve,
+    cmd_simulate,
+    cmd_view,
+)
+
+COMMANDS = [
+    cmd_grid,
+    cmd_filter,
+    cmd_run,
+    cmd_simulate,
+    cmd_serve,
+    cmd_sample,
+    cmd_coverage,
+    cmd_evaluate,
+    cmd_export,
+    cmd_view,
+    cmd_select,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -54,8 +54,7 @@ def ycb_mesh_path(name: str) -> Path:
                 return p
     searched = ", ".join(str(d) for d in ycb_dirs())
     raise UnreadableMeshError(
-        f"YCB object {name!r} not found (searched {searched}); run `graspgrid fetch-ycb {name}` "
-        "or set GRASPGRID_YCB_DIR"
+        f"YCB object {name!r} not found (searched {searched}); run `graspgrid fetch-ycb {name}` or set GRASPGRID_YCB_DIR"
     )
 
 

@@ -141,14 +141,12 @@ class ChunkMeta:
         return {META_PREFIX + k.encode(): json.dumps(v, sort_keys=True).encode() for k, v in d.items()}
 
     @classmethod
-    def from_kv(cls, kv: dict[bytes, bytes] | None) -> "ChunkMeta":
+    def from_kv(cls, kv: dict[bytes, bytes] | None) -> ChunkMeta:
         kv = kv or {}
         try:
             d = {k[len(META_PREFIX) :].decode(): json.loads(v) for k, v in kv.items() if k.startswith(META_PREFIX)}
             if d.get("schema_version") not in READABLE_SCHEMA_VERSIONS:
-                raise ChunkFileError(
-                    f"chunk schema version {d.get('schema_version')!r} is not one of {READABLE_SCHEMA_VERSIONS}"
-                )
+                raise ChunkFileError(f"chunk schema version {d.get('schema_version')!r} is not one of {READABLE_SCHEMA_VERSIONS}")
             return cls(
                 object_id=d["object_id"],
                 grid_spec=d["grid_spec"],

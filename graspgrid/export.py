@@ -74,8 +74,21 @@ MOTION_FIELDS = (
 )
 ACRONYM_GRIPPERS = {"franka_panda": "panda"}  # graspgrid gripper name -> ACRONYM's gripper/type
 STATUS_CODES = {"": 0, "ok": 1, "unstable": 2}
-READ_COLUMNS = ("grasp_id", "position_x", "position_y", "position_z", "quat_w", "quat_x", "quat_y", "quat_z",
-                "outcome", "sim_status", "object_in_gripper", *MOTION_FIELDS, "final_opening")
+READ_COLUMNS = (
+    "grasp_id",
+    "position_x",
+    "position_y",
+    "position_z",
+    "quat_w",
+    "quat_x",
+    "quat_y",
+    "quat_z",
+    "outcome",
+    "sim_status",
+    "object_in_gripper",
+    *MOTION_FIELDS,
+    "final_opening",
+)
 BATCH_ROWS = 65536
 EXPORT_FORMAT_VERSION = 1
 _SOURCE_RE = re.compile(r"^[A-Za-z0-9_]{1,64}$")
@@ -130,10 +143,18 @@ class ExportObject:
         spec = SimulationSpec.from_dict(simulation_spec) if simulation_spec is not None else SimulationSpec()
         mp = obj.mass_properties
         k = spec.density / mp.density  # constant density: mass and inertia scale with it
-        return cls(object_id=obj.object_id, name=obj.name, file=file or f"objects/{obj.object_id}.ply", scale=1.0,
-                   density=float(spec.density), friction=float(spec.friction), mass=float(mp.volume * spec.density),
-                   volume=float(mp.volume), com=cast("tuple[float, float, float]", tuple(float(v) for v in mp.center_of_mass)),
-                   inertia=tuple(tuple(float(v) * k for v in row) for row in mp.inertia))
+        return cls(
+            object_id=obj.object_id,
+            name=obj.name,
+            file=file or f"objects/{obj.object_id}.ply",
+            scale=1.0,
+            density=float(spec.density),
+            friction=float(spec.friction),
+            mass=float(mp.volume * spec.density),
+            volume=float(mp.volume),
+            com=cast("tuple[float, float, float]", tuple(float(v) for v in mp.center_of_mass)),
+            inertia=tuple(tuple(float(v) * k for v in row) for row in mp.inertia),
+        )
 
 
 @dataclass(frozen=True)
@@ -176,9 +197,19 @@ def chunk_dataset(filesystem, paths: list[str]):
     return ds.dataset(sorted(paths), filesystem=filesystem, format="parquet")
 
 
-def export_grasps(dataset, fmt: str, out: str | os.PathLike, obj: ExportObject, *, simulation_spec: dict | None,
-                  grid_spec: dict, job_id: str | None = None, options: ExportOptions = ExportOptions(),
-                  overwrite: bool = False, progress: Callable[[int, int, int], None] | None = None) -> ExportSummary:
+def export_grasps(
+    dataset,
+    fmt: str,
+    out: str | os.PathLike,
+    obj: ExportObject,
+    *,
+    simulation_spec: dict | None,
+    grid_spec: dict,
+    job_id: str | None = None,
+    options: ExportOptions = ExportOptions(),
+    overwrite: bool = False,
+    progress: Callable[[int, int, int], None] | None = None,
+) -> ExportSummary:
     """Write the grasps of ``dataset`` (a pyarrow Dataset of chunk files) to ``out`` in ``fmt``; see the module docstring.
 
     simulation_spec, grid_spec : the job's (``SimulationSpec`` / ``GridSpec`` dicts; the grid names the gripper).
@@ -210,12 +241,19 @@ def export_grasps(dataset, fmt: str, out: str | os.PathLike, obj: ExportObject, 
     sim_hash = sim_spec_hash(simulation_spec) if simulation_spec is not None else None
     grid = GridSpec.from_dict(grid_spec)
     gripper = grid.gripper_description()
-    meta = {"graspgrid_export_version": EXPORT_FORMAT_VERSION, "simulation_spec_hash": sim_hash,
-            "simulation_spec": simulation_spec, "job_id": job_id, "grid_hash": grid.content_hash(),
-            "grid_spec": grid.to_dict(), "object_id": obj.object_id, "object_name": obj.name,
-            "selection": {k: v for k, v in asdict(options).items() if k not in ("quality_source", "flex_alias")},
-            "hand_frame": "ACRONYM hand frame (origin at the hand base, approach +z, fingers along +/-x) in the "
-                          "object frame", "units": "m, rad, kg"}
+    meta = {
+        "graspgrid_export_version": EXPORT_FORMAT_VERSION,
+        "simulation_spec_hash": sim_hash,
+        "simulation_spec": simulation_spec,
+        "job_id": job_id,
+        "grid_hash": grid.content_hash(),
+        "grid_spec": grid.to_dict(),
+        "object_id": obj.object_id,
+        "object_name": obj.name,
+        "selection": {k: v for k, v in asdict(options).items() if k not in ("quality_source", "flex_alias")},
+        "hand_frame": "ACRONYM hand frame (origin at the hand base, approach +z, fingers along +/-x) in the object frame",
+        "units": "m, rad, kg",
+    }
     tmp = temp_path_for(out)
     writer = _WRITERS[fmt](tmp, obj, meta, options, (ACRONYM_GRIPPERS.get(gripper.name, gripper.name), gripper.max_opening))
     rows = successes = unsimulated = 0
@@ -244,9 +282,19 @@ def export_grasps(dataset, fmt: str, out: str | os.PathLike, obj: ExportObject, 
     finally:
         writer.cleanup()
         tmp.unlink(missing_ok=True)
-    return ExportSummary(format=fmt, path=str(out), rows=rows, successes=successes, unsimulated=unsimulated,
-                         eligible=seen if eligible is None else eligible, chunks=len(fragments), bytes=out.stat().st_size,
-                         seconds=round(time.perf_counter() - t0, 3), sim_hash=sim_hash, flex_alias=alias)
+    return ExportSummary(
+        format=fmt,
+        path=str(out),
+        rows=rows,
+        successes=successes,
+        unsimulated=unsimulated,
+        eligible=seen if eligible is None else eligible,
+        chunks=len(fragments),
+        bytes=out.stat().st_size,
+        seconds=round(time.perf_counter() - t0, 3),
+        sim_hash=sim_hash,
+        flex_alias=alias,
+    )
 
 
 # ---------------------------------------------------------------------- selection
@@ -257,8 +305,7 @@ def _eligible(batch: pa.RecordBatch, options: ExportOptions) -> np.ndarray:
     feasible = pc.equal(batch.column("outcome"), "feasible")
     simulated = pc.is_valid(batch.column("sim_status"))
     if options.successes_only:
-        ok = pc.and_(pc.equal(pc.fill_null(batch.column("sim_status"), ""), "ok"),
-                     pc.fill_null(batch.column("object_in_gripper"), False))
+        ok = pc.and_(pc.equal(pc.fill_null(batch.column("sim_status"), ""), "ok"), pc.fill_null(batch.column("object_in_gripper"), False))
         keep = pc.and_(feasible, ok)
     elif options.include_unsimulated:
         keep = feasible
@@ -279,8 +326,7 @@ def _choose_rows(fragments, options: ExportOptions) -> tuple[np.ndarray | None, 
     return np.sort(rng.choice(n, size=options.max_grasps, replace=False)), n
 
 
-def _select(batch: pa.RecordBatch, options: ExportOptions, chosen: np.ndarray | None,
-            seen: int) -> tuple[int, GraspBatch | None]:
+def _select(batch: pa.RecordBatch, options: ExportOptions, chosen: np.ndarray | None, seen: int) -> tuple[int, GraspBatch | None]:
     """(eligible rows in ``batch``, the rows of it to write or None); ``seen``: eligible rows before it."""
     keep = _eligible(batch, options)
     n_eligible = int(keep.sum())
@@ -344,12 +390,14 @@ class _AcronymWriter(_Writer):
 
         self.f = h5py.File(self.tmp, "w")
         q = self.f.create_group(f"grasps/qualities/{self.options.quality_source}")
-        self.ds = {"transforms": self._grow(self.f["grasps"], "transforms", (4, 4), np.float64),
-                   "grasp_ids": self._grow(self.f["grasps"], "grasp_ids", (), np.int64),
-                   "object_in_gripper": self._grow(q, "object_in_gripper", (), np.int64),
-                   **{m: self._grow(q, m, (), np.float64) for m in MOTION_FIELDS},
-                   "final_opening": self._grow(q, "final_opening", (), np.float64),
-                   "sim_status": self._grow(q, "sim_status", (), h5py.string_dtype("utf-8"))}
+        self.ds = {
+            "transforms": self._grow(self.f["grasps"], "transforms", (4, 4), np.float64),
+            "grasp_ids": self._grow(self.f["grasps"], "grasp_ids", (), np.int64),
+            "object_in_gripper": self._grow(q, "object_in_gripper", (), np.int64),
+            **{m: self._grow(q, m, (), np.float64) for m in MOTION_FIELDS},
+            "final_opening": self._grow(q, "final_opening", (), np.float64),
+            "sim_status": self._grow(q, "sim_status", (), h5py.string_dtype("utf-8")),
+        }
         o = self.obj
         strings = h5py.string_dtype("utf-8")
         self.f.create_dataset("object/file", data=o.file, dtype=strings)
@@ -363,14 +411,20 @@ class _AcronymWriter(_Writer):
     @staticmethod
     def _grow(group, name: str, tail: tuple, dtype):
         chunk_rows = 1024 if tail else 16384
-        return group.create_dataset(name, shape=(0, *tail), maxshape=(None, *tail), dtype=dtype,
-                                    chunks=(chunk_rows, *tail), compression="gzip", compression_opts=4)
+        return group.create_dataset(
+            name, shape=(0, *tail), maxshape=(None, *tail), dtype=dtype, chunks=(chunk_rows, *tail), compression="gzip", compression_opts=4
+        )
 
     def append(self, g: GraspBatch) -> None:
         names = {0: "", 1: "ok", 2: "unstable"}
-        values = {"transforms": g.transforms, "grasp_ids": g.ids, "object_in_gripper": g.labels.astype(np.int64),
-                  **{m: g.motions[:, i] for i, m in enumerate(MOTION_FIELDS)}, "final_opening": g.final_opening,
-                  "sim_status": np.array([names[int(s)] for s in g.status], dtype=object)}
+        values = {
+            "transforms": g.transforms,
+            "grasp_ids": g.ids,
+            "object_in_gripper": g.labels.astype(np.int64),
+            **{m: g.motions[:, i] for i, m in enumerate(MOTION_FIELDS)},
+            "final_opening": g.final_opening,
+            "sim_status": np.array([names[int(s)] for s in g.status], dtype=object),
+        }
         for name, v in values.items():
             d = self.ds[name]
             n = d.shape[0]
@@ -382,8 +436,14 @@ class _AcronymWriter(_Writer):
         alias = self.options.flex_alias and src != "flex" and unsimulated == 0
         if alias:
             self.f["grasps/qualities/flex"] = self.f[f"grasps/qualities/{src}"]  # a hard link: same data
-        attrs = {**self.meta, "rows": rows, "successes": successes, "unsimulated": unsimulated,
-                 "quality_source": src, "flex_alias": bool(alias)}
+        attrs = {
+            **self.meta,
+            "rows": rows,
+            "successes": successes,
+            "unsimulated": unsimulated,
+            "quality_source": src,
+            "flex_alias": bool(alias),
+        }
         for k, v in attrs.items():
             self.f.attrs[k] = v if isinstance(v, (str, int, float, bool)) else json.dumps(v, sort_keys=True)
         self.f.close()
@@ -411,9 +471,14 @@ class _GraspGenWriter(_Writer):
 
     def append(self, g: GraspBatch) -> None:
         names = np.array(["", "ok", "unstable"], dtype=object)
-        values = {"transforms": g.transforms, "object_in_gripper": g.labels == 1, "grasp_ids": g.ids,
-                  "final_opening": g.final_opening, **{m: g.motions[:, i] for i, m in enumerate(MOTION_FIELDS)},
-                  "sim_status": names[g.status]}
+        values = {
+            "transforms": g.transforms,
+            "object_in_gripper": g.labels == 1,
+            "grasp_ids": g.ids,
+            "final_opening": g.final_opening,
+            **{m: g.motions[:, i] for i, m in enumerate(MOTION_FIELDS)},
+            "sim_status": names[g.status],
+        }
         for name, v in values.items():
             self.fh[name].write(((", " if name in self.started else "") + _json_values(v)).encode())
             self.started.add(name)
@@ -422,8 +487,14 @@ class _GraspGenWriter(_Writer):
         for fh in self.fh.values():
             fh.close()
         head = {"file": self.obj.file, "scale": self.obj.scale}
-        tail = {**self.meta, "rows": rows, "successes": successes, "unsimulated": unsimulated,
-                "object": asdict(self.obj), "gripper": {"type": self.gripper_type, "max_opening": self.opening}}
+        tail = {
+            **self.meta,
+            "rows": rows,
+            "successes": successes,
+            "unsimulated": unsimulated,
+            "object": asdict(self.obj),
+            "gripper": {"type": self.gripper_type, "max_opening": self.opening},
+        }
         with open(self.tmp, "wb") as out:
             out.write(b'{"object": ' + json.dumps(head).encode() + b', "grasps": {')
             for i, name in enumerate(self.ARRAYS):
@@ -437,30 +508,48 @@ class _GraspGenWriter(_Writer):
 
 
 class _NpzWriter(_Writer):
-    ARRAYS: ClassVar[dict[str, tuple[tuple, str]]] = {"transforms": ((4, 4), "<f8"), "labels": ((), "|i1"), "motions": ((4,), "<f8"), "ids": ((), "<i8"),
-              "final_opening": ((), "<f8"), "sim_status": ((), "|i1")}
+    ARRAYS: ClassVar[dict[str, tuple[tuple, str]]] = {
+        "transforms": ((4, 4), "<f8"),
+        "labels": ((), "|i1"),
+        "motions": ((4,), "<f8"),
+        "ids": ((), "<i8"),
+        "final_opening": ((), "<f8"),
+        "sim_status": ((), "|i1"),
+    }
 
     def open(self) -> None:
         self.fh = {name: self._spool(name) for name in self.ARRAYS}
 
     def append(self, g: GraspBatch) -> None:
-        values = {"transforms": g.transforms, "labels": g.labels, "motions": g.motions, "ids": g.ids,
-                  "final_opening": g.final_opening, "sim_status": g.status}
+        values = {
+            "transforms": g.transforms,
+            "labels": g.labels,
+            "motions": g.motions,
+            "ids": g.ids,
+            "final_opening": g.final_opening,
+            "sim_status": g.status,
+        }
         for name, v in values.items():
             self.fh[name].write(np.ascontiguousarray(v, dtype=self.ARRAYS[name][1]).tobytes())
 
     def finish(self, *, rows: int, successes: int, unsimulated: int) -> bool:
         for fh in self.fh.values():
             fh.close()
-        meta = {**self.meta, "rows": rows, "successes": successes, "unsimulated": unsimulated,
-                "object": asdict(self.obj), "gripper": {"type": self.gripper_type, "max_opening": self.opening},
-                "motions_columns": list(MOTION_FIELDS), "labels": "1 held, 0 dropped, -1 not simulated",
-                "sim_status": {v: k or "not simulated" for k, v in STATUS_CODES.items()}}
+        meta = {
+            **self.meta,
+            "rows": rows,
+            "successes": successes,
+            "unsimulated": unsimulated,
+            "object": asdict(self.obj),
+            "gripper": {"type": self.gripper_type, "max_opening": self.opening},
+            "motions_columns": list(MOTION_FIELDS),
+            "labels": "1 held, 0 dropped, -1 not simulated",
+            "sim_status": {v: k or "not simulated" for k, v in STATUS_CODES.items()},
+        }
         with zipfile.ZipFile(self.tmp, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=4) as z:
             for name, (tail, descr) in self.ARRAYS.items():
                 with z.open(f"{name}.npy", "w", force_zip64=True) as member:
-                    np.lib.format.write_array_header_1_0(
-                        member, {"descr": descr, "fortran_order": False, "shape": (rows, *tail)})
+                    np.lib.format.write_array_header_1_0(member, {"descr": descr, "fortran_order": False, "shape": (rows, *tail)})
                     with open(self.spools[name], "rb") as fh:
                         while block := fh.read(1 << 20):
                             member.write(block)

@@ -114,8 +114,10 @@ def omega_name(omega: float) -> str | None:
 def rho_unit(omega: float = OMEGA) -> str:
     """A one-line statement of ρ's unit and weight, for JSON outputs."""
     name = omega_name(omega)
-    return (f"rad (rad-equivalent: omega*|dt| + arccos|<q,q'>|, omega = {float(omega):.6g} rad/m"
-            f"{f' ({name})' if name else ''}; 1 mm == {mm_deg(1.0, omega):.6g} rad)")
+    return (
+        f"rad (rad-equivalent: omega*|dt| + arccos|<q,q'>|, omega = {float(omega):.6g} rad/m"
+        f"{f' ({name})' if name else ''}; 1 mm == {mm_deg(1.0, omega):.6g} rad)"
+    )
 
 
 def mm_deg(x: float, omega: float = OMEGA) -> float:
@@ -187,8 +189,7 @@ class PoseIndex:
     returned are ρ [rad].
     """
 
-    def __init__(self, positions: np.ndarray, quats: np.ndarray, *, omega: float = OMEGA, workers: int = -1,
-                 leafsize: int = 32):
+    def __init__(self, positions: np.ndarray, quats: np.ndarray, *, omega: float = OMEGA, workers: int = -1, leafsize: int = 32):
         self.t = np.ascontiguousarray(np.asarray(positions, np.float64).reshape(-1, 3))
         self.q = _unit(quats)
         if len(self.t) != len(self.q):
@@ -208,8 +209,7 @@ class PoseIndex:
     def _exact(self, t, q, j):
         return self.omega * np.sqrt(((self.t[j] - t[:, None, :]) ** 2).sum(-1)) + half_angle(self.q[j], q[:, None, :])
 
-    def nearest(self, positions, quats, *, max_distance: float | None = None,
-                thresholds=None) -> tuple[np.ndarray, np.ndarray]:
+    def nearest(self, positions, quats, *, max_distance: float | None = None, thresholds=None) -> tuple[np.ndarray, np.ndarray]:
         """Exact ρ-nearest indexed pose of each query.
 
         Returns (dist (M,) float64 [rad], index (M,) int64). With ``max_distance`` the
@@ -385,8 +385,9 @@ def cov1(ref_to_sample_dist: np.ndarray, eps) -> np.ndarray | float:
     return float(val[0]) if np.ndim(eps) == 0 else val
 
 
-def nearest_sample_distance(ref_t, ref_q, samp_t, samp_q, *, omega: float = OMEGA, max_distance=None,
-                            thresholds=None, workers=-1) -> np.ndarray:
+def nearest_sample_distance(
+    ref_t, ref_q, samp_t, samp_q, *, omega: float = OMEGA, max_distance=None, thresholds=None, workers=-1
+) -> np.ndarray:
     """(|R|,) exact ρ [rad] from each reference grasp to its nearest sample (inf if none / beyond max).
 
     With ``thresholds``: exact only as far as deciding ρ ≤ ε for those ε (see :meth:`PoseIndex.nearest`).
@@ -475,8 +476,7 @@ def cell_keys(orientation: np.ndarray, ijk: np.ndarray, num_orientations: int) -
     bits = (63 - bits_o) // 3
     half = 1 << (bits - 1)
     if ijk.size and (ijk.min() < -half or ijk.max() >= half):
-        raise SpecError(f"lattice index beyond ±2^{bits - 1}: the poses lie too far from the object origin "
-                        "for this grid step and level")
+        raise SpecError(f"lattice index beyond ±2^{bits - 1}: the poses lie too far from the object origin for this grid step and level")
     u = ijk + half
     return (((o << bits) | u[:, 0]) << bits | u[:, 1]) << bits | u[:, 2]
 
@@ -509,8 +509,18 @@ def missed_grasps(ref_to_sample_dist: np.ndarray, k: int = 20) -> np.ndarray:
     return idx[np.argsort(-d[idx], kind="stable")]
 
 
-def coverage_report(ref_t, ref_q, samp_t, samp_q, eps, *, omega: float = OMEGA, grid: GridCells | None = None,
-                    sample_success: np.ndarray | None = None, workers: int = -1) -> dict:
+def coverage_report(
+    ref_t,
+    ref_q,
+    samp_t,
+    samp_q,
+    eps,
+    *,
+    omega: float = OMEGA,
+    grid: GridCells | None = None,
+    sample_success: np.ndarray | None = None,
+    workers: int = -1,
+) -> dict:
     """cov1 per ε, cov2, cov3, cell coverage (needs ``grid``), assignment coverage, precision, as a JSON-able dict.
 
     eps : sequence of ε [rad]. omega [rad/m] : ρ's weight. ``sample_success`` : (|S|,) bool

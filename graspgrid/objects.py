@@ -174,9 +174,7 @@ def _read_source(source: str | os.PathLike | bytes, file_type: str | None) -> tu
         default_name = path.parent.name if path.stem in ("textured", "model", "nontextured") else path.stem
     file_type = (file_type or "").lower().lstrip(".")
     if file_type not in SUPPORTED_FORMATS:
-        raise UnreadableMeshError(
-            f"unsupported mesh format {file_type!r}; supported: {', '.join(SUPPORTED_FORMATS)}"
-        )
+        raise UnreadableMeshError(f"unsupported mesh format {file_type!r}; supported: {', '.join(SUPPORTED_FORMATS)}")
     if len(data) == 0:
         raise EmptyMeshError("the mesh file is empty (0 bytes)")
     return data, file_type, default_name
@@ -202,9 +200,7 @@ def _parse(data: bytes, file_type: str) -> trimesh.Trimesh:
     mesh.update_faces(_drop_fins(mesh.faces))
     mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:
-        raise DegenerateMeshError(
-            "the mesh encloses no volume: every triangle is degenerate (zero area) or a duplicated zero-volume fin"
-        )
+        raise DegenerateMeshError("the mesh encloses no volume: every triangle is degenerate (zero area) or a duplicated zero-volume fin")
     return mesh
 
 
@@ -276,8 +272,7 @@ def _manifold_repair(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     if status != manifold3d.Error.NoError or m.is_empty():
         boundary = _open_edge_count(mesh)
         raise NonClosedMeshError(
-            f"the surface is not a closed solid ({boundary} open or non-manifold edges) and cannot be "
-            f"repaired (manifold3d: {status.name})"
+            f"the surface is not a closed solid ({boundary} open or non-manifold edges) and cannot be repaired (manifold3d: {status.name})"
         )
     out = m.to_mesh()
     # manifold3d works in float32; the repaired geometry is that float32 geometry.

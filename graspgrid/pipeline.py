@@ -17,7 +17,6 @@ import hashlib
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -74,7 +73,7 @@ class ChunkProcessor:
         spec: GridSpec,
         *,
         include_rejected: bool = False,
-        sim_spec: "SimulationSpec | None" = None,
+        sim_spec: SimulationSpec | None = None,
         sim_threads: int = 1,
         sim_batch_size: int = 64,
         sim_cache_dir: str | Path | None = None,
@@ -94,9 +93,7 @@ class ChunkProcessor:
                 from .errors import SpecError
 
                 raise SpecError(f"simulation gripper {sim_spec.gripper!r} != grid gripper {spec.gripper!r}")
-            self.simulator = GraspSimulator(
-                obj, sim_spec, nthread=sim_threads, batch_size=sim_batch_size, cache_dir=sim_cache_dir
-            )
+            self.simulator = GraspSimulator(obj, sim_spec, nthread=sim_threads, batch_size=sim_batch_size, cache_dir=sim_cache_dir)
 
     def process(self, k: int, out_root: str | Path) -> ChunkSummary:
         t0 = time.perf_counter()

@@ -111,8 +111,9 @@ def load_pose_set(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.n
     return p, q, success
 
 
-def sample_table(positions: np.ndarray, quats: np.ndarray, meta: dict | None = None,
-                 sim_columns: dict[str, list] | None = None) -> pa.Table:
+def sample_table(
+    positions: np.ndarray, quats: np.ndarray, meta: dict | None = None, sim_columns: dict[str, list] | None = None
+) -> pa.Table:
     """Feasible samples as a table in the chunk schema (see the module docstring).
 
     ``sim_columns``: the simulation columns (``SimulationResult.columns()``), one value per

@@ -96,5 +96,6 @@ def reference_from_chunks(chunks: Iterable[tuple[object, pa.Table, ChunkMeta]], 
     spec = GridSpec.from_dict(spec_d)
     P = np.concatenate(pos)
     ijk = np.rint(P / spec.step).astype(np.int64)
-    return ReferenceSet(oid, spec, P, np.concatenate(quat), np.concatenate(ori), ijk,
-                        "simulated" if simulated == {True} else "feasible", feasible, n)
+    return ReferenceSet(
+        oid, spec, P, np.concatenate(quat), np.concatenate(ori), ijk, "simulated" if simulated == {True} else "feasible", feasible, n
+    )

@@ -57,8 +57,7 @@ class GridRobustness:
     ascending), in the order of ``o`` / ``ijk``.
     """
 
-    def __init__(self, step: float, grid_quats: np.ndarray, success: tuple[np.ndarray, np.ndarray], *,
-                 omega: float = OMEGA):
+    def __init__(self, step: float, grid_quats: np.ndarray, success: tuple[np.ndarray, np.ndarray], *, omega: float = OMEGA):
         self.step = float(step)
         self.omega = omega_value(omega)
         self.quats = np.asarray(grid_quats, np.float64)
@@ -145,8 +144,9 @@ class GridRobustness:
         return np.flatnonzero(rob >= gamma)
 
 
-def robust_reference(step: float, grid_quats: np.ndarray, orientation: np.ndarray, ijk: np.ndarray, eps: float,
-                     gamma: float, *, omega: float = OMEGA) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def robust_reference(
+    step: float, grid_quats: np.ndarray, orientation: np.ndarray, ijk: np.ndarray, eps: float, gamma: float, *, omega: float = OMEGA
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """robust_{ε,γ}(R) of the successful grid grasps R = (orientation (n,), ijk (n,3)) of one grid.
 
     Returns (positions (m,3) [m], quats (m,4) w,x,y,z, members (m,) int64 indices into the

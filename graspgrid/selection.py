@@ -114,8 +114,7 @@ def manifest_chunks(manifest: dict, read_bytes: Callable[[str], bytes]) -> Itera
 # ------------------------------------------------------------------ geometry
 
 
-def farthest_point_sampling(t: np.ndarray, q: np.ndarray, n: int, start: int, *,
-                            omega: float = OMEGA) -> tuple[np.ndarray, np.ndarray]:
+def farthest_point_sampling(t: np.ndarray, q: np.ndarray, n: int, start: int, *, omega: float = OMEGA) -> tuple[np.ndarray, np.ndarray]:
     """Greedy farthest-point order under exact ρ: (indices (min(n, N),), ρ [rad] of each to those before it).
 
     t (N,3) [m], q (N,4); ``start`` is taken first (its distance is inf). Each step scores
@@ -199,12 +198,17 @@ class Selection:
     def summary(self) -> dict:
         """JSON-able figures (no poses)."""
         finite = self.nearest_chosen[np.isfinite(self.nearest_chosen)]
-        return {"selection": self.spec.to_dict(), "references": self.references,
-                "robust_set": self.robust_set_size, "spread": int(len(self.spread)),
-                "spread_colliding": int(self.spread_collides.sum()), "chosen": int(len(self.chosen)),
-                "min_pairwise_rho": float(finite.min()) if len(finite) else None,
-                "rest_pose": None if self.rest is None else self.rest.tolist(),
-                "rest_probability": self.rest_probability}
+        return {
+            "selection": self.spec.to_dict(),
+            "references": self.references,
+            "robust_set": self.robust_set_size,
+            "spread": int(len(self.spread)),
+            "spread_colliding": int(self.spread_collides.sum()),
+            "chosen": int(len(self.chosen)),
+            "min_pairwise_rho": float(finite.min()) if len(finite) else None,
+            "rest_pose": None if self.rest is None else self.rest.tolist(),
+            "rest_probability": self.rest_probability,
+        }
 
 
 def select_grasps(grasps: JobGrasps, mesh, gripper, spec: SelectionSpec) -> Selection:
@@ -212,11 +216,14 @@ def select_grasps(grasps: JobGrasps, mesh, gripper, spec: SelectionSpec) -> Sele
     from .robustness import robust_reference
 
     ref = grasps.reference
-    pos, quat, members, rob = robust_reference(ref.spec.step, ref.spec.orientations(), ref.orientation, ref.ijk,
-                                               spec.robust_eps, spec.gamma, omega=spec.omega)
+    pos, quat, members, rob = robust_reference(
+        ref.spec.step, ref.spec.orientations(), ref.orientation, ref.ijk, spec.robust_eps, spec.gamma, omega=spec.omega
+    )
     if len(members) == 0:
-        raise SpecError(f"the robust set robust_(eps={spec.robust_eps:g}, gamma={spec.gamma:g}) of the job's "
-                        f"{len(ref):,} successful grasps is empty: lower gamma or change robust eps")
+        raise SpecError(
+            f"the robust set robust_(eps={spec.robust_eps:g}, gamma={spec.gamma:g}) of the job's "
+            f"{len(ref):,} successful grasps is empty: lower gamma or change robust eps"
+        )
     start = int(np.argmax(rob))  # the most robust (first of ties)
     spread, _ = farthest_point_sampling(pos, quat, spec.n, start, omega=spec.omega)
     rest = prob = None
@@ -228,15 +235,27 @@ def select_grasps(grasps: JobGrasps, mesh, gripper, spec: SelectionSpec) -> Sele
         collides = plane_collisions(poses_to_matrices(pos[spread], quat[spread]), rest, gripper)
     alive = spread[~collides]
     if len(alive) < spec.k:
-        raise SpecError(f"only {len(alive)} of the {len(spread)} spread robust grasps clear the support plane, "
-                        f"fewer than k = {spec.k}: raise n or lower k")
+        raise SpecError(
+            f"only {len(alive)} of the {len(spread)} spread robust grasps clear the support plane, "
+            f"fewer than k = {spec.k}: raise n or lower k"
+        )
     first = int(np.argmax(rob[alive]))
     order, _ = farthest_point_sampling(pos[alive], quat[alive], spec.k, first, omega=spec.omega)
     pick = alive[order]  # indices into the robust set
-    return Selection(spec=spec, chosen=members[pick], robustness=rob[pick],
-                     nearest_chosen=min_pairwise_rho(pos[pick], quat[pick], omega=spec.omega),
-                     spread=members[spread], spread_collides=collides, positions=pos[pick], quats=quat[pick],
-                     rest=rest, rest_probability=prob, robust_set_size=int(len(members)), references=len(ref))
+    return Selection(
+        spec=spec,
+        chosen=members[pick],
+        robustness=rob[pick],
+        nearest_chosen=min_pairwise_rho(pos[pick], quat[pick], omega=spec.omega),
+        spread=members[spread],
+        spread_collides=collides,
+        positions=pos[pick],
+        quats=quat[pick],
+        rest=rest,
+        rest_probability=prob,
+        robust_set_size=int(len(members)),
+        references=len(ref),
+    )
 
 
 # ------------------------------------------------------------------ outputs
@@ -254,13 +273,16 @@ def selection_table(sel: Selection, grasps: JobGrasps) -> pa.Table:
     t = t.append_column("rank", pa.array(np.arange(len(sel.chosen)), pa.int64()))
     t = t.append_column("robustness", pa.array(sel.robustness, pa.float64()))
     t = t.append_column("rho_to_nearest_chosen", pa.array(near, pa.float64()))
-    meta = {b"graspgrid.selection": json.dumps(sel.summary(), sort_keys=True).encode(),
-            b"graspgrid.units": b'"m; quaternions w,x,y,z; ACRONYM hand frame in the object frame; rho [rad]"'}
+    meta = {
+        b"graspgrid.selection": json.dumps(sel.summary(), sort_keys=True).encode(),
+        b"graspgrid.units": b'"m; quaternions w,x,y,z; ACRONYM hand frame in the object frame; rho [rad]"',
+    }
     return t.replace_schema_metadata(meta)
 
 
-def write_selection(out_dir, sel: Selection, grasps: JobGrasps, obj, gripper, *, simulation_spec: dict,
-                    grid_spec: dict, job_id: str) -> dict:
+def write_selection(
+    out_dir, sel: Selection, grasps: JobGrasps, obj, gripper, *, simulation_spec: dict, grid_spec: dict, job_id: str
+) -> dict:
     """Write the selection into ``out_dir``: Parquet poses, ACRONYM h5 (:mod:`graspgrid.export`), PNG; -> paths."""
     from pathlib import Path
 
@@ -274,9 +296,16 @@ def write_selection(out_dir, sel: Selection, grasps: JobGrasps, obj, gripper, *,
     poses = out / POSES_FILE
     pq.write_table(selection_table(sel, grasps), poses)
     h5 = out / ACRONYM_FILE
-    export_grasps(chunk_dataset(pafs.LocalFileSystem(), [str(poses.resolve())]), "acronym", h5,
-                  ExportObject.from_object(obj, simulation_spec), simulation_spec=simulation_spec,
-                  grid_spec=grid_spec, job_id=job_id, overwrite=True)
+    export_grasps(
+        chunk_dataset(pafs.LocalFileSystem(), [str(poses.resolve())]),
+        "acronym",
+        h5,
+        ExportObject.from_object(obj, simulation_spec),
+        simulation_spec=simulation_spec,
+        grid_spec=grid_spec,
+        job_id=job_id,
+        overwrite=True,
+    )
     png = out / PLOT_FILE
     plot_selection(png, obj.mesh, sel, gripper)
     return {"poses": str(poses), "acronym": str(h5), "plot": str(png)}
@@ -287,8 +316,9 @@ def gripper_lines(gripper) -> np.ndarray:
     x = gripper.max_opening / 2
     base = float(min(gripper.left_finger.lo[2], gripper.right_finger.lo[2]))
     tip = gripper.fingertip_z
-    return np.array([[[0, 0, 0], [0, 0, base]], [[-x, 0, base], [x, 0, base]],
-                     [[x, 0, base], [x, 0, tip]], [[-x, 0, base], [-x, 0, tip]]], np.float64)
+    return np.array(
+        [[[0, 0, 0], [0, 0, base]], [[-x, 0, base], [x, 0, base]], [[x, 0, base], [x, 0, tip]], [[-x, 0, base], [-x, 0, tip]]], np.float64
+    )
 
 
 def plot_selection(path, mesh, sel: Selection, gripper) -> None:
@@ -330,8 +360,9 @@ def plot_selection(path, mesh, sel: Selection, gripper) -> None:
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=7, loc="upper left")
-    ax.set_title(f"{len(T)} grasps, robust_(eps={sel.spec.robust_eps:.3g}, gamma={sel.spec.gamma:g}), "
-                 f"support: {sel.spec.support}", fontsize=9)
+    ax.set_title(
+        f"{len(T)} grasps, robust_(eps={sel.spec.robust_eps:.3g}, gamma={sel.spec.gamma:g}), support: {sel.spec.support}", fontsize=9
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

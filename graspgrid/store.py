@@ -41,6 +41,7 @@ def check_id(label: str, v: str) -> str:
         raise ChunkFileError(f"{label} must be 1-64 alphanumeric characters, got {v!r}")
     return v
 
+
 def redact_uri(uri: str) -> str:
     """``uri`` without credentials (user:password@) and without query parameters that look secret."""
     parts = urlsplit(uri)

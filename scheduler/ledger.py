@@ -184,9 +184,20 @@ class Ledger:
 
     # ------------------------------------------------------------------ jobs
 
-    def create_job(self, *, object_id: str, spec: dict, grid_hash: str, num_chunks: int, total_poses: int,
-                   idempotency_key: str | None = None, request_hash: str | None = None, kind: str = "grid",
-                   gated: bool = False, max_active: int | None = None) -> tuple[JobRow, bool]:
+    def create_job(
+        self,
+        *,
+        object_id: str,
+        spec: dict,
+        grid_hash: str,
+        num_chunks: int,
+        total_poses: int,
+        idempotency_key: str | None = None,
+        request_hash: str | None = None,
+        kind: str = "grid",
+        gated: bool = False,
+        max_active: int | None = None,
+    ) -> tuple[JobRow, bool]:
         """Insert a queued job; with an idempotency key already used, return that job and False.
 
         ``max_active``: refuse (:class:`ActiveJobLimitError`) while that many jobs are queued or
@@ -207,8 +218,21 @@ class Ledger:
             db.execute(
                 "INSERT INTO jobs (job_id, idempotency_key, request_hash, object_id, spec, grid_hash, num_chunks,"
                 " total_poses, state, created_at, finished_at, kind, gated) VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)",
-                (job_id, idempotency_key, request_hash, object_id, json.dumps(spec, sort_keys=True), grid_hash,
-                 num_chunks, total_poses, state, now, None if num_chunks else now, kind, int(gated)),
+                (
+                    job_id,
+                    idempotency_key,
+                    request_hash,
+                    object_id,
+                    json.dumps(spec, sort_keys=True),
+                    grid_hash,
+                    num_chunks,
+                    total_poses,
+                    state,
+                    now,
+                    None if num_chunks else now,
+                    kind,
+                    int(gated),
+                ),
             )
         return self.get_job(job_id), True
 
@@ -219,16 +243,14 @@ class Ledger:
 
     def list_jobs_by_key(self, idempotency_key: str) -> list[JobRow]:
         with self._reading() as db:
-            return [JobRow.from_sql(r)
-                    for r in db.execute("SELECT * FROM jobs WHERE idempotency_key=?", (idempotency_key,))]
+            return [JobRow.from_sql(r) for r in db.execute("SELECT * FROM jobs WHERE idempotency_key=?", (idempotency_key,))]
 
     def count_active(self) -> int:
         """Jobs (grid and evaluation) queued or running."""
         with self._reading() as db:
             return db.execute(f"SELECT count(*) FROM jobs WHERE state IN {ACTIVE}").fetchone()[0]
 
-    def list_jobs(self, *, limit: int = 50, offset: int = 0, state: str | None = None,
-                  kind: str | None = None) -> list[JobRow]:
+    def list_jobs(self, *, limit: int = 50, offset: int = 0, state: str | None = None, kind: str | None = None) -> list[JobRow]:
         where, args = [], []
         if state:
             where, args = where + ["state=?"], args + [state]
@@ -255,12 +277,19 @@ class Ledger:
         with self._reading() as db:
             stats = db.execute(
                 "SELECT job_id, SUM(attempts), SUM(submissions), MAX(attempts), SUM(attempts>1) FROM chunks"
-                f" WHERE job_id IN ({marks}) GROUP BY job_id", ids).fetchall()
-            errors = [] if errors_limit <= 0 else db.execute(
-                "SELECT job_id, chunk, state, attempts, error FROM (SELECT job_id, chunk, state, attempts, error,"
-                " ROW_NUMBER() OVER (PARTITION BY job_id ORDER BY state='failed' DESC, chunk) AS n FROM chunks"
-                f" WHERE job_id IN ({marks}) AND error IS NOT NULL) WHERE n <= ? ORDER BY job_id, n",
-                [*ids, errors_limit]).fetchall()
+                f" WHERE job_id IN ({marks}) GROUP BY job_id",
+                ids,
+            ).fetchall()
+            errors = (
+                []
+                if errors_limit <= 0
+                else db.execute(
+                    "SELECT job_id, chunk, state, attempts, error FROM (SELECT job_id, chunk, state, attempts, error,"
+                    " ROW_NUMBER() OVER (PARTITION BY job_id ORDER BY state='failed' DESC, chunk) AS n FROM chunks"
+                    f" WHERE job_id IN ({marks}) AND error IS NOT NULL) WHERE n <= ? ORDER BY job_id, n",
+                    [*ids, errors_limit],
+                ).fetchall()
+            )
         attempts = {r[0]: AttemptStats(*r[1:]) for r in stats}
         errs: dict[str, list[ChunkErrorRow]] = {}
         for r in errors:
@@ -270,8 +299,10 @@ class Ledger:
     def unpublished(self, limit: int = 100) -> list[str]:
         """Ids of finished jobs whose manifest has not been written yet."""
         with self._lock:
-            return [r[0] for r in self._db.execute(
-                f"SELECT job_id FROM jobs WHERE state IN {TERMINAL} AND manifest_at IS NULL LIMIT ?", (limit,))]
+            return [
+                r[0]
+                for r in self._db.execute(f"SELECT job_id FROM jobs WHERE state IN {TERMINAL} AND manifest_at IS NULL LIMIT ?", (limit,))
+            ]
 
     def mark_published(self, job_id: str) -> None:
         with self._tx() as db:
@@ -280,9 +311,7 @@ class Ledger:
     def request_cancel(self, job_id: str) -> JobRow | None:
         with self._tx() as db:
             db.execute("UPDATE jobs SET cancel_requested=1 WHERE job_id=?", (job_id,))
-            db.execute(
-                f"UPDATE jobs SET state='cancelled', finished_at=? WHERE job_id=? AND state IN {ACTIVE}",
-                (time.time(), job_id))
+            db.execute(f"UPDATE jobs SET state='cancelled', finished_at=? WHERE job_id=? AND state IN {ACTIVE}", (time.time(), job_id))
         return self.get_job(job_id)
 
     # ------------------------------------------------------------------ dispatch
@@ -290,8 +319,7 @@ class Ledger:
     def recover(self) -> int:
         """After a controller restart: chunks it had in flight go back to pending. Returns how many."""
         with self._tx() as db:
-            return db.execute(
-                "UPDATE chunks SET state='pending', updated_at=? WHERE state='running'", (time.time(),)).rowcount
+            return db.execute("UPDATE chunks SET state='pending', updated_at=? WHERE state='running'", (time.time(),)).rowcount
 
     def claim(self, n: int) -> list[tuple[str, int, dict]]:
         """Mark up to ``n`` chunks running and return them as (job id, chunk, job spec), oldest job first."""
@@ -302,18 +330,24 @@ class Ledger:
         with self._tx() as db:
             jobs = db.execute(
                 f"SELECT job_id, spec, next_chunk, num_chunks, state, gated, chunks_done FROM jobs WHERE state IN {ACTIVE}"
-                " AND cancel_requested=0 ORDER BY created_at, job_id").fetchall()
+                " AND cancel_requested=0 ORDER BY created_at, job_id"
+            ).fetchall()
             for j in jobs:
                 if len(out) >= n:
                     break
                 spec = json.loads(j["spec"])
                 want = n - len(out)
-                ks = [r[0] for r in db.execute(
-                    "SELECT chunk FROM chunks WHERE job_id=? AND state='pending' ORDER BY chunk LIMIT ?",
-                    (j["job_id"], want))]
+                ks = [
+                    r[0]
+                    for r in db.execute(
+                        "SELECT chunk FROM chunks WHERE job_id=? AND state='pending' ORDER BY chunk LIMIT ?", (j["job_id"], want)
+                    )
+                ]
                 for k in ks:
-                    db.execute("UPDATE chunks SET state='running', submissions=submissions+1, updated_at=?"
-                               " WHERE job_id=? AND chunk=?", (now, j["job_id"], k))
+                    db.execute(
+                        "UPDATE chunks SET state='running', submissions=submissions+1, updated_at=? WHERE job_id=? AND chunk=?",
+                        (now, j["job_id"], k),
+                    )
                 start = j["next_chunk"]
                 last = j["num_chunks"]
                 if j["gated"] and j["chunks_done"] < j["num_chunks"] - 1:
@@ -321,13 +355,13 @@ class Ledger:
                 stop = max(start, min(last, start + want - len(ks)))
                 db.executemany(
                     "INSERT INTO chunks (job_id, chunk, state, submissions, updated_at) VALUES (?,?,'running',1,?)",
-                    [(j["job_id"], k, now) for k in range(start, stop)])
+                    [(j["job_id"], k, now) for k in range(start, stop)],
+                )
                 if stop > start:
                     db.execute("UPDATE jobs SET next_chunk=? WHERE job_id=?", (stop, j["job_id"]))
                 ks += list(range(start, stop))
                 if ks and j["state"] == "queued":
-                    db.execute("UPDATE jobs SET state='running', started_at=COALESCE(started_at, ?) WHERE job_id=?",
-                               (now, j["job_id"]))
+                    db.execute("UPDATE jobs SET state='running', started_at=COALESCE(started_at, ?) WHERE job_id=?", (now, j["job_id"]))
                 out += [(j["job_id"], k, spec) for k in ks]
         return out
 
@@ -338,16 +372,35 @@ class Ledger:
             cur = db.execute(
                 "UPDATE chunks SET state='committed', attempts=MAX(attempts, ?), error=NULL, relpath=?, sha256=?,"
                 " bytes=?, rows=?, manifest=?, updated_at=? WHERE job_id=? AND chunk=? AND state!='committed'",
-                (int(m.get("attempt", 1)), m["relpath"], m["sha256"], m["bytes"], m["rows"],
-                 json.dumps(m, sort_keys=True), time.time(), job_id, k))
+                (
+                    int(m.get("attempt", 1)),
+                    m["relpath"],
+                    m["sha256"],
+                    m["bytes"],
+                    m["rows"],
+                    json.dumps(m, sort_keys=True),
+                    time.time(),
+                    job_id,
+                    k,
+                ),
+            )
             if cur.rowcount != 1:
                 return False
             db.execute(
                 "UPDATE jobs SET chunks_done=chunks_done+1, poses_done=poses_done+?, feasible=feasible+?,"
                 " empty=empty+?, collision=collision+?, simulated=simulated+?, sim_succeeded=sim_succeeded+?,"
                 " rows=rows+? WHERE job_id=?",
-                (m["poses"], counts.get("feasible", 0), counts.get("empty", 0), counts.get("collision", 0),
-                 m.get("simulated", 0), m.get("sim_succeeded", 0), m["rows"], job_id))
+                (
+                    m["poses"],
+                    counts.get("feasible", 0),
+                    counts.get("empty", 0),
+                    counts.get("collision", 0),
+                    m.get("simulated", 0),
+                    m.get("sim_succeeded", 0),
+                    m["rows"],
+                    job_id,
+                ),
+            )
             self._maybe_finish(db, job_id)
         return True
 
@@ -358,16 +411,17 @@ class Ledger:
             if r is None or r["state"] in ("committed", "failed"):
                 return r["state"] if r else "missing"
             new = "pending" if retry and r["submissions"] < max_submissions else "failed"
-            db.execute("UPDATE chunks SET state=?, error=?, attempts=MAX(attempts, ?, submissions), updated_at=?"
-                       " WHERE job_id=? AND chunk=?", (new, error[:2000], attempts, time.time(), job_id, k))
+            db.execute(
+                "UPDATE chunks SET state=?, error=?, attempts=MAX(attempts, ?, submissions), updated_at=? WHERE job_id=? AND chunk=?",
+                (new, error[:2000], attempts, time.time(), job_id, k),
+            )
             if new == "failed":
                 db.execute("UPDATE jobs SET chunks_failed=chunks_failed+1 WHERE job_id=?", (job_id,))
                 self._maybe_finish(db, job_id)
         return new
 
     def _maybe_finish(self, db, job_id: str) -> None:
-        j = db.execute("SELECT num_chunks, chunks_done, chunks_failed, state, gated FROM jobs WHERE job_id=?",
-                       (job_id,)).fetchone()
+        j = db.execute("SELECT num_chunks, chunks_done, chunks_failed, state, gated FROM jobs WHERE job_id=?", (job_id,)).fetchone()
         settled = j["chunks_done"] + j["chunks_failed"]
         # a gated job's final chunk never runs once another chunk has failed
         blocked = j["gated"] and j["chunks_failed"] > 0 and settled >= j["num_chunks"] - 1
@@ -398,8 +452,7 @@ class Ledger:
         out: dict[str, list[dict]] = {j: [] for j in ids}
         if not ids:
             return out
-        q = (f"SELECT job_id, manifest FROM chunks WHERE job_id IN ({','.join('?' * len(ids))})"
-             " AND state='committed' ORDER BY job_id, chunk")
+        q = f"SELECT job_id, manifest FROM chunks WHERE job_id IN ({','.join('?' * len(ids))}) AND state='committed' ORDER BY job_id, chunk"
         with self._reading() as db:
             rows = db.execute(q, ids).fetchall()
         for r in rows:
@@ -422,4 +475,3 @@ class _Tx:
         finally:
             self.ledger._lock.release()
         return False
-

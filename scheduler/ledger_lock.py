@@ -21,7 +21,7 @@ class LedgerLock:
         self.path = f"{ledger_path}.lock"
         self._fd: int | None = None
 
-    def acquire(self) -> "LedgerLock":
+    def acquire(self) -> LedgerLock:
         fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -33,7 +33,8 @@ class LedgerLock:
             raise LedgerLockedError(
                 f"the ledger {self.path[:-5]} is owned by another controller or dispatcher "
                 f"(pid {holder if holder is not None else 'unknown'}, lock {self.path}): one dispatcher per "
-                "ledger; stop that process, or point this one at another ledger") from None
+                "ledger; stop that process, or point this one at another ledger"
+            ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         self._fd = fd

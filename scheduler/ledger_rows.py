@@ -34,7 +34,7 @@ class _Row(Mapping):
         names = cls.__dict__.get("_field_names")
         if names is None:
             names = tuple(f.name for f in fields(cls))
-            setattr(cls, "_field_names", names)
+            cls._field_names = names
         return names
 
     def as_dict(self) -> dict[str, Any]:
@@ -79,7 +79,7 @@ class JobRow(_Row):
     gated: bool = False
 
     @classmethod
-    def from_sql(cls, r: sqlite3.Row) -> "JobRow":
+    def from_sql(cls, r: sqlite3.Row) -> JobRow:
         d = dict(r)
         d["spec"] = json.loads(d["spec"])
         d["cancel_requested"] = bool(d["cancel_requested"])
@@ -105,7 +105,7 @@ class ChunkRow(_Row):
     manifest: dict | None = None
 
     @classmethod
-    def from_sql(cls, r: sqlite3.Row) -> "ChunkRow":
+    def from_sql(cls, r: sqlite3.Row) -> ChunkRow:
         d = dict(r)
         d["manifest"] = json.loads(d["manifest"]) if d.get("manifest") else None
         return cls._from(d)

@@ -16,8 +16,7 @@ import ray
 DEFAULT_NODE_IP = "127.0.0.2"
 
 
-def connect_ray(address: str | None = None, *, num_workers: int = 2, node_ip: str = DEFAULT_NODE_IP,
-                namespace: str = "graspgrid") -> dict:
+def connect_ray(address: str | None = None, *, num_workers: int = 2, node_ip: str = DEFAULT_NODE_IP, namespace: str = "graspgrid") -> dict:
     """Initialise Ray in this process once; returns {"mode", "address", "cpus"}."""
     address = address or os.environ.get("RAY_ADDRESS") or None
     if not ray.is_initialized():

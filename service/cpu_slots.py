@@ -9,7 +9,8 @@ every slot taken waits (first come, first served) up to ``wait_s`` seconds, then
 from __future__ import annotations
 
 import functools
-from typing import Any, Callable, TypeVar
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import anyio
 import anyio.to_thread
@@ -39,11 +40,15 @@ class CpuSlots:
                 with anyio.fail_after(self.wait_s):
                     await limiter.acquire()
             except TimeoutError:
-                raise HTTPException(429, (
-                    f"all {self.slots} CPU slots of this controller stayed busy for {self.wait_s:g} s (mesh uploads, "
-                    "evaluation planning): retry later; the operator sets the slots with GRASPGRID_MAX_CPU_REQUESTS "
-                    "and the wait with GRASPGRID_CPU_WAIT_S"),
-                    headers={"Retry-After": str(self.retry_after_s)}) from None
+                raise HTTPException(
+                    429,
+                    (
+                        f"all {self.slots} CPU slots of this controller stayed busy for {self.wait_s:g} s (mesh uploads, "
+                        "evaluation planning): retry later; the operator sets the slots with GRASPGRID_MAX_CPU_REQUESTS "
+                        "and the wait with GRASPGRID_CPU_WAIT_S"
+                    ),
+                    headers={"Retry-After": str(self.retry_after_s)},
+                ) from None
         self.busy += 1
         try:
             return await anyio.to_thread.run_sync(functools.partial(fn, *args, **kwargs))

@@ -12,9 +12,9 @@ from typing import Annotated
 from fastapi import Depends, Header, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from scheduler.store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
+from scheduler.store import ResultsStore
 
 from .cpu_slots import CpuSlots
 from .runtime import Controller
@@ -67,5 +67,7 @@ StoreDep = Annotated[ResultsStore, Depends(get_store)]
 SchedulerDep = Annotated[Scheduler, Depends(get_scheduler)]
 CpuSlotsDep = Annotated[CpuSlots, Depends(get_cpu_slots)]
 Authorized = Depends(require_token)
-IdempotencyKey = Annotated[str | None, Header(min_length=1, max_length=128, pattern=r"^[!-~]+$",
-                                              description="retrying with the same key returns the first submission")]
+IdempotencyKey = Annotated[
+    str | None,
+    Header(min_length=1, max_length=128, pattern=r"^[!-~]+$", description="retrying with the same key returns the first submission"),
+]

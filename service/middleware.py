@@ -53,9 +53,17 @@ class _TooLarge(Exception):
 
 
 async def _reply_413(send, limit: int) -> None:
-    body = json.dumps({"detail": f"request body larger than {limit} bytes, this service's limit (GRASPGRID_MAX_BODY_BYTES): "
-                                 "send a smaller mesh, or ask the operator to raise GRASPGRID_MAX_BODY_BYTES"}).encode()
-    await send({"type": "http.response.start", "status": 413,
-                "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()),
-                            (b"connection", b"close")]})
+    body = json.dumps(
+        {
+            "detail": f"request body larger than {limit} bytes, this service's limit (GRASPGRID_MAX_BODY_BYTES): "
+            "send a smaller mesh, or ask the operator to raise GRASPGRID_MAX_BODY_BYTES"
+        }
+    ).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": 413,
+            "headers": [(b"content-type", b"application/json"), (b"content-length", str(len(body)).encode()), (b"connection", b"close")],
+        }
+    )
     await send({"type": "http.response.body", "body": body})

@@ -37,15 +37,22 @@ def _export_to(tmpdir: str, store, job: dict, fmt: str, options: ExportOptions) 
     base = store.dataset_dir(job["job_id"])
     dataset = chunk_dataset(store.fs, [f"{base}/{c['relpath']}" for c in job["committed"]])
     out = FsPath(tmpdir) / f"{job['job_id']}{FORMATS[fmt]}"
-    export_grasps(dataset, fmt, out, obj, simulation_spec=spec.get("simulation"), grid_spec=spec["grid"],
-                  job_id=job["job_id"], options=options)
+    export_grasps(
+        dataset, fmt, out, obj, simulation_spec=spec.get("simulation"), grid_spec=spec["grid"], job_id=job["job_id"], options=options
+    )
     return out
 
 
-@router.get("/{job_id}/export", response_class=FileResponse, responses={
-    200: {"content": {t: {} for t in MEDIA_TYPES.values()}, "description": "the export file"},
-    404: {"description": "unknown job"}, 409: {"description": "the job has not finished"},
-    422: {"description": "bad format or selection (reason given)"}})
+@router.get(
+    "/{job_id}/export",
+    response_class=FileResponse,
+    responses={
+        200: {"content": {t: {} for t in MEDIA_TYPES.values()}, "description": "the export file"},
+        404: {"description": "unknown job"},
+        409: {"description": "the job has not finished"},
+        422: {"description": "bad format or selection (reason given)"},
+    },
+)
 async def export_job(
     job_id: Annotated[str, Path(max_length=64, description="job id (32 hex digits)")],
     ledger: LedgerDep,
@@ -63,10 +70,10 @@ async def export_job(
     if job is None or job.get("kind") == "evaluation":
         raise HTTPException(404, f"unknown job {job_id!r}" if job is None else f"{job_id} is an evaluation, not a grid job")
     if job["state"] in ("queued", "running"):
-        raise HTTPException(409, f"job {job_id} is {job['state']}: export it when it has finished",
-                            headers={"Retry-After": "30"})
-    options = ExportOptions(successes_only=successes_only, include_unsimulated=include_unsimulated, max_grasps=max,
-                            seed=seed, flex_alias=flex_alias)
+        raise HTTPException(409, f"job {job_id} is {job['state']}: export it when it has finished", headers={"Retry-After": "30"})
+    options = ExportOptions(
+        successes_only=successes_only, include_unsimulated=include_unsimulated, max_grasps=max, seed=seed, flex_alias=flex_alias
+    )
     job = {**job, "committed": ledger.committed(job_id)}
     tmpdir = tempfile.mkdtemp(prefix="graspgrid-export-")
     try:
@@ -77,6 +84,10 @@ async def export_job(
         shutil.rmtree(tmpdir, ignore_errors=True)
         raise
     name = f"{job_id}{'-successes' if successes_only else ''}{f'-max{max}-seed{seed}' if max else ''}{FORMATS[format]}"
-    return FileResponse(path, media_type=MEDIA_TYPES[format], filename=name,
-                        headers={"X-Graspgrid-Job-State": job["state"]},
-                        background=BackgroundTask(shutil.rmtree, tmpdir, ignore_errors=True))
+    return FileResponse(
+        path,
+        media_type=MEDIA_TYPES[format],
+        filename=name,
+        headers={"X-Graspgrid-Job-State": job["state"]},
+        background=BackgroundTask(shutil.rmtree, tmpdir, ignore_errors=True),
+    )

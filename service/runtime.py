@@ -7,10 +7,10 @@ import os
 import signal
 import threading
 
-from scheduler.store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
 from scheduler.raycluster import connect_ray
+from scheduler.store import ResultsStore
 
 from .cpu_slots import CpuSlots
 from .settings import Settings
@@ -38,7 +38,7 @@ class Controller:
             self.ledger = Ledger(self.settings.ledger, owner=True)
         return self.ledger
 
-    def start(self) -> "Controller":
+    def start(self) -> Controller:
         s = self.settings
         self.claim_ledger()  # first: a second controller on this ledger stops here, before touching Ray
         self.store = ResultsStore(s.store)
@@ -48,8 +48,11 @@ class Controller:
         if prev is not None:
             signal.signal(signal.SIGTERM, prev)
         self.scheduler = Scheduler(
-            self.ledger, self.store, max_in_flight=s.max_in_flight or None,
-            max_retries=s.max_retries, max_submissions=s.max_submissions,
+            self.ledger,
+            self.store,
+            max_in_flight=s.max_in_flight or None,
+            max_retries=s.max_retries,
+            max_submissions=s.max_submissions,
         ).start()
         log.info("controller up: store %s, ledger %s, ray %s", self.store.display_uri, s.ledger, self.ray_info)
         return self

@@ -20,7 +20,8 @@ class Settings(BaseSettings):
     store: str = Field("results", description="results store: a directory or a pyarrow.fs URI such as s3://bucket/prefix")
     ledger: str = Field("graspgrid-ledger.sqlite", description="path of the SQLite job ledger")
     ray_address: str | None = Field(
-        None, validation_alias=AliasChoices("GRASPGRID_RAY_ADDRESS", "RAY_ADDRESS"),
+        None,
+        validation_alias=AliasChoices("GRASPGRID_RAY_ADDRESS", "RAY_ADDRESS"),
         description="join this Ray cluster; unset: start an embedded local Ray",
     )
     local_workers: int = Field(2, ge=1, le=256, description="CPUs (= concurrent chunk tasks) of the embedded Ray")
@@ -32,21 +33,22 @@ class Settings(BaseSettings):
     # 2e10: five times the largest paper-resolution grid (5 mm / L = 3 on a YCB object, ~3.7e9 poses),
     # room for a 5 mm / L = 4 grid of a mid-sized object; a 5 mm / L = 5 grid (~3e10 on a 10 cm box)
     # is refused until the operator raises it.
-    max_job_poses: int = Field(20_000_000_000, ge=1, le=10**12,
-                               description="largest grid a job may have [poses]; larger: 422")
-    max_active_jobs: int = Field(16, ge=1, le=100_000,
-                                 description="jobs + evaluations queued or running at once; more: 429")
-    max_cpu_requests: int = Field(2, ge=1, le=256, description="requests doing CPU-heavy work (mesh upload, "
-                                  "evaluation planning) at once, each on a worker thread; others wait")
+    max_job_poses: int = Field(20_000_000_000, ge=1, le=10**12, description="largest grid a job may have [poses]; larger: 422")
+    max_active_jobs: int = Field(16, ge=1, le=100_000, description="jobs + evaluations queued or running at once; more: 429")
+    max_cpu_requests: int = Field(
+        2,
+        ge=1,
+        le=256,
+        description="requests doing CPU-heavy work (mesh upload, evaluation planning) at once, each on a worker thread; others wait",
+    )
     cpu_wait_s: float = Field(30.0, ge=0, le=3600, description="longest wait for a free CPU slot [s]; longer: 429")
-    max_evaluation_samples: int = Field(10_000_000, ge=1, le=10_000_000,
-                                        description="largest sample budget n an evaluation may ask for")
+    max_evaluation_samples: int = Field(10_000_000, ge=1, le=10_000_000, description="largest sample budget n an evaluation may ask for")
     public_docs: bool = Field(False, description="serve /docs and /openapi.json without the token")
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=0, le=65535)
 
     @model_validator(mode="after")
-    def _token_required(self) -> "Settings":
+    def _token_required(self) -> Settings:
         if self.token is None or not self.token.get_secret_value():
             if not self.dev_mode:
                 raise ValueError(

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from typing import Callable, Generic, Hashable, TypeVar
+from collections.abc import Callable, Hashable
+from typing import Generic, TypeVar
 
 V = TypeVar("V")
 
@@ -22,7 +23,7 @@ class ProcessCache(Generic[V]):
         self.maxsize = int(maxsize)
         self._close = close
         self._lock = threading.Lock()
-        self._items: "OrderedDict[Hashable, V]" = OrderedDict()
+        self._items: OrderedDict[Hashable, V] = OrderedDict()
         self.builds = 0
 
     def get(self, key: Hashable, build: Callable[[], V]) -> V:

@@ -90,5 +90,14 @@ def make_sampler(name: str, obj, gripper, *, seed: int | np.random.SeedSequence 
     return SAMPLERS[name](obj, gripper, np.random.default_rng(seed), **parsed)
 
 
-__all__ = ["CONFIGURATIONS", "PARAM_NAMES", "SAMPLERS", "TEXT_PARAMS", "DrawResult", "draw_feasible", "make_sampler",
-           "parse_param", "sampler_params"]
+__all__ = [
+    "CONFIGURATIONS",
+    "PARAM_NAMES",
+    "SAMPLERS",
+    "TEXT_PARAMS",
+    "DrawResult",
+    "draw_feasible",
+    "make_sampler",
+    "parse_param",
+    "sampler_params",
+]

@@ -40,8 +40,15 @@ class AntipodalSampler:
     name = "antipodal"
     PARAMS = ("alpha", "s_min", "qmc")
 
-    def __init__(self, obj: GraspObject, gripper: GripperDescription, rng: np.random.Generator, alpha: float = np.pi / 6, s_min: float = 0.0,
-                 qmc: str = "none"):
+    def __init__(
+        self,
+        obj: GraspObject,
+        gripper: GripperDescription,
+        rng: np.random.Generator,
+        alpha: float = np.pi / 6,
+        s_min: float = 0.0,
+        qmc: str = "none",
+    ):
         self.alpha = check_angle("alpha", alpha, np.pi / 2)
         z_base = float(min(gripper.left_finger.lo[2], gripper.right_finger.lo[2]))
         finger_length = float(gripper.fingertip_z - z_base)

@@ -38,7 +38,15 @@ class ApproachSampler:
     name = "approach"
     PARAMS = ("alpha", "beta", "qmc")
 
-    def __init__(self, obj: GraspObject, gripper: GripperDescription, rng: np.random.Generator, alpha: float = 0.0, beta: float = 0.0, qmc: str = "none"):
+    def __init__(
+        self,
+        obj: GraspObject,
+        gripper: GripperDescription,
+        rng: np.random.Generator,
+        alpha: float = 0.0,
+        beta: float = 0.0,
+        qmc: str = "none",
+    ):
         self.alpha = check_angle("alpha", alpha, np.pi)
         self.beta = check_angle("beta", beta, np.pi)
         self.params = {"alpha": self.alpha, "beta": self.beta, "qmc": qmc}

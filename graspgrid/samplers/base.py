@@ -91,8 +91,6 @@ def frame_from_xz(x: np.ndarray, z: np.ndarray) -> np.ndarray:
     return np.stack([x, np.cross(z, x), z], axis=2)
 
 
-
-
 def check_angle(name: str, value: float, hi: float) -> float:
     v = float(value)
     if not np.isfinite(v) or not 0.0 <= v <= hi + 1e-12:

@@ -107,7 +107,7 @@ class EpisodeRunner:
         messages: list[list[set[str]]] = [[set() for _ in self.segments] for _ in range(B)]  # grasp -> phase -> warnings
         n_phases = np.full(B, len(self.segments))  # phases in each grasp's episode
         open_ = np.ones(B, bool)
-        for s, (a, b) in enumerate(self.segments):
+        for s, (_a, b) in enumerate(self.segments):
             run = np.flatnonzero(open_) if early_stop else np.arange(B)
             self._segment(run, s, state, warm, rec, messages)
             if s == len(self.segments) - 1:
@@ -146,10 +146,7 @@ class EpisodeRunner:
                 self._work(0, iter(run.tolist()), None, s, state, warm, rec, messages)
             else:
                 todo, lock = iter(run.tolist()), threading.Lock()
-                futures = [
-                    self._executor.submit(self._work, k, todo, lock, s, state, warm, rec, messages)
-                    for k in range(self.nthread)
-                ]
+                futures = [self._executor.submit(self._work, k, todo, lock, s, state, warm, rec, messages) for k in range(self.nthread)]
                 for f in futures:
                     f.result()
         finally:
@@ -174,8 +171,15 @@ class EpisodeRunner:
                     return
                 self._sinks[me] = messages[i][s]
                 roll.rollout(
-                    [m], [d], state[i : i + 1], control, control_spec=CONTROL_SPEC, skip_checks=True,
-                    nstep=b - a, initial_warmstart=warm[i : i + 1], sensordata=sens,
+                    [m],
+                    [d],
+                    state[i : i + 1],
+                    control,
+                    control_spec=CONTROL_SPEC,
+                    skip_checks=True,
+                    nstep=b - a,
+                    initial_warmstart=warm[i : i + 1],
+                    sensordata=sens,
                 )
                 rec[i, a:b] = sens[0]
                 # the data holds this single trajectory's end: the next phase continues from it exactly

@@ -90,7 +90,7 @@ class SimulationResult:
         return len(self.status)
 
     @classmethod
-    def empty(cls, n: int) -> "SimulationResult":
+    def empty(cls, n: int) -> SimulationResult:
         nan = np.full(n, np.nan)
         return cls(
             status=np.full(n, STATUS_OK, object),
@@ -233,9 +233,7 @@ def _step_motion(sens: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     p = sens[:, slice(*SENSOR_LAYOUT["pos"])]
     q = sens[:, slice(*SENSOR_LAYOUT["quat"])]
     dp = np.sqrt(np.sum(np.diff(p, axis=0) ** 2, axis=1))
-    dots = np.abs(np.sum(q[1:] * q[:-1], axis=1)) / np.maximum(
-        np.linalg.norm(q[1:], axis=1) * np.linalg.norm(q[:-1], axis=1), 1e-300
-    )
+    dots = np.abs(np.sum(q[1:] * q[:-1], axis=1)) / np.maximum(np.linalg.norm(q[1:], axis=1) * np.linalg.norm(q[:-1], axis=1), 1e-300)
     dth = 2.0 * np.arccos(np.clip(dots, 0.0, 1.0))
     return dp, dth
 
@@ -257,9 +255,7 @@ def check_trajectory(sens: np.ndarray, spec: SimulationSpec, warning: str | None
     v, w = dp / spec.timestep, dth / spec.timestep
     if len(v) and v.max() > spec.max_linear_speed:
         k = int(np.argmax(v))
-        raise SimulationDivergedError(
-            f"runaway object speed {v[k]:.3g} m/s > {spec.max_linear_speed} m/s at t = {k * spec.timestep:.3f} s"
-        )
+        raise SimulationDivergedError(f"runaway object speed {v[k]:.3g} m/s > {spec.max_linear_speed} m/s at t = {k * spec.timestep:.3f} s")
     if len(w) and w.max() > spec.max_angular_speed:
         k = int(np.argmax(w))
         raise SimulationDivergedError(

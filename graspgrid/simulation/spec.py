@@ -183,9 +183,7 @@ class SimulationSpec:
         _check_range("closing_speed", self.closing_speed, 0.005, 2.0)
         _check_range("solref_timeconst", self.solref_timeconst, 2e-4, 0.1)
         if self.solref_timeconst < 2 * self.timestep - 1e-12:
-            raise SpecError(
-                f"solref_timeconst ({self.solref_timeconst} s) must be >= 2 * timestep ({2 * self.timestep} s)"
-            )
+            raise SpecError(f"solref_timeconst ({self.solref_timeconst} s) must be >= 2 * timestep ({2 * self.timestep} s)")
         _check_range("solref_dampratio", self.solref_dampratio, 0.1, 10.0)
         _check_range("solimp_dmin", self.solimp_dmin, 0.5, 0.9999)
         _check_range("solimp_dmax", self.solimp_dmax, self.solimp_dmin, 0.9999)
@@ -251,7 +249,7 @@ class SimulationSpec:
         """Simulated seconds per grasp."""
         return self.total_steps * self.timestep
 
-    def with_timestep(self, timestep: float) -> "SimulationSpec":
+    def with_timestep(self, timestep: float) -> SimulationSpec:
         """The same spec at another timestep (e.g. half, for a convergence check).
 
         The constraint time constant is kept (same physics) unless the new step needs a
@@ -273,7 +271,7 @@ class SimulationSpec:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SimulationSpec":
+    def from_dict(cls, d: dict) -> SimulationSpec:
         d = dict(d)
         version = d.get("version", SIM_SPEC_VERSION)
         if version not in (1, SIM_SPEC_VERSION) or isinstance(version, bool):

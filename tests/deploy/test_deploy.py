@@ -20,7 +20,6 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 import yaml
 
 from tests.ray_helpers import PROJECT_ROOT, VENV_BIN, free_port, stop_pid, wait_http
@@ -121,7 +120,7 @@ def test_dockerfiles_match_compose_and_k8s():
     claims = {v["persistentVolumeClaim"]["claimName"] for v in pod["spec"]["volumes"]}
     assert claims <= {name for kind, name in docs if kind == "PersistentVolumeClaim"}
     kust = yaml.safe_load((K8S / "kustomization.yaml").read_text())
-    assert {f for f in kust["resources"]} == {p.name for p in K8S.glob("*.yaml")} - {"kustomization.yaml"}
+    assert set(kust["resources"]) == {p.name for p in K8S.glob("*.yaml")} - {"kustomization.yaml"}
 
 
 def _tree(pid: int) -> list[int]:
@@ -158,32 +157,35 @@ def _env(service: dict, values: dict[str, str], subs: dict[str, str]) -> dict:
 def test_entrypoints_run_as_plain_processes(tmp_path):
     svcs = compose()["services"]
     gcs, port = free_port(), free_port()
-    subs = {"ray-head:6379": f"127.0.0.4:{gcs}", "--port=6379": f"--port={gcs}", "/data/results": str(tmp_path / "results"),
-            "/data/ledger": str(tmp_path / "ledger"), "0.0.0.0": "127.0.0.1", "8000": str(port)}
+    subs = {
+        "ray-head:6379": f"127.0.0.4:{gcs}",
+        "--port=6379": f"--port={gcs}",
+        "/data/results": str(tmp_path / "results"),
+        "/data/ledger": str(tmp_path / "ledger"),
+        "0.0.0.0": "127.0.0.1",
+        "8000": str(port),
+    }
     values = {"RAY_AUTH_TOKEN": secrets.token_hex(32), "GRASPGRID_TOKEN": secrets.token_hex(16)}
     procs, trees = [], []
     logs = tmp_path / "logs"
     logs.mkdir()
 
     def start(name, argv, env):
-        p = subprocess.Popen(argv, env=env, cwd=tmp_path, stdout=open(logs / f"{name}.log", "wb"),
-                             stderr=subprocess.STDOUT)
+        p = subprocess.Popen(argv, env=env, cwd=tmp_path, stdout=open(logs / f"{name}.log", "wb"), stderr=subprocess.STDOUT)
         procs.append(p)
         return p
 
     try:
         head = svcs["ray-head"]
-        start("head", _argv("ray-node.Dockerfile", head["command"], subs) + ["--node-ip-address=127.0.0.4"],
-              _env(head, values, subs))
-        hc = [x for x in head["healthcheck"]["test"][1:]]
+        start("head", _argv("ray-node.Dockerfile", head["command"], subs) + ["--node-ip-address=127.0.0.4"], _env(head, values, subs))
+        hc = list(head["healthcheck"]["test"][1:])
         hc_argv = [str(VENV_BIN / hc[0]), *[x.replace("ray-head:6379", f"127.0.0.4:{gcs}") for x in hc[1:]]]
         deadline = time.monotonic() + 90
         while subprocess.run(hc_argv, env=_env(head, values, subs), capture_output=True).returncode != 0:
             assert time.monotonic() < deadline, (logs / "head.log").read_text()[-3000:]
             time.sleep(1)
         w = svcs["ray-worker-1"]
-        start("worker", _argv("ray-node.Dockerfile", w["command"], subs) + ["--node-ip-address=127.0.0.5"],
-              _env(w, values, subs))
+        start("worker", _argv("ray-node.Dockerfile", w["command"], subs) + ["--node-ip-address=127.0.0.5"], _env(w, values, subs))
         ctl = svcs["controller"]
         cp = start("controller", _argv("controller.Dockerfile", ctl["command"], subs), _env(ctl, values, subs))
         wait_http(f"http://127.0.0.1:{port}/readyz", 120, cp)
@@ -198,8 +200,9 @@ def test_entrypoints_run_as_plain_processes(tmp_path):
         with httpx.Client(base_url=f"http://127.0.0.1:{port}", headers=h, timeout=60) as api:
             ply = trimesh.exchange.ply.export_ply(trimesh.creation.box(extents=(0.05, 0.05, 0.1)), encoding="binary")
             oid = api.post("/v1/objects", params={"format": "ply"}, content=ply).json()["object_id"]
-            job = api.post("/v1/jobs", json={"object_id": oid, "grid": {"step": 0.02, "so3_level": 0},
-                                             "chunk_size": 4096, "simulate": False}).json()
+            job = api.post(
+                "/v1/jobs", json={"object_id": oid, "grid": {"step": 0.02, "so3_level": 0}, "chunk_size": 4096, "simulate": False}
+            ).json()
             deadline = time.monotonic() + 120
             while (j := api.get(f"/v1/jobs/{job['job_id']}").json())["state"] in ("queued", "running"):
                 assert time.monotonic() < deadline

@@ -42,8 +42,7 @@ def object_id(api):
 
 
 def _finished(api, object_id, simulation, chunk_size=1024, timeout=300):
-    r = api.post("/v1/jobs", json={"object_id": object_id, "grid": GRID, "chunk_size": chunk_size,
-                                   "simulation": simulation})
+    r = api.post("/v1/jobs", json={"object_id": object_id, "grid": GRID, "chunk_size": chunk_size, "simulation": simulation})
     assert r.status_code == 201, r.text
     job_id = r.json()["job_id"]
     deadline = time.monotonic() + timeout
@@ -58,8 +57,7 @@ def _finished(api, object_id, simulation, chunk_size=1024, timeout=300):
 
 @pytest.fixture(scope="module")
 def jobs(api, object_id):
-    return {"simulated": _finished(api, object_id, SimulationSpec().to_dict()),
-            "filtered": _finished(api, object_id, None)}
+    return {"simulated": _finished(api, object_id, SimulationSpec().to_dict()), "filtered": _finished(api, object_id, None)}
 
 
 def test_acronym_download(api, jobs):
@@ -99,8 +97,7 @@ def test_errors(api, jobs, object_id):
     r = api.get(f"/v1/jobs/{filt}/export", params={"format": "npz", "include_unsimulated": True})
     assert r.status_code == 200 and (np.load(io.BytesIO(r.content))["labels"] == -1).all()
     assert api.get(f"/v1/jobs/{sim}/export", params={"format": "npz"}, headers={"Authorization": ""}).status_code == 401
-    r = api.post("/v1/jobs", json={"object_id": object_id, "grid": {"step": 0.01, "so3_level": 1}, "chunk_size": 64,
-                                   "simulation": None})
+    r = api.post("/v1/jobs", json={"object_id": object_id, "grid": {"step": 0.01, "so3_level": 1}, "chunk_size": 64, "simulation": None})
     assert r.status_code == 201, r.text
     running = r.json()["job_id"]
     try:

@@ -26,8 +26,11 @@ pytestmark = pytest.mark.cluster
 @pytest.fixture(scope="module")
 def limited(ray_cluster, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("limits")
-    c = ControllerProcess(tmp, ray_cluster.address, extra_env={
-        "GRASPGRID_MAX_CPU_REQUESTS": "1", "GRASPGRID_CPU_WAIT_S": "0", "GRASPGRID_MAX_ACTIVE_JOBS": "2"}).start()
+    c = ControllerProcess(
+        tmp,
+        ray_cluster.address,
+        extra_env={"GRASPGRID_MAX_CPU_REQUESTS": "1", "GRASPGRID_CPU_WAIT_S": "0", "GRASPGRID_MAX_ACTIVE_JOBS": "2"},
+    ).start()
     c.tmp = tmp
     yield c
     c.stop()
@@ -47,8 +50,13 @@ def box_id(api):
 
 
 def _filter_job(object_id, **over):
-    return {"object_id": object_id, "grid": {"step": TINY["step"], "so3_level": TINY["so3_level"]},
-            "chunk_size": 8, "simulate": False, **over}
+    return {
+        "object_id": object_id,
+        "grid": {"step": TINY["step"], "so3_level": TINY["so3_level"]},
+        "chunk_size": 8,
+        "simulate": False,
+        **over,
+    }
 
 
 def test_health_and_reads_answer_while_a_slow_upload_is_processed(api, limited, box_id):
@@ -139,8 +147,7 @@ def test_a_job_without_simulation_field_simulates_with_the_default_spec(api, box
 
 def test_second_controller_on_the_same_ledger_refuses_naming_the_owner(limited):
     env = {**limited.env, "GRASPGRID_PORT": "0"}
-    r = subprocess.run([sys.executable, "-m", "cli.main", "serve"], cwd=PROJECT_ROOT, env=env, capture_output=True,
-                       text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-m", "cli.main", "serve"], cwd=PROJECT_ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2, r.stderr[-2000:]
     assert f"pid {limited.proc.pid}" in r.stderr and "ledger" in r.stderr
     assert (limited.tmp / "ledger.sqlite.lock").read_text().strip() == str(limited.proc.pid)

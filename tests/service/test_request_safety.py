@@ -83,20 +83,23 @@ def test_exponent_tower_is_rejected_at_once_and_the_controller_stays_live(contro
     assert during >= 1 and set(poller.codes) == {200}, poller.codes[-20:]
 
 
-@pytest.mark.parametrize("sampler, params, reason", [
-    ("approach", {"alpha": "9**9**9**9"}, "power"),
-    ("approach", {"beta": "1" * 60}, "exceeds 1e+06"),
-    ("approach", {"alpha": "1e400"}, "exceeds 1e+06"),
-    ("approach", {"alpha": "(" * 20 + "1" + ")" * 20}, "parentheses nested deeper than 16"),
-    ("antipodal", {"alpha": "١"}, "not allowed"),
-    ("antipodal", {"s_min": "nan"}, "not a finite number"),
-    ("antipodal", {"alpha": "inf"}, "not a finite number"),
-    ("zhou", {"spacing": "1/0"}, "division by zero"),
-    ("zhou", {"spacing": ""}, "empty value"),
-    ("approach", {"alpha": "__import__('os')"}, "not allowed"),
-    ("approach", {"alpha": 1e300}, "exceeds 1e+06"),
-    ("approach", {"s_min": 0}, "has no parameter(s) ['s_min']"),
-])
+@pytest.mark.parametrize(
+    "sampler, params, reason",
+    [
+        ("approach", {"alpha": "9**9**9**9"}, "power"),
+        ("approach", {"beta": "1" * 60}, "exceeds 1e+06"),
+        ("approach", {"alpha": "1e400"}, "exceeds 1e+06"),
+        ("approach", {"alpha": "(" * 20 + "1" + ")" * 20}, "parentheses nested deeper than 16"),
+        ("antipodal", {"alpha": "١"}, "not allowed"),
+        ("antipodal", {"s_min": "nan"}, "not a finite number"),
+        ("antipodal", {"alpha": "inf"}, "not a finite number"),
+        ("zhou", {"spacing": "1/0"}, "division by zero"),
+        ("zhou", {"spacing": ""}, "empty value"),
+        ("approach", {"alpha": "__import__('os')"}, "not allowed"),
+        ("approach", {"alpha": 1e300}, "exceeds 1e+06"),
+        ("approach", {"s_min": 0}, "has no parameter(s) ['s_min']"),
+    ],
+)
 def test_bad_values_are_422_with_the_reason_before_the_reference_lookup(api, sampler, params, reason):
     r = api.post("/v1/evaluations", json=_evaluation(params, sampler))
     assert r.status_code == 422, r.text
