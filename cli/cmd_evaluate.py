@@ -17,8 +17,6 @@ import argparse
 import json
 from pathlib import Path
 
-from rich.console import Console
-
 from graspgrid.errors import SpecError
 from graspgrid.evaluation import sampler_label
 from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
@@ -28,6 +26,7 @@ from .cmd_coverage import OMEGA_HELP, parse_eps
 from .cmd_run import DEFAULT_OUT
 from .cmd_sample import add_sampler_args, parse_params
 from .common import print_json
+from .progress import add_quiet_arg, stderr_console
 
 
 def register(sub) -> None:
@@ -55,6 +54,7 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results directory holding the reference job")
     p.add_argument("--workers", type=int, default=2, help="Ray workers of the embedded local Ray (default 2)")
     p.add_argument("--ray-address", default=None, help="run on this Ray cluster instead of an embedded one")
+    add_quiet_arg(p)
     p.set_defaults(func=run)
 
 
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     ledger_path = Path(args.out) / "ledger.sqlite"
     if not ledger_path.is_file():
         raise SpecError(f"{args.out} holds no ledger.sqlite: run the reference job there first (graspgrid run --out)")
-    console = Console(stderr=True)
+    console = stderr_console(args.quiet)
     ledger, store = Ledger(str(ledger_path), owner=True), ResultsStore(args.out)  # one dispatcher per ledger
     job, _ = submit_evaluation(ledger, store, args.reference_job, spec)
     ev = EvaluationJobSpec.from_dict(job["spec"]).evaluation  # canonical params, simulate and eps resolved
@@ -99,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
         console,
         ray_address=args.ray_address,
         workers=args.workers,
+        label="evaluate",
+        quiet=args.quiet,
         headline=lambda info: (
             f"[bold]graspgrid evaluate[/]: {label} × {ev.n:,} samples in "
             f"{ev.num_sample_chunks} chunks vs reference {args.reference_job} on Ray ({info['mode']}, "
@@ -142,7 +144,8 @@ def run(args: argparse.Namespace) -> int:
             }
         )
         console.print(
-            f"{j['state']} in {wall:.1f} s: cov1 {out['cov1']}, precision {out['precision']}\ncurves: {out['curves']}\nplot: {out['plot']}"
+            f"{j['state']} in {wall:.1f} s: cov1 {out['cov1']}, precision {out['precision']}\n"
+            f"ε {', '.join(f'{e:.3g}' for e in out['eps_mm_deg'])} mm-deg ({out['eps_source']})\ncurves: {out['curves']}\nplot: {out['plot']}"
         )
     else:
         console.print(f"[red]{j['state']}[/] in {wall:.1f} s: {j['error']}")

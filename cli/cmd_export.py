@@ -5,8 +5,9 @@ job's manifest (``jobs/<JOB>/manifest.json``, written when the job finishes) and
 committed chunk files from the results store, and writes the file atomically (refusing
 an existing one unless ``--force``). Selection: ``--successes-only`` (held through
 shaking), ``--include-unsimulated`` (also feasible poses with no simulation, labels -1),
-``--max N --seed S`` (a deterministic subsample). One progress line per chunk file on
-stderr (``--quiet``: none); a JSON summary on stdout. Formats: :mod:`graspgrid.export`.
+``--max N --seed S`` (a deterministic subsample). Progress over the chunk files on stderr
+(:mod:`cli.progress`: a bar on a terminal, else a line per ~5 %; ``--quiet``: none); a JSON
+summary on stdout. Formats: :mod:`graspgrid.export`.
 """
 
 from __future__ import annotations
@@ -32,14 +33,17 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="output file")
     p.add_argument("--store", default="results", help="results store: directory or pyarrow.fs URI (default ./results)")
     p.add_argument("--successes-only", action="store_true", help="only grasps held through shaking")
-    p.add_argument("--include-unsimulated", action="store_true",
-                   help="also feasible poses that were not simulated (label -1, motions NaN)")
+    p.add_argument("--include-unsimulated", action="store_true", help="also feasible poses that were not simulated (label -1, motions NaN)")
     p.add_argument("--max", type=int, default=None, metavar="N", help="at most N grasps, drawn at random (see --seed)")
     p.add_argument("--seed", type=int, default=0, help="seed of the --max subsample (default 0)")
-    p.add_argument("--quality-source", default=QUALITY_SOURCE,
-                   help=f"ACRONYM grasps/qualities/<source> group name (default {QUALITY_SOURCE})")
-    p.add_argument("--no-flex-alias", action="store_true",
-                   help="ACRONYM: do not also link the labels as grasps/qualities/flex (what ACRONYM tools read)")
+    p.add_argument(
+        "--quality-source", default=QUALITY_SOURCE, help=f"ACRONYM grasps/qualities/<source> group name (default {QUALITY_SOURCE})"
+    )
+    p.add_argument(
+        "--no-flex-alias",
+        action="store_true",
+        help="ACRONYM: do not also link the labels as grasps/qualities/flex (what ACRONYM tools read)",
+    )
     p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)
@@ -84,9 +88,14 @@ def _ledger_state(store, job_id: str) -> str | None:
 
 
 def options_from_args(args) -> ExportOptions:
-    return ExportOptions(successes_only=args.successes_only, include_unsimulated=args.include_unsimulated,
-                         max_grasps=args.max, seed=args.seed, quality_source=args.quality_source,
-                         flex_alias=not args.no_flex_alias)
+    return ExportOptions(
+        successes_only=args.successes_only,
+        include_unsimulated=args.include_unsimulated,
+        max_grasps=args.max,
+        seed=args.seed,
+        quality_source=args.quality_source,
+        flex_alias=not args.no_flex_alias,
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -101,28 +110,42 @@ def run(args: argparse.Namespace) -> int:
     if spec.get("simulation") is None and args.successes_only:
         raise SpecError(f"job {args.job} was not simulated, so it has no successes to export (drop --successes-only)")
     if m["state"] != "succeeded":
-        print(f"graspgrid export: warning: job {args.job} ended {m['state']}: exporting its "
-              f"{m['chunks_committed']} of {m['num_chunks']} committed chunks", file=sys.stderr)
+        print(
+            f"graspgrid export: warning: job {args.job} ended {m['state']}: exporting its "
+            f"{m['chunks_committed']} of {m['num_chunks']} committed chunks",
+            file=sys.stderr,
+        )
     obj = ExportObject.from_object(load_stored_object(store, spec["object_id"]), spec.get("simulation"))
     base = store.dataset_dir(args.job)
     dataset = chunk_dataset(store.fs, [f"{base}/{c['relpath']}" for c in m["chunks"]])
-    summary = export_grasps(dataset, args.format, args.out, obj, simulation_spec=spec.get("simulation"),
-                            grid_spec=spec["grid"], job_id=args.job, options=options, overwrite=args.force,
-                            progress=None if args.quiet else _progress_printer(sys.stderr))
+    summary = export_grasps(
+        dataset,
+        args.format,
+        args.out,
+        obj,
+        simulation_spec=spec.get("simulation"),
+        grid_spec=spec["grid"],
+        job_id=args.job,
+        options=options,
+        overwrite=args.force,
+        progress=None if args.quiet else _progress_bar(),
+    )
     print_json({**summary.to_dict(), "job_id": args.job, "job_state": m["state"]})
     return 0
 
 
-def _progress_printer(stream):
-    """progress(done, total, rows): one line per chunk; on a terminal the line is rewritten in place."""
-    tty = stream.isatty()
+def _progress_bar():
+    """progress(done, total, rows) for export_grasps, shown by :class:`cli.progress.CommandProgress`."""
+    from .progress import CommandProgress
+
+    bar: CommandProgress | None = None
 
     def progress(done: int, total: int, rows: int) -> None:
-        line = f"export: chunk {done}/{total}, {rows:,} grasps"
-        if tty:
-            stream.write("\r" + line + ("\n" if done == total else ""))
-        else:
-            stream.write(line + "\n")
-        stream.flush()
+        nonlocal bar
+        if bar is None:
+            bar = CommandProgress("export", total).__enter__()
+        bar.update(done, note=f"{rows:,} grasps", total=total)
+        if done >= total:
+            bar.__exit__(None, None, None)
 
     return progress

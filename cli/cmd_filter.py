@@ -8,6 +8,7 @@ from pathlib import Path
 from graspgrid.pipeline import ChunkProcessor
 
 from .common import add_grid_args, add_object_args, object_from_args, parse_chunk_selection, print_json, spec_from_args
+from .progress import CommandProgress, add_quiet_arg
 
 
 def register(sub) -> None:
@@ -18,6 +19,7 @@ def register(sub) -> None:
     p.add_argument("--all", action="store_true", help="every chunk of the grid")
     p.add_argument("--out", type=Path, required=True, help="results directory")
     p.add_argument("--include-rejected", action="store_true", help="write collision/empty rows too (default: feasible only)")
+    add_quiet_arg(p)
     p.set_defaults(func=run)
 
 
@@ -27,12 +29,13 @@ def run(args: argparse.Namespace) -> int:
     chunks = parse_chunk_selection(args.chunk, args.all, proc.plan.num_chunks)
     totals = {"feasible": 0, "empty": 0, "collision": 0}
     seconds = 0.0
-    for k in chunks:
-        s = proc.process(k, args.out)
-        for key, v in s.counts.items():
-            totals[key] += v
-        seconds += s.filter_seconds
-        print(f"chunk {k}: {s.poses} poses, {s.counts} -> {s.path}")
+    with CommandProgress("filter", len(chunks), quiet=args.quiet) as progress:
+        for k in chunks:
+            s = proc.process(k, args.out)
+            for key, v in s.counts.items():
+                totals[key] += v
+            seconds += s.filter_seconds
+            progress.advance(note=f"chunk {k}: {s.poses} poses, {s.counts['feasible']} feasible")
     n = sum(totals.values())
     print_json(
         {

@@ -17,11 +17,11 @@ import time
 from pathlib import Path
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from graspgrid.catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
 from graspgrid.simulation.spec import SimulationSpec
 from .common import add_grid_args, add_object_args, object_from_args, print_json, spec_from_args
+from .progress import CommandProgress, add_quiet_arg, stderr_console
 
 DEFAULT_OUT = Path("results")
 
@@ -36,6 +36,7 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=2, help="Ray workers (CPUs) of the embedded local Ray (default 2)")
     p.add_argument("--ray-address", default=None, help="run on this Ray cluster instead of an embedded one")
     p.add_argument("--in-process", action="store_true", help="no Ray: process the chunks in this process")
+    add_quiet_arg(p)
     p.set_defaults(func=run)
 
     p = sub.add_parser("fetch-ycb", help="download YCB object meshes into the local YCB directory")
@@ -47,7 +48,7 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from scheduler.store import ResultsStore
 
-    console = Console(stderr=True)
+    console = stderr_console(args.quiet)
     obj = object_from_args(args)
     spec = spec_from_args(args)
     store = ResultsStore(args.out)
@@ -65,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     job, _ = submit_job(ledger, obj.object_id, spec, simulation)
     j, info, wall = run_scheduled(
         ledger, store, job["job_id"], console, ray_address=args.ray_address, workers=args.workers,
+        label="run", quiet=args.quiet,
         headline=lambda info: f"[bold]graspgrid run[/]: {obj.name} ({obj.object_id}), {job['total_poses']:,} poses in "
         f"{job['num_chunks']} chunks on Ray ({info['mode']}, {info['cpus']} CPUs), job {job['job_id']}")
     totals = {k: j[k] for k in ("feasible", "collision", "empty")}
@@ -94,16 +96,14 @@ def _run_in_process(console: Console, obj, spec, out: Path, simulation: dict | N
     n = proc.plan.num_chunks
     totals = {"feasible": 0, "empty": 0, "collision": 0}
     t0 = time.perf_counter()
-    with Progress(TextColumn("chunks (in-process)"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                  console=console) as progress:
-        task = progress.add_task("chunks", total=n)
+    with CommandProgress("run (in-process)", n, quiet=console.quiet) as progress:
         simulated = succeeded = 0
         for k in range(n):
             s = proc.process(k, out)
             for key, v in s.counts.items():
                 totals[key] += v
             simulated, succeeded = simulated + s.simulated, succeeded + s.succeeded
-            progress.advance(task)
+            progress.advance()
     wall = time.perf_counter() - t0
     where = (out / f"object_id={obj.object_id}" / f"grid_hash={spec.content_hash()}").resolve()
     console.print(f"done in {wall:.1f} s: {totals['feasible']:,} feasible, {simulated:,} simulated, "

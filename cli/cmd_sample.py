@@ -6,7 +6,9 @@ import argparse
 from pathlib import Path
 
 from graspgrid.errors import SpecError
+
 from .common import add_object_args, object_from_args, print_json
+from .progress import CommandProgress, add_quiet_arg
 
 
 def register(sub) -> None:
@@ -18,15 +20,21 @@ def register(sub) -> None:
     p.add_argument("--max-attempts", type=int, default=None, help="give up after this many candidates")
     p.add_argument("--gripper", default="franka_panda", help="gripper description to sample for (default franka_panda)")
     p.add_argument("--out", type=Path, required=True, help=".npy ((N,4,4) poses) or .parquet (chunk schema)")
+    add_quiet_arg(p)
     p.set_defaults(func=run)
 
 
 def add_sampler_args(p) -> None:
     """--sampler NAME and repeatable --param KEY=VALUE (the paper's parameter names)."""
     p.add_argument("--sampler", required=True, help="uniform | zhou | approach | antipodal")
-    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
-                   help="sampler parameter, names as in the paper: alpha, beta (rad, 'pi/6' allowed), s_min [m], "
-                        "spacing [m] (zhou), qmc=none|sobol|halton (repeatable)")
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="sampler parameter, names as in the paper: alpha, beta (rad, 'pi/6' allowed), s_min [m], "
+        "spacing [m] (zhou), qmc=none|sobol|halton (repeatable)",
+    )
 
 
 def parse_params(items: list[str], sampler: str) -> dict[str, float | str]:
@@ -56,11 +64,28 @@ def run(args: argparse.Namespace) -> int:
     gripper = get_gripper(args.gripper)  # SpecError for an unknown name, before loading the object
     obj = object_from_args(args)
     sampler = make_sampler(args.sampler, obj, gripper, seed=args.seed, params=params)
-    res = draw_feasible(sampler, make_filter(obj, gripper, poses="scattered"), args.n, max_attempts=args.max_attempts)
-    meta = {"sampler": sampler.name, "params": sampler.params, "seed": args.seed, "n": args.n,
-            "gripper": args.gripper, "attempts": res.attempts, "object_id": obj.object_id, "object": obj.name}
+    with CommandProgress("sample", args.n, unit="samples", quiet=args.quiet) as progress:
+        feasibility = make_filter(obj, gripper, poses="scattered")
+        res = draw_feasible(sampler, feasibility, args.n, max_attempts=args.max_attempts, progress=progress.update)
+    meta = {
+        "sampler": sampler.name,
+        "params": sampler.params,
+        "seed": args.seed,
+        "n": args.n,
+        "gripper": args.gripper,
+        "attempts": res.attempts,
+        "object_id": obj.object_id,
+        "object": obj.name,
+    }
     write_samples(args.out, res.positions, res.quats, meta)
-    print_json({**meta, "classified": res.classified, "seconds": res.seconds, "cpu_seconds": res.cpu_seconds,
-                "feasible_per_cpu_second": args.n / res.cpu_seconds if res.cpu_seconds else None,
-                "out": str(args.out)})
+    print_json(
+        {
+            **meta,
+            "classified": res.classified,
+            "seconds": res.seconds,
+            "cpu_seconds": res.cpu_seconds,
+            "feasible_per_cpu_second": args.n / res.cpu_seconds if res.cpu_seconds else None,
+            "out": str(args.out),
+        }
+    )
     return 0

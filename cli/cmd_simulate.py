@@ -30,6 +30,7 @@ import numpy as np
 from graspgrid.atomicfile import write_parquet_atomic
 from graspgrid.errors import ChunkFileError, SpecError
 from .common import add_gripper_arg, add_object_args, print_json
+from .progress import CommandProgress, add_quiet_arg
 
 
 def register(sub) -> None:
@@ -47,6 +48,7 @@ def register(sub) -> None:
     p.add_argument("--threads", type=int, default=1, help="rollout threads (results do not depend on it)")
     p.add_argument("--batch-size", type=int, default=64, help="grasps per rollout call")
     p.add_argument("--cache-dir", type=Path, default=None, help="convex decomposition cache (default ~/.cache/graspgrid/coacd)")
+    add_quiet_arg(p)
     p.set_defaults(func=run)
 
 
@@ -99,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
     files = _chunk_files(args.chunks) if args.chunks is not None else None
     with GraspSimulator(obj, spec, nthread=args.threads, batch_size=args.batch_size, cache_dir=args.cache_dir) as sim:
         if poses is not None:
-            res = sim.simulate(poses)
+            with CommandProgress("simulate", len(poses), unit="grasps", quiet=args.quiet) as progress:
+                res = sim.simulate(poses, progress=progress.update)
             _write_poses_result(args.out, obj, spec, poses, res)
             summary = {"poses": len(res), "succeeded": res.succeeded, "unstable": res.unstable, "out": str(args.out)}
             seconds = res.seconds
@@ -108,10 +111,11 @@ def run(args: argparse.Namespace) -> int:
 
             n = ok = bad = 0
             seconds = 0.0
-            for f in files:
-                s = simulate_chunk_file(f, obj, sim)
-                n, ok, bad, seconds = n + s.simulated, ok + s.succeeded, bad + s.unstable, seconds + s.sim_seconds
-                print(f"{f}: {s.simulated} simulated, {s.succeeded} held, {s.unstable} unstable")
+            with CommandProgress("simulate", len(files), unit="files", quiet=args.quiet) as progress:
+                for f in files:
+                    s = simulate_chunk_file(f, obj, sim)
+                    n, ok, bad, seconds = n + s.simulated, ok + s.succeeded, bad + s.unstable, seconds + s.sim_seconds
+                    progress.advance(note=f"{f}: {s.simulated} simulated, {s.succeeded} held, {s.unstable} unstable")
             summary = {"files": len(files), "poses": n, "succeeded": ok, "unstable": bad}
     summary.update(
         {

@@ -12,14 +12,27 @@ from __future__ import annotations
 import time
 
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from .progress import CommandProgress
 
 
-def run_scheduled(ledger, store, job_id: str, console: Console, *, ray_address: str | None, workers: int,
-                  headline) -> tuple[dict, dict, float]:
+def run_scheduled(
+    ledger,
+    store,
+    job_id: str,
+    console: Console,
+    *,
+    ray_address: str | None,
+    workers: int,
+    headline,
+    label: str = "run",
+    quiet: bool = False,
+) -> tuple[dict, dict, float]:
     """Dispatch until job ``job_id`` is finished; returns (its ledger row, Ray info, wall seconds).
 
-    ``headline(info) -> str`` is printed once Ray is up.
+    ``headline(info) -> str`` is printed once Ray is up. Progress (:class:`~cli.progress.CommandProgress`,
+    named ``label``; none when ``quiet``) polls the ledger's chunks done (committed or failed)
+    and poses done.
     """
     import ray
 
@@ -31,13 +44,11 @@ def run_scheduled(ledger, store, job_id: str, console: Console, *, ray_address: 
     console.print(headline(info))
     sched = Scheduler(ledger, store).start()
     try:
-        with Progress(TextColumn("chunks"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                      console=console) as progress:
-            j = ledger.get_job(job_id)
-            bar = progress.add_task("chunks", total=j["num_chunks"])
+        j = ledger.get_job(job_id)
+        with CommandProgress(label, j["num_chunks"], quiet=quiet, initial=j["chunks_done"] + j["chunks_failed"]) as progress:
             while True:
                 j = ledger.get_job(job_id)
-                progress.update(bar, completed=j["chunks_done"] + j["chunks_failed"])
+                progress.update(j["chunks_done"] + j["chunks_failed"], note=f"{j['poses_done']:,} poses")
                 if j["state"] not in ("queued", "running") and j["manifest_at"] is not None:
                     break
                 time.sleep(0.2)

@@ -125,12 +125,15 @@ class DrawResult:
         return poses_to_matrices(self.positions, self.quats)
 
 
-def draw_feasible(sampler: Sampler, feasibility: Classifier, n: int, *, max_attempts: int | None = None, batch: int = 8192) -> DrawResult:
+def draw_feasible(
+    sampler: Sampler, feasibility: Classifier, n: int, *, max_attempts: int | None = None, batch: int = 8192, progress=None
+) -> DrawResult:
     """Draw candidates from ``sampler`` until ``n`` pass ``feasibility.classify`` (outcome 0).
 
     ``max_attempts``: give up (:class:`SpecError`, naming the counts) after this many
     candidates; default ``max(100_000, 20_000 * n)``. Samples are kept in draw order, the
-    first n feasible ones, so the result depends only on the sampler's seed.
+    first n feasible ones, so the result depends only on the sampler's seed. ``progress(have)``,
+    if given, is called with the feasible samples found so far (at most n) after each batch.
     """
     from ..filtering.exact import Outcome
 
@@ -158,6 +161,8 @@ def draw_feasible(sampler: Sampler, feasibility: Classifier, n: int, *, max_atte
             pos.append(p[ok])
             qua.append(q[ok])
             have += int(ok.sum())
+        if progress is not None:
+            progress(min(have, n))
     P = np.concatenate(pos)[:n] if pos else np.zeros((0, 3))
     Q = np.concatenate(qua)[:n] if qua else np.zeros((0, 4))
     return DrawResult(P, Q, attempts, classified, time.perf_counter() - t0, time.process_time() - c0)

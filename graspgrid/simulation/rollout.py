@@ -180,8 +180,11 @@ class GraspSimulator:
 
     # ------------------------------------------------------------------ public
 
-    def simulate(self, hand_poses: np.ndarray) -> SimulationResult:
-        """Simulate (N,4,4) hand poses in the object frame [m]; returns their labels."""
+    def simulate(self, hand_poses: np.ndarray, progress=None) -> SimulationResult:
+        """Simulate (N,4,4) hand poses in the object frame [m]; returns their labels.
+
+        ``progress(done)``, if given, is called with the grasps simulated so far after each batch.
+        """
         t0 = time.perf_counter()
         T = np.asarray(hand_poses, np.float64).reshape(-1, 4, 4)
         if not np.all(np.isfinite(T)):
@@ -200,6 +203,8 @@ class GraspSimulator:
             episodes = runner.run(self.gm.initial_states(T[idx]), decided, early_stop=self.early_stop)
             for i, ep in zip(idx, episodes):
                 self._label(res, i, ep.record, ep.warning, ep.steps)
+            if progress is not None:
+                progress(int(idx[-1]) + 1)
         res.seconds = time.perf_counter() - t0
         return res
 

@@ -32,8 +32,7 @@ def run_job(ledger: Ledger, store: ResultsStore, object_id: str, simulation: dic
     job, _ = submit_job(ledger, object_id, GRID, simulation)
     while claimed := ledger.claim(16):
         for job_id, k, spec in claimed:
-            m = run_chunk(store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"),
-                          bool(spec.get("include_rejected")), k)
+            m = run_chunk(store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"), bool(spec.get("include_rejected")), k)
             ledger.commit_chunk(job_id, k, m)
     assert ledger.get_job(job["job_id"])["state"] == "succeeded"
     write_manifest(ledger, store, job["job_id"])
@@ -46,9 +45,12 @@ def jobs(tmp_path_factory):
     store, ledger = ResultsStore(root), Ledger(str(root / "ledger.sqlite"))
     box = resolve_object("builtin:box")
     register_object(ledger, store, box)
-    out = {"root": root, "simulated": run_job(ledger, store, box.object_id, SimulationSpec().to_dict()),
-           "filtered": run_job(ledger, store, box.object_id, None),
-           "custom": run_job(ledger, store, box.object_id, CUSTOM_SIM)}
+    out = {
+        "root": root,
+        "simulated": run_job(ledger, store, box.object_id, SimulationSpec().to_dict()),
+        "filtered": run_job(ledger, store, box.object_id, None),
+        "custom": run_job(ledger, store, box.object_id, CUSTOM_SIM),
+    }
     out["queued"] = submit_job(ledger, box.object_id, GridSpec(step=0.05, so3_level=0), None)[0]["job_id"]
     ledger.close()
     return out
@@ -63,8 +65,9 @@ def test_acronym_round_trip_through_simulate(jobs, capsys):
     assert _export(jobs, "simulated", "--format", "acronym", "--out", out) == 0
     cap = capsys.readouterr()
     summary = json.loads(cap.out.strip().splitlines()[-1])
-    progress = [line for line in cap.err.splitlines() if line.startswith("export: chunk ")]
-    assert len(progress) == summary["chunks"] > 1 and progress[-1].endswith(f"{summary['rows']} grasps")
+    progress = [line for line in cap.err.splitlines() if line.startswith("export: ")]
+    assert len(progress) == summary["chunks"] > 1 and progress[-1].endswith(f"{summary['rows']:,} grasps")
+    assert progress[-1].startswith(f"export: {summary['chunks']}/{summary['chunks']} chunks (100 %)")
     manifest = ResultsStore(jobs["root"]).read_manifest(jobs["simulated"])
     assert summary["rows"] == manifest["rows"] > 100 and summary["job_state"] == "succeeded" and summary["flex_alias"]
 
@@ -104,7 +107,7 @@ def test_round_trip_of_a_non_default_spec_with_its_spec_attribute(jobs, capsys):
 def test_npz_subsample_and_quiet(jobs, tmp_path, capsys):
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
     assert _export(jobs, "simulated", "--format", "npz", "--out", a, "--max", 50, "--seed", 3, "--quiet") == 0
-    assert "export: chunk" not in capsys.readouterr().err
+    assert "export: " not in capsys.readouterr().err
     assert _export(jobs, "simulated", "--format", "npz", "--out", b, "--max", 50, "--seed", 3, "--quiet") == 0
     assert a.read_bytes() == b.read_bytes() and len(np.load(a)["ids"]) == 50
     g = tmp_path / "s.json"
