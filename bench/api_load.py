@@ -59,25 +59,38 @@ def fill_ledger(path: Path, store: ResultsStore, n_jobs: int) -> str:
         spec = job_spec(obj.object_id, HISTORY_GRID, None, False)
         rng = random.Random(0)
         for i in range(n_jobs):
-            job, _ = ledger.create_job(object_id=obj.object_id, spec=spec, grid_hash=HISTORY_GRID.content_hash(),
-                                       num_chunks=plan.num_chunks, total_poses=plan.total)
+            job, _ = ledger.create_job(
+                object_id=obj.object_id,
+                spec=spec,
+                grid_hash=HISTORY_GRID.content_hash(),
+                num_chunks=plan.num_chunks,
+                total_poses=plan.total,
+            )
             claimed = ledger.claim(plan.num_chunks)
             for _, k, _ in claimed:
                 poses = min(HISTORY_GRID.chunk_size, plan.total - k * HISTORY_GRID.chunk_size)
                 if i % 20 == 7 and k == 3:
-                    ledger.fail_chunk(job.job_id, k, "ChunkFileError: chunk 3 unreadable", retry=False,
-                                      max_submissions=3)
+                    ledger.fail_chunk(job.job_id, k, "ChunkFileError: chunk 3 unreadable", retry=False, max_submissions=3)
                     continue
                 if rng.random() < 0.05:  # a retried chunk: an error recorded, then committed on its second attempt
                     ledger.fail_chunk(job.job_id, k, "StoreUnavailableError: timed out", retry=True, max_submissions=3)
                     ledger.claim(1)
                 feasible = rng.randrange(0, poses // 4)
-                ledger.commit_chunk(job.job_id, k, {
-                    "chunk": k, "relpath": f"object_id={obj.object_id}/grid_hash=g/chunk-{k:08d}.parquet",
-                    "sha256": f"{rng.getrandbits(256):064x}", "bytes": 40_000 + feasible * 60, "rows": feasible,
-                    "poses": poses, "counts": {"feasible": feasible, "empty": poses // 2,
-                                               "collision": poses - poses // 2 - feasible},
-                    "attempt": 1, "seconds": 0.5})
+                ledger.commit_chunk(
+                    job.job_id,
+                    k,
+                    {
+                        "chunk": k,
+                        "relpath": f"object_id={obj.object_id}/grid_hash=g/chunk-{k:08d}.parquet",
+                        "sha256": f"{rng.getrandbits(256):064x}",
+                        "bytes": 40_000 + feasible * 60,
+                        "rows": feasible,
+                        "poses": poses,
+                        "counts": {"feasible": feasible, "empty": poses // 2, "collision": poses - poses // 2 - feasible},
+                        "attempt": 1,
+                        "seconds": 0.5,
+                    },
+                )
         for job_id in ledger.unpublished(limit=n_jobs):
             ledger.mark_published(job_id)
     finally:
@@ -94,10 +107,17 @@ def free_port() -> int:
 def start_controller(tmp: Path, ledger: Path, store: Path) -> tuple[subprocess.Popen, str]:
     port = free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("GRASPGRID_") and k != "RAY_ADDRESS"}
-    env.update(GRASPGRID_TOKEN=TOKEN, GRASPGRID_LEDGER=str(ledger), GRASPGRID_STORE=str(store),
-               GRASPGRID_HOST="127.0.0.1", GRASPGRID_PORT=str(port), GRASPGRID_LOCAL_WORKERS="2",
-               GRASPGRID_MAX_IN_FLIGHT="4", RAY_memory_monitor_refresh_ms="0")
-    log = open(tmp / "controller.log", "wb")
+    env.update(
+        GRASPGRID_TOKEN=TOKEN,
+        GRASPGRID_LEDGER=str(ledger),
+        GRASPGRID_STORE=str(store),
+        GRASPGRID_HOST="127.0.0.1",
+        GRASPGRID_PORT=str(port),
+        GRASPGRID_LOCAL_WORKERS="2",
+        GRASPGRID_MAX_IN_FLIGHT="4",
+        RAY_memory_monitor_refresh_ms="0",
+    )
+    log = open(tmp / "controller.log", "wb")  # noqa: SIM115 - the controller writes to it for its lifetime
     proc = subprocess.Popen([sys.executable, "-m", "service"], cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
     return proc, f"http://127.0.0.1:{port}"
 
@@ -139,8 +159,7 @@ async def poll(url: str, job_ids: list[str], live: str, pollers: int, seconds: f
         nonlocal errors
         rng = random.Random(i)
         headers = {"Authorization": f"Bearer {TOKEN}"}
-        async with httpx.AsyncClient(base_url=url, headers=headers, timeout=30,
-                                     limits=httpx.Limits(max_connections=1)) as c:
+        async with httpx.AsyncClient(base_url=url, headers=headers, timeout=30, limits=httpx.Limits(max_connections=1)) as c:
             await asyncio.sleep(rng.uniform(0, interval))  # spread the pollers' phases
             turn = i % 2
             while time.monotonic() < deadline:
@@ -190,8 +209,7 @@ def main(argv=None) -> int:
         try:
             wait_ready(url, proc)
             with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=60) as c:
-                r = c.post("/v1/jobs", json={"object_id": oid, "grid": RUNNING_GRID, "chunk_size": 256,
-                                             "simulate": False})
+                r = c.post("/v1/jobs", json={"object_id": oid, "grid": RUNNING_GRID, "chunk_size": 256, "simulate": False})
                 r.raise_for_status()
                 live = r.json()["job_id"]
                 deadline = time.monotonic() + 120  # measure while it runs: once its first chunk committed
@@ -205,21 +223,37 @@ def main(argv=None) -> int:
             stop(proc)
     lat = res["lat"]
     out = {
-        "bench": "api_load", "jobs": args.jobs + 1, "pollers": args.pollers, "seconds": seconds,
-        "interval_s": args.interval, "page": page,
-        "list_requests": len(lat["list"]), "get_requests": len(lat["get"]), "errors": res["errors"],
-        "list_p50_ms": pct(lat["list"], 0.5), "list_p99_ms": pct(lat["list"], 0.99),
-        "get_p50_ms": pct(lat["get"], 0.5), "get_p99_ms": pct(lat["get"], 0.99),
+        "bench": "api_load",
+        "jobs": args.jobs + 1,
+        "pollers": args.pollers,
+        "seconds": seconds,
+        "interval_s": args.interval,
+        "page": page,
+        "list_requests": len(lat["list"]),
+        "get_requests": len(lat["get"]),
+        "errors": res["errors"],
+        "list_p50_ms": pct(lat["list"], 0.5),
+        "list_p99_ms": pct(lat["list"], 0.99),
+        "get_p50_ms": pct(lat["get"], 0.5),
+        "get_p99_ms": pct(lat["get"], 0.99),
         "requests_per_s": round((len(lat["list"]) + len(lat["get"])) / seconds, 1),
         "live_job": {"state": j["state"], "chunks_done": j["chunks"]["done"], "chunks_total": j["chunks"]["total"]},
-        "fill_seconds": round(fill_s, 1), "cpu_count": os.cpu_count(), "load_avg_1m": round(os.getloadavg()[0], 2),
+        "fill_seconds": round(fill_s, 1),
+        "cpu_count": os.cpu_count(),
+        "load_avg_1m": round(os.getloadavg()[0], 2),
         "goal_p99_ms": GOAL_P99_MS,
     }
-    out["meets_goal"] = bool(out["list_p99_ms"] is not None and out["get_p99_ms"] is not None
-                             and max(out["list_p99_ms"], out["get_p99_ms"]) < GOAL_P99_MS and not res["errors"])
-    print(f"{args.pollers} pollers, {out['requests_per_s']} req/s over {seconds:g} s on {args.jobs + 1} jobs: "
-          f"GET /v1/jobs p50 {out['list_p50_ms']} ms, p99 {out['list_p99_ms']} ms; GET /v1/jobs/{{id}} p50 "
-          f"{out['get_p50_ms']} ms, p99 {out['get_p99_ms']} ms; live job {out['live_job']}")
+    out["meets_goal"] = bool(
+        out["list_p99_ms"] is not None
+        and out["get_p99_ms"] is not None
+        and max(out["list_p99_ms"], out["get_p99_ms"]) < GOAL_P99_MS
+        and not res["errors"]
+    )
+    print(
+        f"{args.pollers} pollers, {out['requests_per_s']} req/s over {seconds:g} s on {args.jobs + 1} jobs: "
+        f"GET /v1/jobs p50 {out['list_p50_ms']} ms, p99 {out['list_p99_ms']} ms; GET /v1/jobs/{{id}} p50 "
+        f"{out['get_p50_ms']} ms, p99 {out['get_p99_ms']} ms; live job {out['live_job']}"
+    )
     print(json.dumps(out))
     return 0
 

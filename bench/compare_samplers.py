@@ -51,16 +51,16 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import math  # noqa: E402
-import shutil  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
-from concurrent.futures import ProcessPoolExecutor, as_completed  # noqa: E402
-from pathlib import Path  # noqa: E402
-from types import SimpleNamespace  # noqa: E402
+import argparse
+import json
+import math
+import shutil
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from types import SimpleNamespace
 
 DEFAULT_OBJECTS = "025_mug,004_sugar_box,011_banana"
 SOBOL_VARIANTS = ("uniform", "antipodal(pi/6,0)")
@@ -75,13 +75,19 @@ def die(message: str, code: int = 2) -> None:
 
 # ----------------------------------------------------------------------------- objects
 
+
 def parse_objects(text: str) -> list[str]:
     refs = []
     for tok in (t.strip() for t in text.split(",")):
         if not tok:
             continue
-        refs.append(tok if (tok.startswith("ycb:") or tok.startswith("builtin:") or "/" in tok
-                            or tok.endswith((".obj", ".stl", ".ply", ".glb", ".off"))) else f"ycb:{tok}")
+        refs.append(
+            tok
+            if (
+                tok.startswith("ycb:") or tok.startswith("builtin:") or "/" in tok or tok.endswith((".obj", ".stl", ".ply", ".glb", ".off"))
+            )
+            else f"ycb:{tok}"
+        )
     if not refs:
         die("compare_samplers: --objects is empty")
     return refs
@@ -118,6 +124,7 @@ def check_objects(refs: list[str]) -> None:
 
 # ----------------------------------------------------------------------------- reference
 
+
 def _graspgrid_cmd() -> list[str]:
     exe = Path(sys.executable).parent / "graspgrid"
     if exe.is_file():
@@ -136,10 +143,14 @@ def _summary_ok(path: Path, step: float, level: int, object_id: str) -> dict | N
     except (OSError, ValueError):
         return None
     g = s.get("grid", {})
-    if (s.get("state") != "succeeded" or s.get("object_id") != object_id
-            or not math.isclose(float(g.get("step", -1)), step)
-            or int(g.get("so3_level", -1)) != level or not s.get("simulation")
-            or not Path(s.get("results", "")).is_dir()):
+    if (
+        s.get("state") != "succeeded"
+        or s.get("object_id") != object_id
+        or not math.isclose(float(g.get("step", -1)), step)
+        or int(g.get("so3_level", -1)) != level
+        or not s.get("simulation")
+        or not Path(s.get("results", "")).is_dir()
+    ):
         return None
     return s
 
@@ -160,8 +171,19 @@ def ensure_reference(ref: str, work: Path, step: float, level: int, workers: int
     if store.exists():  # an unfinished earlier attempt of this script: start over
         shutil.rmtree(store)
     d.mkdir(parents=True, exist_ok=True)
-    cmd = _graspgrid_cmd() + ["run", "--object", ref, "--step", repr(step), "--level", str(level),
-                              "--workers", str(workers), "--out", str(store)]
+    cmd = _graspgrid_cmd() + [
+        "run",
+        "--object",
+        ref,
+        "--step",
+        repr(step),
+        "--level",
+        str(level),
+        "--workers",
+        str(workers),
+        "--out",
+        str(store),
+    ]
     print(f"[reference] {ref}: {' '.join(cmd)}", flush=True)
     t0 = time.perf_counter()
     with open(d / "run.log", "w") as log:
@@ -175,8 +197,11 @@ def ensure_reference(ref: str, work: Path, step: float, level: int, workers: int
     s = _summary_ok(summary_path, step, level, object_id)
     if s is None:
         die(f"compare_samplers: the reference job of {ref} did not succeed; see {d / 'run.log'}", 1)
-    print(f"[reference] {ref}: {s['poses']:,} poses, {s['counts']['feasible']:,} feasible, "
-          f"{s['sim_succeeded']:,} held, {time.perf_counter() - t0:.0f} s", flush=True)
+    print(
+        f"[reference] {ref}: {s['poses']:,} poses, {s['counts']['feasible']:,} feasible, "
+        f"{s['sim_succeeded']:,} held, {time.perf_counter() - t0:.0f} s",
+        flush=True,
+    )
     s["reused"] = False
     return s
 
@@ -203,24 +228,37 @@ def evaluate_one(task: dict) -> dict:
 
     t0 = time.perf_counter()
     obj, reference = _load(task["ref"], task["dataset"])
-    spec = EvaluationSpec(sampler=task["sampler"], params=task["params"], n=task["n"], seed=task["seed"],
-                          eps=task["eps"], simulate=True, robust=RobustSpec(eps=task["robust_eps"], gamma=task["gamma"]),
-                          omega=task["omega"])
+    spec = EvaluationSpec(
+        sampler=task["sampler"],
+        params=task["params"],
+        n=task["n"],
+        seed=task["seed"],
+        eps=task["eps"],
+        simulate=True,
+        robust=RobustSpec(eps=task["robust_eps"], gamma=task["gamma"]),
+        omega=task["omega"],
+    )
     ev = evaluate_sampler(obj, reference, spec, workers=1)
     d = ev.to_dict()
     total_cpu = float(d["cpu_seconds"][-1])  # the last checkpoint is n: sampling + filtering + simulation
     samp = d.get("sampling_cpu_seconds")
     sampling_cpu = float(samp[-1]) if samp else None
-    d.update(label=task["label"], object=task["name"], n=task["n"],
-             sampling_cpu_s=None if sampling_cpu is None else round(sampling_cpu, 4),
-             total_cpu_s=round(total_cpu, 3),
-             sim_cpu_s=None if sampling_cpu is None else round(total_cpu - sampling_cpu, 3),
-             feasible_per_cpu_s=task["n"] / max(sampling_cpu if sampling_cpu is not None else total_cpu, 1e-9),
-             attempts_per_feasible=ev.attempts / task["n"], wall_s=round(time.perf_counter() - t0, 2))
+    d.update(
+        label=task["label"],
+        object=task["name"],
+        n=task["n"],
+        sampling_cpu_s=None if sampling_cpu is None else round(sampling_cpu, 4),
+        total_cpu_s=round(total_cpu, 3),
+        sim_cpu_s=None if sampling_cpu is None else round(total_cpu - sampling_cpu, 3),
+        feasible_per_cpu_s=task["n"] / max(sampling_cpu if sampling_cpu is not None else total_cpu, 1e-9),
+        attempts_per_feasible=ev.attempts / task["n"],
+        wall_s=round(time.perf_counter() - t0, 2),
+    )
     return d
 
 
 # ----------------------------------------------------------------------------- outputs
+
 
 def _eps_key(e: float) -> str:
     return f"{e:.6g}"
@@ -230,9 +268,14 @@ def _as_eval(d: dict) -> SimpleNamespace:
     """Enough of an Evaluation for plot_curves, from its to_dict()."""
     from graspgrid.metrics import OMEGA_GRASPGRID_V1
 
-    return SimpleNamespace(sampler=d["sampler"], params=d["params"], checkpoints=d["checkpoints"],
-                           cpu_seconds=d["cpu_seconds"], coverage=d["coverage"],
-                           omega=d.get("omega", OMEGA_GRASPGRID_V1))  # curves without omega predate it
+    return SimpleNamespace(
+        sampler=d["sampler"],
+        params=d["params"],
+        checkpoints=d["checkpoints"],
+        cpu_seconds=d["cpu_seconds"],
+        coverage=d["coverage"],
+        omega=d.get("omega", OMEGA_GRASPGRID_V1),
+    )  # curves without omega predate it
 
 
 def _fmt(v, pct=True, nd=1):
@@ -241,35 +284,39 @@ def _fmt(v, pct=True, nd=1):
     return f"{100 * v:.{nd}f}" if pct else f"{v:.{nd}f}"
 
 
-def write_table(path: Path, objects: list[dict], evals: dict, eps_mm: list[float], robust_mm: float,
-                gamma: float, omega: float) -> str:
+def write_table(path: Path, objects: list[dict], evals: dict, eps_mm: list[float], robust_mm: float, gamma: float, omega: float) -> str:
     from graspgrid.metrics import mm_deg, omega_name
 
     eps_keys = [_eps_key(mm_deg(e, omega)) for e in eps_mm]
     mid = eps_keys[len(eps_keys) // 2]
-    head = (["object", "sampler", "feasible samples / CPU-s", "attempts / feasible"]
-            + [f"cov1 ε={e:g} (%)" for e in eps_mm]
-            + [f"robust cov ε={eps_mm[len(eps_mm) // 2]:g} (%)", "precision sim (%)", "grid precision (%)"])
+    head = (
+        ["object", "sampler", "feasible samples / CPU-s", "attempts / feasible"]
+        + [f"cov1 ε={e:g} (%)" for e in eps_mm]
+        + [f"robust cov ε={eps_mm[len(eps_mm) // 2]:g} (%)", "precision sim (%)", "grid precision (%)"]
+    )
     lines = ["| " + " | ".join(head) + " |", "| " + " | ".join(["---"] * 2 + ["---:"] * (len(head) - 2)) + " |"]
     for o in objects:
         for label, d in evals[o["name"]].items():
             row = [o["name"], f"`{label}`", f"{d['feasible_per_cpu_s']:,.0f}", f"{d['attempts_per_feasible']:,.1f}"]
             row += [_fmt(d["coverage"][k][-1]) for k in eps_keys]
             rc = d.get("robust_coverage")
-            row += [_fmt(rc[mid][-1]) if rc else "–", _fmt(d["precision"][-1] if d["precision"] else None),
-                    _fmt(d["grid_precision"][-1])]
+            row += [_fmt(rc[mid][-1]) if rc else "–", _fmt(d["precision"][-1] if d["precision"] else None), _fmt(d["grid_precision"][-1])]
             lines.append("| " + " | ".join(row) + " |")
     n = next(iter(next(iter(evals.values())).values()))["n"]
-    note = (f"\nFinal values at N = {n:,} feasible samples per sampler. ε in mm-deg (ρ in rad, ω = {omega_name(omega) or f'{omega:g} rad/m'}); robust "
-            f"coverage is cov1 at ε = {eps_mm[len(eps_mm) // 2]:g} against robust_{{ε={robust_mm:g}, γ={gamma:g}}}(R). "
-            "Feasible samples / CPU-s counts sampling + filtering only (one thread).\n\n"
-            "| object | grid poses | feasible | held in simulation (R) | robust set | reference wall s |\n"
-            "| --- | ---: | ---: | ---: | ---: | ---: |\n")
+    note = (
+        f"\nFinal values at N = {n:,} feasible samples per sampler. ε in mm-deg (ρ in rad, ω = {omega_name(omega) or f'{omega:g} rad/m'}); robust "
+        f"coverage is cov1 at ε = {eps_mm[len(eps_mm) // 2]:g} against robust_{{ε={robust_mm:g}, γ={gamma:g}}}(R). "
+        "Feasible samples / CPU-s counts sampling + filtering only (one thread).\n\n"
+        "| object | grid poses | feasible | held in simulation (R) | robust set | reference wall s |\n"
+        "| --- | ---: | ---: | ---: | ---: | ---: |\n"
+    )
     for o in objects:
         any_d = next(iter(evals[o["name"]].values()))
-        note += (f"| {o['name']} | {o['poses']:,} | {o['feasible']:,} ({100 * o['feasible'] / o['poses']:.2f} %) | "
-                 f"{o['sim_succeeded']:,} ({100 * o['sim_succeeded'] / max(1, o['feasible']):.1f} % of feasible) | "
-                 f"{any_d['robust_set_size']:,} | {o['seconds']:.0f} |\n")
+        note += (
+            f"| {o['name']} | {o['poses']:,} | {o['feasible']:,} ({100 * o['feasible'] / o['poses']:.2f} %) | "
+            f"{o['sim_succeeded']:,} ({100 * o['sim_succeeded'] / max(1, o['feasible']):.1f} % of feasible) | "
+            f"{any_d['robust_set_size']:,} | {o['seconds']:.0f} |\n"
+        )
     text = "\n".join(lines) + "\n" + note
     path.write_text(text)
     return text
@@ -286,14 +333,16 @@ def plot_all(path: Path, objects: list[dict], evals: dict, key: str, eps_label: 
         for i, (label, d) in enumerate(evals[o["name"]].items()):
             style = dict(marker="o", ms=3, label=label, color=f"C{i % 10}", ls="--" if "sobol" in label else "-")
             axes[r, 0].plot(d["checkpoints"], d["coverage"][key], **style)
-            axes[r, 1].plot([max(c, 1e-6) for c in (d.get("sampling_cpu_seconds") or d["cpu_seconds"])],
-                            d["coverage"][key], **style)
+            axes[r, 1].plot([max(c, 1e-6) for c in (d.get("sampling_cpu_seconds") or d["cpu_seconds"])], d["coverage"][key], **style)
             if d["precision"]:
                 axes[r, 2].plot(d["checkpoints"], d["precision"], **style)
-        for c, (xl, yl) in enumerate((("feasible samples", f"cov1 (ε = {eps_label})"),
-                                      ("CPU-seconds of the sampler (sampling + filtering)",
-                                       f"cov1 (ε = {eps_label})"),
-                                      ("feasible samples", "precision (simulated)"))):
+        for c, (xl, yl) in enumerate(
+            (
+                ("feasible samples", f"cov1 (ε = {eps_label})"),
+                ("CPU-seconds of the sampler (sampling + filtering)", f"cov1 (ε = {eps_label})"),
+                ("feasible samples", "precision (simulated)"),
+            )
+        ):
             ax = axes[r, c]
             ax.set_xscale("log")
             ax.set_xlabel(xl)
@@ -308,11 +357,12 @@ def plot_all(path: Path, objects: list[dict], evals: dict, key: str, eps_label: 
 
 # ----------------------------------------------------------------------------- main
 
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--objects", default=DEFAULT_OBJECTS,
-                    help=f"comma-separated ycb:NAME / builtin:box / NAME (= ycb:NAME) (default {DEFAULT_OBJECTS})")
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument(
+        "--objects", default=DEFAULT_OBJECTS, help=f"comma-separated ycb:NAME / builtin:box / NAME (= ycb:NAME) (default {DEFAULT_OBJECTS})"
+    )
     ap.add_argument("--step", type=float, default=0.02, help="reference lattice step [m] (default 0.02)")
     ap.add_argument("--level", type=int, default=2, help="reference SO(3) grid level L (default 2)")
     ap.add_argument("--n", type=int, default=2000, help="feasible samples per sampler (default 2000)")
@@ -357,18 +407,41 @@ def main() -> None:
         R = load_reference(s["results"])
         if R.labels != "simulated":
             die(f"compare_samplers: reference of {ref} is not simulated")
-        print(f"[reference] {ref}: |R| = {len(R):,} held grasps of {R.feasible:,} feasible "
-              f"(loaded in {time.perf_counter() - t0:.1f} s)", flush=True)
-        objects.append({"ref": ref, "name": object_name(given), "dataset": s["results"], "job_id": s["job_id"],
-                        "poses": s["poses"], "feasible": s["counts"]["feasible"], "collision": s["counts"]["collision"],
-                        "empty": s["counts"]["empty"], "simulated": s["simulated"],
-                        "sim_succeeded": s["sim_succeeded"], "reference_size": len(R), "seconds": s["seconds"],
-                        "workers": s["workers"], "grid": s["grid"], "reused": s["reused"]})
+        print(
+            f"[reference] {ref}: |R| = {len(R):,} held grasps of {R.feasible:,} feasible (loaded in {time.perf_counter() - t0:.1f} s)",
+            flush=True,
+        )
+        objects.append(
+            {
+                "ref": ref,
+                "name": object_name(given),
+                "dataset": s["results"],
+                "job_id": s["job_id"],
+                "poses": s["poses"],
+                "feasible": s["counts"]["feasible"],
+                "collision": s["counts"]["collision"],
+                "empty": s["counts"]["empty"],
+                "simulated": s["simulated"],
+                "sim_succeeded": s["sim_succeeded"],
+                "reference_size": len(R),
+                "seconds": s["seconds"],
+                "workers": s["workers"],
+                "grid": s["grid"],
+                "reused": s["reused"],
+            }
+        )
         del R
 
     # 3. evaluations, cached per (object, configuration)
-    setting = {"n": args.n, "seed": args.seed, "eps": eps, "robust_eps": robust_eps, "gamma": args.gamma,
-               "omega": omega, "cache_version": 5}
+    setting = {
+        "n": args.n,
+        "seed": args.seed,
+        "eps": eps,
+        "robust_eps": robust_eps,
+        "gamma": args.gamma,
+        "omega": omega,
+        "cache_version": 5,
+    }
     evals: dict[str, dict] = {o["name"]: {} for o in objects}
     todo = []
     for o in objects:
@@ -376,16 +449,23 @@ def main() -> None:
         edir.mkdir(parents=True, exist_ok=True)
         for label, (sampler, params) in configs.items():
             cache = edir / (label.replace("/", "_").replace(",", "_").replace("+", "_") + ".json")
-            task = {"ref": o["ref"], "name": o["name"], "dataset": o["dataset"], "label": label,
-                    "sampler": sampler, "params": params, **setting, "cache": str(cache)}
+            task = {
+                "ref": o["ref"],
+                "name": o["name"],
+                "dataset": o["dataset"],
+                "label": label,
+                "sampler": sampler,
+                "params": params,
+                **setting,
+                "cache": str(cache),
+            }
             if cache.is_file():
                 cached = json.loads(cache.read_text())
                 if cached.get("setting") == {**setting, "dataset": o["dataset"]}:
                     evals[o["name"]][label] = cached["evaluation"]
                     continue
             todo.append(task)
-    print(f"[evaluate] {len(todo)} evaluations to run ({sum(len(v) for v in evals.values())} cached), "
-          f"{args.jobs} processes", flush=True)
+    print(f"[evaluate] {len(todo)} evaluations to run ({sum(len(v) for v in evals.values())} cached), {args.jobs} processes", flush=True)
     t_eval = time.perf_counter()
     # tasks sorted by object so a worker process reuses its loaded reference
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
@@ -393,13 +473,15 @@ def main() -> None:
         for fut in as_completed(futures):
             t = futures[fut]
             d = fut.result()
-            Path(t["cache"]).write_text(json.dumps({"setting": {**setting, "dataset": t["dataset"]},
-                                                    "evaluation": d}) + "\n")
+            Path(t["cache"]).write_text(json.dumps({"setting": {**setting, "dataset": t["dataset"]}, "evaluation": d}) + "\n")
             evals[t["name"]][t["label"]] = d
             k = _eps_key(eps[len(eps) // 2])
-            print(f"[evaluate] {t['name']:16s} {t['label']:24s} {d['feasible_per_cpu_s']:9.1f} feasible/CPU-s  "
-                  f"cov1@{args.eps[len(eps) // 2]:g} {100 * d['coverage'][k][-1]:5.1f} %  "
-                  f"precision {100 * d['precision'][-1]:5.1f} %  ({d['wall_s']:.0f} s)", flush=True)
+            print(
+                f"[evaluate] {t['name']:16s} {t['label']:24s} {d['feasible_per_cpu_s']:9.1f} feasible/CPU-s  "
+                f"cov1@{args.eps[len(eps) // 2]:g} {100 * d['coverage'][k][-1]:5.1f} %  "
+                f"precision {100 * d['precision'][-1]:5.1f} %  ({d['wall_s']:.0f} s)",
+                flush=True,
+            )
     eval_wall = time.perf_counter() - t_eval
     evals = {o: {label: evals[o][label] for label in configs} for o in evals}  # configuration order
 
@@ -408,22 +490,36 @@ def main() -> None:
     mid = len(eps) // 2
     key = _eps_key(eps[mid])
     for o in objects:
-        plot_curves([_as_eval(d) for d in evals[o["name"]].values()], args.docs / f"{o['name']}.png",
-                    title=f"{o['name']}: reference {args.step * 100:g} cm / L = {args.level}, |R| = "
-                          f"{o['reference_size']:,}; ε = {args.eps[mid]:g} mm-deg", eps_key=key)
+        plot_curves(
+            [_as_eval(d) for d in evals[o["name"]].values()],
+            args.docs / f"{o['name']}.png",
+            title=f"{o['name']}: reference {args.step * 100:g} cm / L = {args.level}, |R| = "
+            f"{o['reference_size']:,}; ε = {args.eps[mid]:g} mm-deg",
+            eps_key=key,
+        )
     plot_all(args.docs / "all_objects.png", objects, evals, key, f"{args.eps[mid]:g} mm-deg")
     table = write_table(args.docs / "table.md", objects, evals, args.eps, args.robust_eps, args.gamma, omega)
     wall = time.perf_counter() - t_start
     out = {
         "bench": "compare_samplers",
         "command": " ".join([Path(sys.argv[0]).as_posix()] + sys.argv[1:]),
-        "settings": {"objects": refs, "step": args.step, "level": args.level, "n": args.n, "seed": args.seed,
-                     "eps_mm_deg": args.eps, "eps_rad": eps, "robust_eps_mm_deg": args.robust_eps,
-                     "robust_eps_rad": robust_eps, "gamma": args.gamma, "omega": omega, "jobs": args.jobs,
-                     "configurations": {k: {"sampler": s, "params": p} for k, (s, p) in configs.items()}},
+        "settings": {
+            "objects": refs,
+            "step": args.step,
+            "level": args.level,
+            "n": args.n,
+            "seed": args.seed,
+            "eps_mm_deg": args.eps,
+            "eps_rad": eps,
+            "robust_eps_mm_deg": args.robust_eps,
+            "robust_eps_rad": robust_eps,
+            "gamma": args.gamma,
+            "omega": omega,
+            "jobs": args.jobs,
+            "configurations": {k: {"sampler": s, "params": p} for k, (s, p) in configs.items()},
+        },
         "machine": {"cpus": os.cpu_count(), "loadavg_at_end": [round(x, 2) for x in os.getloadavg()]},
-        "wall_s": {"total": round(wall, 1), "evaluations": round(eval_wall, 1),
-                   "references": {o["name"]: o["seconds"] for o in objects}},
+        "wall_s": {"total": round(wall, 1), "evaluations": round(eval_wall, 1), "references": {o["name"]: o["seconds"] for o in objects}},
         "references": objects,
         "evaluations": evals,
     }
@@ -435,10 +531,20 @@ def main() -> None:
         text = json.dumps(out, indent=1)
     (args.docs / "results.json").write_text(text + "\n")
     print(table)
-    print(json.dumps({"bench": "compare_samplers", "docs": str(args.docs), "work": str(args.out),
-                      "objects": [o["name"] for o in objects], "evaluations": sum(len(v) for v in evals.values()),
-                      "wall_s": round(wall, 1), "reference_wall_s": {o["name"]: o["seconds"] for o in objects},
-                      "evaluation_wall_s": round(eval_wall, 1)}))
+    print(
+        json.dumps(
+            {
+                "bench": "compare_samplers",
+                "docs": str(args.docs),
+                "work": str(args.out),
+                "objects": [o["name"] for o in objects],
+                "evaluations": sum(len(v) for v in evals.values()),
+                "wall_s": round(wall, 1),
+                "reference_wall_s": {o["name"]: o["seconds"] for o in objects},
+                "evaluation_wall_s": round(eval_wall, 1),
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ The last line of the output is one JSON object.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import sys
@@ -32,7 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from graspgrid.acronym import FLEX_FIELDS, acronym_mesh_path, read_acronym  # noqa: E402
+from graspgrid.acronym import acronym_mesh_path, read_acronym  # noqa: E402
 from graspgrid.catalog import resolve_object  # noqa: E402
 from graspgrid.simulation import GraspSimulator, SimulationSpec  # noqa: E402
 
@@ -91,8 +92,12 @@ def pad_width(obj, T: np.ndarray) -> np.ndarray:
     return out
 
 
-def neighbour_consistency(T: np.ndarray, flex_ok: np.ndarray, width: np.ndarray, *, tcp_z=0.1034,
-                          max_dist=0.006, max_angle=np.radians(12.0), wide=0.03) -> dict:
+NEAR_ANGLE = float(np.radians(12.0))  # rad: near-duplicate orientations
+
+
+def neighbour_consistency(
+    T: np.ndarray, flex_ok: np.ndarray, width: np.ndarray, *, tcp_z=0.1034, max_dist=0.006, max_angle=NEAR_ANGLE, wide=0.03
+) -> dict:
     """How often FleX gives two near-duplicate grasps (TCPs within max_dist [m], orientations within max_angle [rad],
     the hand's 180° symmetry about its approach axis included) the same label, for narrow and wide pairs."""
     from scipy.spatial.transform import Rotation
@@ -158,7 +163,7 @@ def plot(path: Path, ours, flex_ok: np.ndarray, width: np.ndarray, title: str) -
     a.set_title(f"agreement {np.mean(y == flex_ok):.1%}")
     edges = np.arange(0, 0.085, 0.01)
     centres, agree, fs, gs = [], [], [], []
-    for lo, hi in zip(edges[:-1], edges[1:]):
+    for lo, hi in itertools.pairwise(edges):
         m = (width >= lo) & (width < hi)
         if m.sum() >= 5:
             centres.append((lo + hi) / 2 * 1000)
@@ -189,8 +194,12 @@ def run_extra(ref: str, spec: SimulationSpec, n: int, threads: int) -> dict:
     _, T = feasible_grid_grasps(obj, GridSpec(step=0.005, so3_level=3), n, 0)
     with GraspSimulator(obj, spec, nthread=threads) as sim:
         res = sim.simulate(T)
-    return {"grasps": len(T), "success_rate": round(res.succeeded / len(T), 4), "unstable": res.unstable,
-            "unstable_reasons": sorted({r.split(" at ")[0][:60] for r in res.reasons.values()})[:5]}
+    return {
+        "grasps": len(T),
+        "success_rate": round(res.succeeded / len(T), 4),
+        "unstable": res.unstable,
+        "unstable_reasons": sorted({r.split(" at ")[0][:60] for r in res.reasons.values()})[:5],
+    }
 
 
 def main() -> int:
@@ -216,14 +225,16 @@ def main() -> int:
     sel = subset(len(rec), args.n)
     T = rec.transforms[sel]
     if args.translate is not None:
-        from graspgrid.objects import load_object
         import trimesh
+
+        from graspgrid.objects import load_object
 
         d = np.asarray(args.translate, float)
         m = obj.mesh.copy()
         m.apply_translation(d)
-        obj = load_object(trimesh.exchange.ply.export_ply(m, encoding="binary"), file_type="ply", scale=1.0,
-                          density=spec.density, name=obj.name)
+        obj = load_object(
+            trimesh.exchange.ply.export_ply(m, encoding="binary"), file_type="ply", scale=1.0, density=spec.density, name=obj.name
+        )
         T = T.copy()
         T[:, :3, 3] += d
     with GraspSimulator(obj, spec, nthread=args.threads) as sim:
@@ -244,16 +255,26 @@ def main() -> int:
             for lo in range(0, 80, 10):
                 mk = (width * 1000 >= lo) & (width * 1000 < lo + 10)
                 if mk.sum():
-                    bins[f"{lo}-{lo + 10}mm"] = {"n": int(mk.sum()), "agreement": round(float(np.mean(y[mk] == flex_ok[mk])), 3),
-                                                 "ours": round(float(y[mk].mean()), 3), "flex": round(float(flex_ok[mk].mean()), 3)}
+                    bins[f"{lo}-{lo + 10}mm"] = {
+                        "n": int(mk.sum()),
+                        "agreement": round(float(np.mean(y[mk] == flex_ok[mk])), 3),
+                        "ours": round(float(y[mk].mean()), 3),
+                        "flex": round(float(flex_ok[mk].mean()), 3),
+                    }
             out["by_width"] = bins
             out["flex_neighbour_consistency"] = neighbour_consistency(T, flex_ok, width)
         if args.plot:
             plot(args.plot, res, flex_ok, width, f"{obj.name}, spec {spec.content_hash()}, {len(T)} grasps")
     for ref in args.extra:
         out.setdefault("extra", {})[ref] = run_extra(ref, spec, args.extra_n, args.threads)
-    out.update({"spec_hash": spec.content_hash(), "overrides": args.set, "translate": args.translate,
-                "load_average_1min": round(os.getloadavg()[0], 2)})
+    out.update(
+        {
+            "spec_hash": spec.content_hash(),
+            "overrides": args.set,
+            "translate": args.translate,
+            "load_average_1min": round(os.getloadavg()[0], 2),
+        }
+    )
     print(json.dumps(out, sort_keys=True))
     return 0
 

@@ -35,8 +35,11 @@ def main() -> None:
     ap.add_argument("--brute", type=int, default=200)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--object", default="ycb:025_mug")
-    ap.add_argument("--exact", action="store_true",
-                    help="also time cov2/cov3 (exact uncapped nearest sample of every reference) and assignment coverage")
+    ap.add_argument(
+        "--exact",
+        action="store_true",
+        help="also time cov2/cov3 (exact uncapped nearest sample of every reference) and assignment coverage",
+    )
     ap.add_argument("--omega", default="paper", help="ρ's weight: paper, graspgrid-v1 or rad/m")
     args = ap.parse_args()
 

@@ -35,10 +35,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from graspgrid.catalog import resolve_object  # noqa: E402
-from graspgrid.grid import GridSpec  # noqa: E402
-from graspgrid.pipeline import ChunkProcessor  # noqa: E402
-from graspgrid.simulation.spec import build_sim_spec  # noqa: E402
+from graspgrid.catalog import resolve_object
+from graspgrid.grid import GridSpec
+from graspgrid.pipeline import ChunkProcessor
+from graspgrid.simulation.spec import build_sim_spec
 
 
 def in_process(spec: GridSpec, sim: dict | None, out: Path, part: int = 0, parts: int = 1) -> dict:
@@ -62,8 +62,7 @@ def in_process_parallel(spec: GridSpec, sim: dict | None, out: Path, workers: in
 
     t0 = time.perf_counter()
     with ProcessPoolExecutor(workers) as pool:
-        parts = list(pool.map(in_process, [spec] * workers, [sim] * workers, [out] * workers, range(workers),
-                              [workers] * workers))
+        parts = list(pool.map(in_process, [spec] * workers, [sim] * workers, [out] * workers, range(workers), [workers] * workers))
     total = {k: sum(p[k] for p in parts) for k in ("poses", "feasible", "simulated")}
     return {"seconds": time.perf_counter() - t0, **total}
 
@@ -72,14 +71,15 @@ def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
     import ray
     from ray.cluster_utils import Cluster
 
-    from scheduler.store import ResultsStore
     from scheduler.dispatch import Scheduler
     from scheduler.jobs import register_object, submit_job
     from scheduler.ledger import Ledger
+    from scheduler.store import ResultsStore
 
     os.environ.setdefault("RAY_memory_monitor_refresh_ms", "0")
-    cluster = Cluster(initialize_head=True, enable_token_auth=False,
-                      head_node_args=dict(num_cpus=1, node_ip_address="127.0.0.2", include_dashboard=False))
+    cluster = Cluster(
+        initialize_head=True, enable_token_auth=False, head_node_args=dict(num_cpus=1, node_ip_address="127.0.0.2", include_dashboard=False)
+    )
     try:
         cluster.add_node(num_cpus=1, node_ip_address="127.0.0.3")
         cluster.wait_for_nodes()
@@ -98,9 +98,15 @@ def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
         assert j["state"] == "succeeded", j
         ms = ledger.committed(job["job_id"])
         task_s = sum(m["seconds"] for m in ms)
-        return {"store_share": sum(m["store_seconds"] for m in ms) / task_s,
-                "task_seconds": task_s,"seconds": wall, "poses": j["poses_done"], "feasible": j["feasible"], "simulated": j["simulated"],
-                "workers": int(ray.cluster_resources().get("CPU", 0))}
+        return {
+            "store_share": sum(m["store_seconds"] for m in ms) / task_s,
+            "task_seconds": task_s,
+            "seconds": wall,
+            "poses": j["poses_done"],
+            "feasible": j["feasible"],
+            "simulated": j["simulated"],
+            "workers": int(ray.cluster_resources().get("CPU", 0)),
+        }
     finally:
         ray.shutdown()
         cluster.shutdown()
@@ -131,17 +137,29 @@ def main(argv=None) -> int:
     r_in, r_cl, r_par = n / a["seconds"], n / b["seconds"], n / c["seconds"]
     workers = b["workers"]
     result = {
-        "metric": f"{unit}_per_s", "simulated": simulate, "cluster": round(r_cl, 2), "in_process": round(r_in, 2),
-        "workers": workers, "speedup": round(r_cl / r_in, 3), "overhead": round(1 - r_cl / (workers * r_in), 3),
-        "in_process_parallel": round(r_par, 2), "overhead_vs_parallel": round(1 - r_cl / r_par, 3),
-        "store_share": round(b["store_share"], 4), "worker_task_seconds": round(b["task_seconds"], 3),
-        "cluster_seconds": round(b["seconds"], 3), "in_process_seconds": round(a["seconds"], 3),
-        "poses": a["poses"], "feasible": a["feasible"], "grid": {"step": args.step, "so3_level": args.level,
-        "chunk_size": args.chunk_size}, "cpu_count": os.cpu_count(),
+        "metric": f"{unit}_per_s",
+        "simulated": simulate,
+        "cluster": round(r_cl, 2),
+        "in_process": round(r_in, 2),
+        "workers": workers,
+        "speedup": round(r_cl / r_in, 3),
+        "overhead": round(1 - r_cl / (workers * r_in), 3),
+        "in_process_parallel": round(r_par, 2),
+        "overhead_vs_parallel": round(1 - r_cl / r_par, 3),
+        "store_share": round(b["store_share"], 4),
+        "worker_task_seconds": round(b["task_seconds"], 3),
+        "cluster_seconds": round(b["seconds"], 3),
+        "in_process_seconds": round(a["seconds"], 3),
+        "poses": a["poses"],
+        "feasible": a["feasible"],
+        "grid": {"step": args.step, "so3_level": args.level, "chunk_size": args.chunk_size},
+        "cpu_count": os.cpu_count(),
         "load_avg_1min": round(os.getloadavg()[0], 2),
     }
-    print(f"{unit}: in-process {r_in:,.1f}/s ({a['seconds']:.1f} s), two-node cluster {r_cl:,.1f}/s "
-          f"({b['seconds']:.1f} s), speedup x{r_cl / r_in:.2f} on {workers} workers")
+    print(
+        f"{unit}: in-process {r_in:,.1f}/s ({a['seconds']:.1f} s), two-node cluster {r_cl:,.1f}/s "
+        f"({b['seconds']:.1f} s), speedup x{r_cl / r_in:.2f} on {workers} workers"
+    )
     print(json.dumps(result, sort_keys=True))
     return 0
 

@@ -35,19 +35,28 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from graspgrid.catalog import resolve_object  # noqa: E402
-from graspgrid.filtering.exact import FeasibilityFilter, Outcome  # noqa: E402
-from graspgrid.grid import GridPlan, GridSpec  # noqa: E402
-from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model  # noqa: E402
-from graspgrid.transforms import poses_to_matrices  # noqa: E402
+from graspgrid.catalog import resolve_object
+from graspgrid.filtering.exact import FeasibilityFilter, Outcome
+from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model
+from graspgrid.transforms import poses_to_matrices
 
 DEFAULT_OBJECTS = ("025_mug", "004_sugar_box", "037_scissors", "011_banana")
 
 
 def identical(a, b) -> bool:
     """Every label and record of two SimulationResults bitwise equal (NaN positions included)."""
-    for name in ("status", "object_in_gripper", "closing_linear", "closing_angular", "shaking_linear",
-                 "shaking_angular", "final_opening", "in_gripper_after_closing", "episode_steps"):
+    for name in (
+        "status",
+        "object_in_gripper",
+        "closing_linear",
+        "closing_angular",
+        "shaking_linear",
+        "shaking_angular",
+        "final_opening",
+        "in_gripper_after_closing",
+        "episode_steps",
+    ):
         x, y = getattr(a, name), getattr(b, name)
         if not (np.array_equal(x.view(np.uint64), y.view(np.uint64)) if x.dtype.kind == "f" else np.array_equal(x, y)):
             return False
@@ -82,7 +91,7 @@ def run_object(name: str, args) -> dict:
     obj = resolve_object(f"ycb:{name}")
     spec = SimulationSpec()
     t0 = time.perf_counter()
-    ids, T = feasible_grid_grasps(obj, GridSpec(step=args.step, so3_level=args.level), args.n, args.seed)
+    _ids, T = feasible_grid_grasps(obj, GridSpec(step=args.step, so3_level=args.level), args.n, args.seed)
     t_filter = time.perf_counter() - t0
     t0 = time.perf_counter()
     gm = build_model(obj, spec)

@@ -23,17 +23,25 @@ from graspgrid.evaluation import json_safe
 from .common import print_json
 
 DEFAULT_EPS = ("5mm", "10mm", "20mm")
-OMEGA_HELP = ("ρ's weight ω: 'paper' (default; π/360 rad/mm, 1 mm == a 1° rotation), 'graspgrid-v1' (π/180 rad/mm, "
-              "1 mm == 1° of arccos|<q,q'>|) or a number [rad/m]")
+OMEGA_HELP = (
+    "ρ's weight ω: 'paper' (default; π/360 rad/mm, 1 mm == a 1° rotation), 'graspgrid-v1' (π/180 rad/mm, "
+    "1 mm == 1° of arccos|<q,q'>|) or a number [rad/m]"
+)
 
 
 def register(sub) -> None:
     p = sub.add_parser("coverage", help="coverage and precision of a sample set against a reference dataset")
     p.add_argument("--reference", type=Path, required=True, help="reference dataset: results directory or chunk file")
     p.add_argument("--samples", type=Path, required=True, help="samples: .npy (N,4,4) or .parquet pose table")
-    p.add_argument("--eps", nargs="+", action="extend", default=None, metavar="E",
-                   help="cov1 radii: rad, or '<x>mm' / '<x>deg' (the ρ of x mm under --omega); repeatable, or "
-                        "several after one --eps; default 5mm 10mm 20mm")
+    p.add_argument(
+        "--eps",
+        nargs="+",
+        action="extend",
+        default=None,
+        metavar="E",
+        help="cov1 radii: rad, or '<x>mm' / '<x>deg' (the ρ of x mm under --omega); repeatable, or "
+        "several after one --eps; default 5mm 10mm 20mm",
+    )
     p.add_argument("--omega", default="paper", help=OMEGA_HELP)
     p.add_argument("--robust-eps", default=None, metavar="E", help="also report robust coverage with this robustness ε")
     p.add_argument("--gamma", type=float, default=0.5, help="robustness threshold γ of the robust set (default 0.5)")
@@ -74,20 +82,30 @@ def run(args: argparse.Namespace) -> int:
     ref = load_reference(args.reference)
     st, sq, success = load_pose_set(args.samples)
     grid = GridCells(ref.spec.step, ref.spec.orientations())
-    out = coverage_report(ref.positions, ref.quats, st, sq, eps, omega=omega, grid=grid, sample_success=success,
-                          workers=args.workers)
-    out.update({"reference": str(args.reference), "reference_labels": ref.labels, "object_id": ref.object_id,
-                "eps": eps, "samples_file": str(args.samples)})
+    out = coverage_report(ref.positions, ref.quats, st, sq, eps, omega=omega, grid=grid, sample_success=success, workers=args.workers)
+    out.update(
+        {
+            "reference": str(args.reference),
+            "reference_labels": ref.labels,
+            "object_id": ref.object_id,
+            "eps": eps,
+            "samples_file": str(args.samples),
+        }
+    )
     if args.robust_eps is not None:
         from graspgrid.robustness import robust_reference
 
         re = parse_eps(args.robust_eps, omega)
-        rp, rq, _, _ = robust_reference(ref.spec.step, ref.spec.orientations(), ref.orientation, ref.ijk, re,
-                                        args.gamma, omega=omega)
+        rp, rq, _, _ = robust_reference(ref.spec.step, ref.spec.orientations(), ref.orientation, ref.ijk, re, args.gamma, omega=omega)
         d = PoseIndex(st, sq, omega=omega, workers=args.workers).nearest(rp, rq)[0]
-        out["robust"] = {"eps": re, "gamma": args.gamma, "size": int(len(rp)),
-                         "coverage": {f"{e:.6g}": float(c) for e, c in zip(eps, np.atleast_1d(cov1(d, eps)))},
-                         "cov2": cov2_from_distances(d), "cov3": cov3_from_distances(d)}
+        out["robust"] = {
+            "eps": re,
+            "gamma": args.gamma,
+            "size": int(len(rp)),
+            "coverage": {f"{e:.6g}": float(c) for e, c in zip(eps, np.atleast_1d(cov1(d, eps)))},
+            "cov2": cov2_from_distances(d),
+            "cov3": cov3_from_distances(d),
+        }
     out["seconds"] = time.perf_counter() - t0
     print_json(json_safe(out))
     return 0

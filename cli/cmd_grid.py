@@ -10,6 +10,7 @@ import numpy as np
 
 from graspgrid.grid import GridPlan
 from graspgrid.so3 import CONVENTIONS, YERSHOVA, nominal_resolution, so3_grid
+
 from .common import add_grid_args, add_object_args, object_from_args, print_json, spec_from_args
 
 
@@ -17,8 +18,12 @@ def register(sub) -> None:
     p = sub.add_parser("so3", help="write the Hopf-fibration SO(3) grid as an (N,4) .npy of quaternions w,x,y,z")
     p.add_argument("--level", type=int, required=True, help="level L >= 0: 72*8^L rotations")
     p.add_argument("--out", type=Path, required=True, help="output .npy file")
-    p.add_argument("--convention", choices=CONVENTIONS, default=YERSHOVA,
-                   help="component order: yershova (default: row o is the paper's orientation o) or legacy")
+    p.add_argument(
+        "--convention",
+        choices=CONVENTIONS,
+        default=YERSHOVA,
+        help="component order: yershova (default: row o is the paper's orientation o) or legacy",
+    )
     p.set_defaults(func=run_so3)
 
     p = sub.add_parser("grid-size", help="print the size of an object's grasp grid (poses, chunks)")

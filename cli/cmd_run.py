@@ -20,6 +20,7 @@ from rich.console import Console
 
 from graspgrid.catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
 from graspgrid.simulation.spec import SimulationSpec
+
 from .common import add_grid_args, add_object_args, object_from_args, print_json, spec_from_args
 from .progress import CommandProgress, add_quiet_arg, stderr_console
 
@@ -65,27 +66,55 @@ def run(args: argparse.Namespace) -> int:
     register_object(ledger, store, obj)
     job, _ = submit_job(ledger, obj.object_id, spec, simulation)
     j, info, wall = run_scheduled(
-        ledger, store, job["job_id"], console, ray_address=args.ray_address, workers=args.workers,
-        label="run", quiet=args.quiet,
-        headline=lambda info: f"[bold]graspgrid run[/]: {obj.name} ({obj.object_id}), {job['total_poses']:,} poses in "
-        f"{job['num_chunks']} chunks on Ray ({info['mode']}, {info['cpus']} CPUs), job {job['job_id']}")
+        ledger,
+        store,
+        job["job_id"],
+        console,
+        ray_address=args.ray_address,
+        workers=args.workers,
+        label="run",
+        quiet=args.quiet,
+        headline=lambda info: (
+            f"[bold]graspgrid run[/]: {obj.name} ({obj.object_id}), {job['total_poses']:,} poses in "
+            f"{job['num_chunks']} chunks on Ray ({info['mode']}, {info['cpus']} CPUs), job {job['job_id']}"
+        ),
+    )
     totals = {k: j[k] for k in ("feasible", "collision", "empty")}
     dataset = Path(store.dataset_dir(j["job_id"]))
     console.print(
         f"{j['state']} in {wall:.1f} s: {j['chunks_done']}/{j['num_chunks']} chunks, {j['feasible']:,} feasible "
         f"({100 * j['feasible'] / max(1, j['poses_done']):.2f} %), {j['collision']:,} collision, {j['empty']:,} empty"
-        + (f"; simulated {j['simulated']:,}, held through shaking {j['sim_succeeded']:,} "
-           f"({100 * j['sim_succeeded'] / max(1, j['simulated']):.1f} %)" if simulation else "")
+        + (
+            f"; simulated {j['simulated']:,}, held through shaking {j['sim_succeeded']:,} "
+            f"({100 * j['sim_succeeded'] / max(1, j['simulated']):.1f} %)"
+            if simulation
+            else ""
+        )
         + (f", {j['chunks_failed']} chunks FAILED: {j['error']}" if j["chunks_failed"] else "")
         + f"\nresults: {dataset}\nmanifest: {dataset.parent / 'manifest.json'}"
     )
-    print_json({
-        "job_id": j["job_id"], "state": j["state"], "object": obj.name, "object_id": obj.object_id,
-        "grid_hash": spec.content_hash(), "grid": spec.to_dict(), "poses": j["poses_done"], "chunks": j["num_chunks"],
-        "chunks_failed": j["chunks_failed"], "counts": totals, "rows": j["rows"], "seconds": round(wall, 3),
-        "simulated": j["simulated"], "sim_succeeded": j["sim_succeeded"], "simulation": simulation,
-        "workers": info["cpus"], "results": str(dataset), "manifest": str(dataset.parent / "manifest.json"),
-    })
+    print_json(
+        {
+            "job_id": j["job_id"],
+            "state": j["state"],
+            "object": obj.name,
+            "object_id": obj.object_id,
+            "grid_hash": spec.content_hash(),
+            "grid": spec.to_dict(),
+            "poses": j["poses_done"],
+            "chunks": j["num_chunks"],
+            "chunks_failed": j["chunks_failed"],
+            "counts": totals,
+            "rows": j["rows"],
+            "seconds": round(wall, 3),
+            "simulated": j["simulated"],
+            "sim_succeeded": j["sim_succeeded"],
+            "simulation": simulation,
+            "workers": info["cpus"],
+            "results": str(dataset),
+            "manifest": str(dataset.parent / "manifest.json"),
+        }
+    )
     return 0 if j["state"] == "succeeded" else 1
 
 
@@ -106,12 +135,22 @@ def _run_in_process(console: Console, obj, spec, out: Path, simulation: dict | N
             progress.advance()
     wall = time.perf_counter() - t0
     where = (out / f"object_id={obj.object_id}" / f"grid_hash={spec.content_hash()}").resolve()
-    console.print(f"done in {wall:.1f} s: {totals['feasible']:,} feasible, {simulated:,} simulated, "
-                  f"{succeeded:,} held\nresults: {where}")
-    print_json({"object": obj.name, "object_id": obj.object_id, "grid_hash": spec.content_hash(), "grid": spec.to_dict(),
-                "poses": sum(totals.values()), "chunks": n, "counts": totals, "seconds": round(wall, 3),
-                "simulated": simulated, "sim_succeeded": succeeded,
-                "results": str(where)})
+    console.print(f"done in {wall:.1f} s: {totals['feasible']:,} feasible, {simulated:,} simulated, {succeeded:,} held\nresults: {where}")
+    print_json(
+        {
+            "object": obj.name,
+            "object_id": obj.object_id,
+            "grid_hash": spec.content_hash(),
+            "grid": spec.to_dict(),
+            "poses": sum(totals.values()),
+            "chunks": n,
+            "counts": totals,
+            "seconds": round(wall, 3),
+            "simulated": simulated,
+            "sim_succeeded": succeeded,
+            "results": str(where),
+        }
+    )
     return 0
 
 

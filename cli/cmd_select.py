@@ -29,9 +29,11 @@ def register(sub) -> None:
     p.add_argument("--gamma", type=float, default=0.5, help="robust set threshold γ (default 0.5)")
     p.add_argument("--n", type=int, default=100, help="robust grasps spread by farthest-point sampling (default 100)")
     p.add_argument("--k", type=int, default=5, help="grasps to choose from those that clear the support (default 5)")
-    p.add_argument("--support", default="stable-pose",
-                   help="stable-pose (default: the object rests on z = 0 in its most probable stable pose; grasps "
-                        "reaching below are removed) or none")
+    p.add_argument(
+        "--support",
+        default="stable-pose",
+        help="stable-pose (default: the object rests on z = 0 in its most probable stable pose; grasps reaching below are removed) or none",
+    )
     p.add_argument("--omega", default="paper", help=OMEGA_HELP)
     p.add_argument("--store", default="results", help="results store: directory or pyarrow.fs URI (default ./results)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
@@ -48,23 +50,34 @@ def run(args: argparse.Namespace) -> int:
     from .cmd_export import job_manifest
 
     omega = omega_value(args.omega)
-    spec = SelectionSpec(robust_eps=parse_eps(args.robust_eps, omega), gamma=args.gamma, n=args.n, k=args.k,
-                         support=args.support, omega=omega)  # bad input fails before any reading
+    spec = SelectionSpec(
+        robust_eps=parse_eps(args.robust_eps, omega), gamma=args.gamma, n=args.n, k=args.k, support=args.support, omega=omega
+    )  # bad input fails before any reading
     store = ResultsStore(args.store)
     m = job_manifest(store, args.job)
     job_spec = m["spec"]
     if job_spec.get("simulation") is None:
         raise SpecError(f"job {args.job} was not simulated: grasp selection needs its simulation labels")
     if m["state"] != "succeeded":
-        print(f"graspgrid select: warning: job {args.job} ended {m['state']}: selecting from its "
-              f"{m['chunks_committed']} of {m['num_chunks']} committed chunks", file=sys.stderr)
+        print(
+            f"graspgrid select: warning: job {args.job} ended {m['state']}: selecting from its "
+            f"{m['chunks_committed']} of {m['num_chunks']} committed chunks",
+            file=sys.stderr,
+        )
     grasps = job_grasps(manifest_chunks(m, lambda relpath: store.read_chunk_bytes(args.job, relpath)), f"job {args.job}")
     obj = load_stored_object(store, job_spec["object_id"])
     gripper = GridSpec.from_dict(job_spec["grid"]).gripper_description()
     sel = select_grasps(grasps, obj.mesh, gripper, spec)
-    paths = write_selection(args.out, sel, grasps, obj, gripper, simulation_spec=job_spec["simulation"],
-                            grid_spec=job_spec["grid"], job_id=args.job)
-    print_json({"job_id": args.job, **sel.summary(), **paths,
-                "rho_to_nearest_chosen": [float(v) if v != float("inf") else None for v in sel.nearest_chosen],
-                "robustness": [float(v) for v in sel.robustness]})
+    paths = write_selection(
+        args.out, sel, grasps, obj, gripper, simulation_spec=job_spec["simulation"], grid_spec=job_spec["grid"], job_id=args.job
+    )
+    print_json(
+        {
+            "job_id": args.job,
+            **sel.summary(),
+            **paths,
+            "rho_to_nearest_chosen": [float(v) if v != float("inf") else None for v in sel.nearest_chosen],
+            "robustness": [float(v) for v in sel.robustness],
+        }
+    )
     return 0

@@ -29,10 +29,19 @@ def run(args: argparse.Namespace) -> int:
     from service.app import serve
     from service.settings import Settings
 
-    over = {k: v for k, v in {
-        "host": args.host, "port": args.port, "store": args.store, "ledger": args.ledger,
-        "ray_address": args.ray_address, "local_workers": args.workers, "dev_mode": True if args.dev else None,
-    }.items() if v is not None}
+    over = {
+        k: v
+        for k, v in {
+            "host": args.host,
+            "port": args.port,
+            "store": args.store,
+            "ledger": args.ledger,
+            "ray_address": args.ray_address,
+            "local_workers": args.workers,
+            "dev_mode": True if args.dev else None,
+        }.items()
+        if v is not None
+    }
     try:
         settings = Settings(**over)
     except ValidationError as e:

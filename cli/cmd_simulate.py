@@ -29,6 +29,7 @@ import numpy as np
 
 from graspgrid.atomicfile import write_parquet_atomic
 from graspgrid.errors import ChunkFileError, SpecError
+
 from .common import add_gripper_arg, add_object_args, print_json
 from .progress import CommandProgress, add_quiet_arg
 
@@ -39,7 +40,9 @@ def register(sub) -> None:
     p.set_defaults(density=None)  # None: the ACRONYM file's, else the spec's (150 kg/m^3)
     p.add_argument("--friction", type=float, default=None, help="friction coefficient (default: the ACRONYM file's, else 1.0)")
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--poses", type=Path, help="hand poses in the object frame [m]: (N,4,4) .npy, or .parquet with the chunk schema's pose columns")
+    src.add_argument(
+        "--poses", type=Path, help="hand poses in the object frame [m]: (N,4,4) .npy, or .parquet with the chunk schema's pose columns"
+    )
     src.add_argument("--chunks", type=Path, nargs="+", metavar="PATH", help="chunk files or result directories to fill")
     p.add_argument("--out", type=Path, help="output Parquet file (with --poses)")
     p.add_argument("--spec", type=Path, help="simulation spec JSON (SimulationSpec.to_dict()); overrides the defaults")

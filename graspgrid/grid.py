@@ -116,7 +116,10 @@ class GridSpec:
     def from_dict(cls, d: dict) -> GridSpec:
         """Inverse of :meth:`to_dict`; a stored dict without ``so3_convention`` is a legacy grid."""
         return cls(
-            step=d["step"], so3_level=d["so3_level"], chunk_size=d["chunk_size"], gripper=d["gripper"],
+            step=d["step"],
+            so3_level=d["so3_level"],
+            chunk_size=d["chunk_size"],
+            gripper=d["gripper"],
             so3_convention=d.get("so3_convention", LEGACY),
         )
 
@@ -237,9 +240,7 @@ class GridPlan:
         return Chunk(index=int(k), ids=ids, orientation=o, positions=pos, quats=q)
 
 
-def position_bounds(
-    object_bounds: np.ndarray, quats: np.ndarray, gripper: GripperDescription
-) -> tuple[np.ndarray, np.ndarray]:
+def position_bounds(object_bounds: np.ndarray, quats: np.ndarray, gripper: GripperDescription) -> tuple[np.ndarray, np.ndarray]:
     """Per-orientation box of hand positions whose closing region can meet the object's AABB.
 
     object_bounds (2,3) [m]; quats (O,4) w,x,y,z -> (lo (O,3), hi (O,3)) [m], widened by BOUND_MARGIN.

@@ -44,7 +44,6 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
-from typing import Union
 
 import numpy as np
 
@@ -60,7 +59,7 @@ class Box:
     half_extents: tuple[float, float, float]
 
     @classmethod
-    def from_bounds(cls, name: str, lo: tuple[float, float, float], hi: tuple[float, float, float]) -> "Box":
+    def from_bounds(cls, name: str, lo: tuple[float, float, float], hi: tuple[float, float, float]) -> Box:
         lo_a, hi_a = np.asarray(lo, float), np.asarray(hi, float)
         if np.any(hi_a <= lo_a):
             raise ValueError(f"box {name!r}: upper bounds {hi} must exceed lower bounds {lo}")
@@ -96,11 +95,11 @@ class Box:
         """Radius [m] of the smallest ball about ``center`` holding the box."""
         return float(np.linalg.norm(self.half_extents))
 
-    def inner_boxes(self) -> list["Box"]:
+    def inner_boxes(self) -> list[Box]:
         """Axis-aligned boxes inside the part: the box itself."""
         return [self]
 
-    def cover_boxes(self) -> list["Box"]:
+    def cover_boxes(self) -> list[Box]:
         """Axis-aligned boxes whose union holds the part: the box itself."""
         return [self]
 
@@ -131,7 +130,7 @@ class ConvexPart:
     faces: tuple[tuple[int, int, int], ...]
 
     @classmethod
-    def from_points(cls, name: str, points: np.ndarray, decimals: int = 7) -> "ConvexPart":
+    def from_points(cls, name: str, points: np.ndarray, decimals: int = 7) -> ConvexPart:
         """The convex hull of ``points`` (N,3) [m], rounded to ``decimals`` (default 0.1 µm)."""
         from scipy.spatial import ConvexHull, QhullError
 
@@ -148,7 +147,7 @@ class ConvexPart:
             if np.dot(np.cross(v[b] - v[a], v[c] - v[a]), eq[:3]) < 0:  # wind outward
                 b, c = c, b
             faces.append((a, b, c))
-        return cls(name, tuple(tuple(float(x) for x in row) for row in v), tuple(faces))
+        return cls(name, tuple((float(x), float(y), float(z)) for x, y, z in v), tuple(faces))
 
     @cached_property
     def _v(self) -> np.ndarray:
@@ -226,7 +225,7 @@ class ConvexPart:
         return float(np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])).sum() / 6.0)
 
 
-Part = Union[Box, ConvexPart]
+Part = Box | ConvexPart
 
 
 SLABS = 4  # convex parts are certified by boxes over this many slabs along their longest axis

@@ -77,7 +77,7 @@ class Scheduler:
 
     # ------------------------------------------------------------------ control
 
-    def start(self) -> "Scheduler":
+    def start(self) -> Scheduler:
         n = self.ledger.recover()
         if n:
             log.info("resuming: %d chunks that were in flight go back to pending", n)
@@ -153,8 +153,7 @@ class Scheduler:
             try:
                 job = EvaluationJobSpec.from_dict(spec)
             except SpecError as e:  # a stored spec this version cannot read: no task can run it
-                self.ledger.fail_chunk(job_id, k, f"{type(e).__name__}: {e}", retry=False,
-                                       max_submissions=self.max_submissions)
+                self.ledger.fail_chunk(job_id, k, f"{type(e).__name__}: {e}", retry=False, max_submissions=self.max_submissions)
                 return
             if k == job.num_sample_chunks:  # the gated last chunk: score what the ledger says is committed
                 ref = final_task.options(**opts).remote(self.store.uri, job_id, job, k, self.ledger.committed(job_id))
@@ -164,8 +163,8 @@ class Scheduler:
             from workers.chunk_task import process_chunk
 
             ref = process_chunk.options(**opts).remote(
-                self.store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"),
-                bool(spec.get("include_rejected")), k)
+                self.store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"), bool(spec.get("include_rejected")), k
+            )
         self._inflight[ref] = (job_id, k)
 
     def _handle(self, ref: ray.ObjectRef) -> None:
@@ -179,13 +178,11 @@ class Scheduler:
             if self._cancelled(job_id):
                 return
             retry = isinstance(cause, RetryableError) and not isinstance(cause, DeterministicError)
-            self.ledger.fail_chunk(job_id, k, f"{type(cause).__name__}: {cause}", retry=retry,
-                                   max_submissions=self.max_submissions)
+            self.ledger.fail_chunk(job_id, k, f"{type(cause).__name__}: {cause}", retry=retry, max_submissions=self.max_submissions)
             return
         except ray.exceptions.RayError as e:  # worker / node / object lost after Ray's retries
             if not self._cancelled(job_id):
-                self.ledger.fail_chunk(job_id, k, f"{type(e).__name__}: {str(e)[:500]}", retry=True,
-                                       max_submissions=self.max_submissions)
+                self.ledger.fail_chunk(job_id, k, f"{type(e).__name__}: {str(e)[:500]}", retry=True, max_submissions=self.max_submissions)
             return
         if not self._cancelled(job_id):
             self.ledger.commit_chunk(job_id, k, m)

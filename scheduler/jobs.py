@@ -19,8 +19,8 @@ import json
 from graspgrid.errors import SpecError
 from graspgrid.grid import GridPlan, GridSpec
 from graspgrid.objects import GraspObject
-from scheduler.store import ResultsStore
 from graspgrid.simulation.spec import build_sim_spec
+from scheduler.store import ResultsStore
 
 from .ledger import Ledger
 from .ledger_rows import JobRow
@@ -47,9 +47,7 @@ class JobTooLargeError(SpecError):
 def register_object(ledger: Ledger, store: ResultsStore, obj: GraspObject) -> dict:
     """Save ``obj``'s processed geometry in the store (workers load it by id) and record it; idempotent."""
     store.put_object(obj.object_id, obj.to_ply_bytes())
-    return ledger.add_object(
-        obj.object_id, obj.name, obj.bounds.tolist(), float(obj.mass_properties.volume), bool(obj.repaired)
-    )
+    return ledger.add_object(obj.object_id, obj.name, obj.bounds.tolist(), float(obj.mass_properties.volume), bool(obj.repaired))
 
 
 def job_spec(object_id: str, grid: GridSpec, simulation: dict | None = None, include_rejected: bool = False) -> dict:
@@ -86,8 +84,14 @@ def submit_job(
     if plan.total > max_poses:
         raise JobTooLargeError(plan.total, max_poses)
     job, created = ledger.create_job(
-        object_id=object_id, spec=spec, grid_hash=grid.content_hash(), num_chunks=plan.num_chunks,
-        total_poses=plan.total, idempotency_key=idempotency_key, request_hash=request_hash, max_active=max_active,
+        object_id=object_id,
+        spec=spec,
+        grid_hash=grid.content_hash(),
+        num_chunks=plan.num_chunks,
+        total_poses=plan.total,
+        idempotency_key=idempotency_key,
+        request_hash=request_hash,
+        max_active=max_active,
     )
     return (job if created else _same_request(job, request_hash)), created
 

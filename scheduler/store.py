@@ -84,7 +84,9 @@ class ResultsStore(ObjectStore):
         table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta.to_kv()})
         sink = pa.BufferOutputStream()
         pq.write_table(table, sink, compression="zstd", write_statistics=True)
-        return self.write_chunk_bytes(job_id, chunk_relpath(meta.object_id, meta.grid_hash, meta.chunk), sink.getvalue().to_pybytes(), meta.chunk)
+        return self.write_chunk_bytes(
+            job_id, chunk_relpath(meta.object_id, meta.grid_hash, meta.chunk), sink.getvalue().to_pybytes(), meta.chunk
+        )
 
     def write_chunk_bytes(self, job_id: str, relpath: str, data: bytes, chunk: int | None = None) -> StoredChunk:
         """Store a complete chunk file's bytes at ``relpath`` in the job's dataset, replacing any old one."""

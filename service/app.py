@@ -28,9 +28,7 @@ from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError
 from scheduler.jobs import IdempotencyConflictError, JobTooLargeError, UnknownObjectError
 from scheduler.ledger import ActiveJobLimitError
 
-from . import routes_evaluations, routes_export, routes_jobs, routes_objects
-from . import routes_ui
-from . import routes_selection
+from . import routes_evaluations, routes_export, routes_jobs, routes_objects, routes_selection, routes_ui
 from .deps import Authorized, ControllerDep
 from .middleware import BodySizeLimit
 from .models import Health
@@ -70,6 +68,7 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     routes_ui.install(app)  # the dashboard at /ui and its viewer data routes
 
     if not settings.public_docs:  # the schema and docs need the token too
+
         @app.get("/openapi.json", include_in_schema=False, dependencies=[Authorized])
         def openapi_json():
             return JSONResponse(app.openapi())
@@ -111,21 +110,30 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     async def _conflict(request: Request, exc: IdempotencyConflictError):
         return JSONResponse({"detail": str(exc)}, status_code=409)
 
-    @app.exception_handler(DeterministicError)
-    async def _bad_input(request: Request, exc: DeterministicError):
-        return JSONResponse({"detail": f"{type(exc).__name__}: {exc}"}, status_code=422)
     @app.exception_handler(JobTooLargeError)
     async def _too_large(request: Request, exc: JobTooLargeError):
-        return JSONResponse({"detail": f"{type(exc).__name__}: {exc} (GRASPGRID_MAX_JOB_POSES): use a coarser step "
-                             "or a lower so3_level, or ask the operator to raise GRASPGRID_MAX_JOB_POSES"},
-                            status_code=422)
+        return JSONResponse(
+            {
+                "detail": f"{type(exc).__name__}: {exc} (GRASPGRID_MAX_JOB_POSES): use a coarser step "
+                "or a lower so3_level, or ask the operator to raise GRASPGRID_MAX_JOB_POSES"
+            },
+            status_code=422,
+        )
 
     @app.exception_handler(ActiveJobLimitError)
     async def _too_many(request: Request, exc: ActiveJobLimitError):
-        return JSONResponse({"detail": f"{type(exc).__name__}: {exc} (GRASPGRID_MAX_ACTIVE_JOBS): retry once one has "
-                             "finished, or ask the operator to raise GRASPGRID_MAX_ACTIVE_JOBS"},
-                            status_code=429, headers={"Retry-After": "30"})
+        return JSONResponse(
+            {
+                "detail": f"{type(exc).__name__}: {exc} (GRASPGRID_MAX_ACTIVE_JOBS): retry once one has "
+                "finished, or ask the operator to raise GRASPGRID_MAX_ACTIVE_JOBS"
+            },
+            status_code=429,
+            headers={"Retry-After": "30"},
+        )
 
+    @app.exception_handler(DeterministicError)
+    async def _bad_input(request: Request, exc: DeterministicError):
+        return JSONResponse({"detail": f"{type(exc).__name__}: {exc}"}, status_code=422)
 
     @app.exception_handler(RetryableError)
     async def _transient(request: Request, exc: RetryableError):
@@ -142,5 +150,4 @@ def serve(settings: Settings | None = None) -> None:
     controller = Controller(settings)
     controller.claim_ledger()  # refuse to start (LedgerLockedError, naming the holder's pid) before binding the port
     app = create_app(settings, controller)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info", access_log=False,
-                timeout_graceful_shutdown=10)
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info", access_log=False, timeout_graceful_shutdown=10)

@@ -18,12 +18,16 @@ from .models import EvaluationList, EvaluationRequest, EvaluationStatus, JobStat
 router = APIRouter(prefix="/v1/evaluations", tags=["evaluations"], dependencies=[Authorized])
 EvalId = Annotated[str, Path(max_length=64, description="evaluation id (32 hex digits)")]
 NOT_FOUND = {404: {"description": "unknown evaluation, or its result is not written yet"}}
-FILES = {"curves": ("curves.json", "application/json"), "plot": ("coverage.png", "image/png"),
-         "missed": ("missed.parquet", "application/vnd.apache.parquet")}
+FILES = {
+    "curves": ("curves.json", "application/json"),
+    "plot": ("coverage.png", "image/png"),
+    "missed": ("missed.parquet", "application/vnd.apache.parquet"),
+}
 
 
-def evaluation_status(ledger: Ledger, job: dict, committed: list[dict] | None = None,
-                      summary: ChunkSummary | None = None) -> EvaluationStatus:
+def evaluation_status(
+    ledger: Ledger, job: dict, committed: list[dict] | None = None, summary: ChunkSummary | None = None
+) -> EvaluationStatus:
     """The API view of an evaluation's ledger row; ``committed`` and ``summary`` (batched by the list) save queries."""
     spec, eid = job["spec"], job["job_id"]
     ev = EvaluationJobSpec.from_dict(spec)
@@ -35,16 +39,28 @@ def evaluation_status(ledger: Ledger, job: dict, committed: list[dict] | None = 
         links.update({k: f"/v1/evaluations/{eid}/{k}" for k in FILES})
     links["samples"] = f"/v1/evaluations/{eid}/samples/{{chunk}}"
     return EvaluationStatus(
-        evaluation_id=eid, state=job["state"], reference_job_id=ev.reference_job_id, object_id=job["object_id"],
-        sampler=ev.evaluation.sampler, params=dict(ev.evaluation.params), spec=spec,
+        evaluation_id=eid,
+        state=job["state"],
+        reference_job_id=ev.reference_job_id,
+        object_id=job["object_id"],
+        sampler=ev.evaluation.sampler,
+        params=dict(ev.evaluation.params),
+        spec=spec,
         cancel_requested=job["cancel_requested"],
-        created_at=job["created_at"], started_at=job["started_at"], finished_at=job["finished_at"],
+        created_at=job["created_at"],
+        started_at=job["started_at"],
+        finished_at=job["finished_at"],
         chunks={"total": job["num_chunks"], "done": job["chunks_done"], "failed": job["chunks_failed"]},
-        samples={"budget": ev.evaluation.n, "drawn": job["rows"],  # the final chunk adds no rows
-                 "candidates": sum(m.get("attempts_drawn", 0) for m in samples), "simulated": job["simulated"],
-                 "succeeded": job["sim_succeeded"]},
+        samples={
+            "budget": ev.evaluation.n,
+            "drawn": job["rows"],  # the final chunk adds no rows
+            "candidates": sum(m.get("attempts_drawn", 0) for m in samples),
+            "simulated": job["simulated"],
+            "succeeded": job["sim_succeeded"],
+        },
         cpu_seconds=round(sum(m.get("cpu_seconds", 0.0) for m in samples), 6),
-        result=final["summary"] if final is not None else None, links=links,
+        result=final["summary"] if final is not None else None,
+        links=links,
         error=job["error"],
         errors=[e.as_dict() for e in (summary.errors if summary is not None else ledger.job_errors(eid))],
     )
@@ -53,9 +69,19 @@ def evaluation_status(ledger: Ledger, job: dict, committed: list[dict] | None = 
 def evaluation_spec(req: EvaluationRequest) -> EvaluationSpec:
     """The request's EvaluationSpec; SpecError (HTTP 422, the reason named) for a value the spec rejects."""
     return EvaluationSpec(
-        sampler=req.sampler, params=req.params, n=req.n, chunk_samples=req.chunk_samples, seed=req.seed, eps=req.eps,
-        robust=req.robust.model_dump() if req.robust else None, missed_k=req.missed_k, checkpoints=req.checkpoints,
-        simulate=req.simulate, gripper=req.gripper, omega=req.omega)
+        sampler=req.sampler,
+        params=req.params,
+        n=req.n,
+        chunk_samples=req.chunk_samples,
+        seed=req.seed,
+        eps=req.eps,
+        robust=req.robust.model_dump() if req.robust else None,
+        missed_k=req.missed_k,
+        checkpoints=req.checkpoints,
+        simulate=req.simulate,
+        gripper=req.gripper,
+        omega=req.omega,
+    )
 
 
 def _evaluation_or_404(ledger: Ledger, eid: str) -> dict:
@@ -65,16 +91,26 @@ def _evaluation_or_404(ledger: Ledger, eid: str) -> dict:
     return job
 
 
-@router.post("", response_model=EvaluationStatus, status_code=201,
-             responses={200: {"description": "an earlier submission with this Idempotency-Key"},
-                        404: {"description": "unknown reference job"},
-                        409: {"description": "reference job not finished yet, or Idempotency-Key reused"},
-                        422: {"description": "bad sampler, parameter or budget (reason given)"},
-                        429: {"description": "GRASPGRID_MAX_ACTIVE_JOBS jobs queued or running, or every CPU slot "
-                                             "busy (see Retry-After)"}})
+@router.post(
+    "",
+    response_model=EvaluationStatus,
+    status_code=201,
+    responses={
+        200: {"description": "an earlier submission with this Idempotency-Key"},
+        404: {"description": "unknown reference job"},
+        409: {"description": "reference job not finished yet, or Idempotency-Key reused"},
+        422: {"description": "bad sampler, parameter or budget (reason given)"},
+        429: {"description": "GRASPGRID_MAX_ACTIVE_JOBS jobs queued or running, or every CPU slot busy (see Retry-After)"},
+    },
+)
 async def create_evaluation(
-    req: EvaluationRequest, response: Response, ledger: LedgerDep, store: StoreDep, scheduler: SchedulerDep,
-    settings: SettingsDep, cpu: CpuSlotsDep,
+    req: EvaluationRequest,
+    response: Response,
+    ledger: LedgerDep,
+    store: StoreDep,
+    scheduler: SchedulerDep,
+    settings: SettingsDep,
+    cpu: CpuSlotsDep,
     idempotency_key: IdempotencyKey = None,
 ) -> EvaluationStatus:
     """Run sampler S up to n feasible samples on the workers, simulate them, and score them against the reference.
@@ -82,9 +118,12 @@ async def create_evaluation(
     Planning loads the reference object's mesh: it runs on a worker thread under the controller's CPU slots.
     """
     if req.n > settings.max_evaluation_samples:
-        raise HTTPException(422, f"n = {req.n:,} samples is over this service's limit of "
-                                 f"{settings.max_evaluation_samples:,} (GRASPGRID_MAX_EVALUATION_SAMPLES): ask for "
-                                 "fewer, or ask the operator to raise GRASPGRID_MAX_EVALUATION_SAMPLES")
+        raise HTTPException(
+            422,
+            f"n = {req.n:,} samples is over this service's limit of "
+            f"{settings.max_evaluation_samples:,} (GRASPGRID_MAX_EVALUATION_SAMPLES): ask for "
+            "fewer, or ask the operator to raise GRASPGRID_MAX_EVALUATION_SAMPLES",
+        )
     job, created = await cpu.run(_submit, req, ledger, store, settings, idempotency_key)
     if created:
         scheduler.wake()
@@ -97,8 +136,14 @@ def _submit(req: EvaluationRequest, ledger: Ledger, store, settings, idempotency
     active = ledger.count_active()  # evaluations count toward the controller's active-job limit too
     if active >= settings.max_active_jobs:
         raise ActiveJobLimitError(active, settings.max_active_jobs)
-    job, created = submit_evaluation(ledger, store, req.reference_job_id, evaluation_spec(req),
-                                     idempotency_key=idempotency_key, max_samples=settings.max_evaluation_samples)
+    job, created = submit_evaluation(
+        ledger,
+        store,
+        req.reference_job_id,
+        evaluation_spec(req),
+        idempotency_key=idempotency_key,
+        max_samples=settings.max_evaluation_samples,
+    )
     return evaluation_status(ledger, job), created
 
 
@@ -112,8 +157,9 @@ def list_evaluations(
     jobs = ledger.list_jobs(limit=limit, offset=offset, state=state, kind="evaluation")
     ids = [j["job_id"] for j in jobs]  # a constant number of queries per page
     committed, summaries = ledger.committed_by_job(ids), ledger.chunk_summaries(ids)
-    return EvaluationList(evaluations=[evaluation_status(ledger, j, committed[j["job_id"]], summaries[j["job_id"]])
-                                       for j in jobs], limit=limit, offset=offset)
+    return EvaluationList(
+        evaluations=[evaluation_status(ledger, j, committed[j["job_id"]], summaries[j["job_id"]]) for j in jobs], limit=limit, offset=offset
+    )
 
 
 @router.get("/{evaluation_id}", response_model=EvaluationStatus, responses=NOT_FOUND)
@@ -141,31 +187,54 @@ async def _result_file(ledger: Ledger, store, eid: str, what: str) -> Response:
     return Response(data, media_type=media, headers={"Content-Disposition": f'inline; filename="{name}"'})
 
 
-@router.get("/{evaluation_id}/curves", response_class=Response, responses={
-    200: {"content": {"application/json": {}}, "description": "coverage curves vs samples and CPU-seconds, "
-          "precision, robust coverage, missed grasps (curves.json)"}, **NOT_FOUND})
+@router.get(
+    "/{evaluation_id}/curves",
+    response_class=Response,
+    responses={
+        200: {
+            "content": {"application/json": {}},
+            "description": "coverage curves vs samples and CPU-seconds, precision, robust coverage, missed grasps (curves.json)",
+        },
+        **NOT_FOUND,
+    },
+)
 async def evaluation_curves(evaluation_id: EvalId, ledger: LedgerDep, store: StoreDep) -> Response:
     return await _result_file(ledger, store, evaluation_id, "curves")
 
 
-@router.get("/{evaluation_id}/plot", response_class=Response, responses={
-    200: {"content": {"image/png": {}}, "description": "coverage curves, Fig. 4 style"}, **NOT_FOUND})
+@router.get(
+    "/{evaluation_id}/plot",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}}, "description": "coverage curves, Fig. 4 style"}, **NOT_FOUND},
+)
 async def evaluation_plot(evaluation_id: EvalId, ledger: LedgerDep, store: StoreDep) -> Response:
     return await _result_file(ledger, store, evaluation_id, "plot")
 
 
-@router.get("/{evaluation_id}/missed", response_class=Response, responses={
-    200: {"content": {"application/vnd.apache.parquet": {}},
-          "description": "reference grasps farthest from the samples: rank, distance ρ [rad], pose"}, **NOT_FOUND})
+@router.get(
+    "/{evaluation_id}/missed",
+    response_class=Response,
+    responses={
+        200: {
+            "content": {"application/vnd.apache.parquet": {}},
+            "description": "reference grasps farthest from the samples: rank, distance ρ [rad], pose",
+        },
+        **NOT_FOUND,
+    },
+)
 async def evaluation_missed(evaluation_id: EvalId, ledger: LedgerDep, store: StoreDep) -> Response:
     return await _result_file(ledger, store, evaluation_id, "missed")
 
 
-@router.get("/{evaluation_id}/samples/{chunk}", response_class=Response, responses={
-    200: {"content": {"application/vnd.apache.parquet": {}}, "description": "one sample chunk (chunk schema)"},
-    **NOT_FOUND})
+@router.get(
+    "/{evaluation_id}/samples/{chunk}",
+    response_class=Response,
+    responses={200: {"content": {"application/vnd.apache.parquet": {}}, "description": "one sample chunk (chunk schema)"}, **NOT_FOUND},
+)
 async def evaluation_samples(
-    evaluation_id: EvalId, ledger: LedgerDep, store: StoreDep,
+    evaluation_id: EvalId,
+    ledger: LedgerDep,
+    store: StoreDep,
     chunk: Annotated[int, Path(ge=0, le=1 << 40, description="sample chunk number")],
 ) -> Response:
     """Download one committed sample chunk (positions [m], quaternions w,x,y,z, simulation labels)."""
@@ -175,5 +244,8 @@ async def evaluation_samples(
     if chunk >= sample_chunks or row is None or row["state"] != "committed":
         raise HTTPException(404, f"sample chunk {chunk} of evaluation {evaluation_id} is not committed")
     data = await run_in_threadpool(store.read_chunk_bytes, evaluation_id, row["relpath"])
-    return Response(data, media_type="application/vnd.apache.parquet", headers={
-        "ETag": f'"{row["sha256"]}"', "Content-Disposition": f'attachment; filename="samples-{chunk:08d}.parquet"'})
+    return Response(
+        data,
+        media_type="application/vnd.apache.parquet",
+        headers={"ETag": f'"{row["sha256"]}"', "Content-Disposition": f'attachment; filename="samples-{chunk:08d}.parquet"'},
+    )

@@ -35,15 +35,31 @@ def job_status(ledger: Ledger, job: JobRow, summary: ChunkSummary | None = None)
     remaining = j.total_poses - j.poses_done
     eta = None if j.state not in ("queued", "running") else (remaining / rate if rate > 0 else None)
     return JobStatus(
-        job_id=j.job_id, state=j.state, object_id=j.object_id, grid_hash=j.grid_hash,
-        spec=j.spec, cancel_requested=j.cancel_requested, created_at=j.created_at,
-        started_at=j.started_at, finished_at=j.finished_at,
+        job_id=j.job_id,
+        state=j.state,
+        object_id=j.object_id,
+        grid_hash=j.grid_hash,
+        spec=j.spec,
+        cancel_requested=j.cancel_requested,
+        created_at=j.created_at,
+        started_at=j.started_at,
+        finished_at=j.finished_at,
         chunks={"total": j.num_chunks, "done": j.chunks_done, "failed": j.chunks_failed},
-        poses={"total": j.total_poses, "enumerated": j.poses_done, "feasible": j.feasible,
-               "empty": j.empty, "collision": j.collision, "simulated": j.simulated,
-               "succeeded": j.sim_succeeded},
-        rows=j.rows, throughput=round(rate, 3), eta_s=None if eta is None else round(eta, 3),
-        attempts=summary.attempts.as_dict(), error=j.error, errors=[e.as_dict() for e in summary.errors],
+        poses={
+            "total": j.total_poses,
+            "enumerated": j.poses_done,
+            "feasible": j.feasible,
+            "empty": j.empty,
+            "collision": j.collision,
+            "simulated": j.simulated,
+            "succeeded": j.sim_succeeded,
+        },
+        rows=j.rows,
+        throughput=round(rate, 3),
+        eta_s=None if eta is None else round(eta, 3),
+        attempts=summary.attempts.as_dict(),
+        error=j.error,
+        errors=[e.as_dict() for e in summary.errors],
     )
 
 
@@ -56,11 +72,18 @@ def _job_or_404(ledger: Ledger, job_id: str) -> JobRow:
     return job
 
 
-@router.post("", response_model=JobStatus, status_code=201,
-             responses={200: {"description": "an earlier submission with this Idempotency-Key"},
-                        404: {"description": "unknown object"}, 409: {"description": "Idempotency-Key reused"},
-                        422: {"description": "spec out of bounds, or a grid over GRASPGRID_MAX_JOB_POSES (reason given)"},
-                        429: {"description": "GRASPGRID_MAX_ACTIVE_JOBS jobs already queued or running (see Retry-After)"}})
+@router.post(
+    "",
+    response_model=JobStatus,
+    status_code=201,
+    responses={
+        200: {"description": "an earlier submission with this Idempotency-Key"},
+        404: {"description": "unknown object"},
+        409: {"description": "Idempotency-Key reused"},
+        422: {"description": "spec out of bounds, or a grid over GRASPGRID_MAX_JOB_POSES (reason given)"},
+        429: {"description": "GRASPGRID_MAX_ACTIVE_JOBS jobs already queued or running (see Retry-After)"},
+    },
+)
 def create_job(
     req: JobRequest,
     response: Response,
@@ -75,9 +98,16 @@ def create_job(
     `graspgrid run` does; `"simulate": false` (or `"simulation": null`) filters only.
     """
     grid = GridSpec(step=req.grid.step, so3_level=req.grid.so3_level, chunk_size=req.chunk_size, gripper=req.grid.gripper)
-    job, created = submit_job(ledger, req.object_id, grid, req.simulation, include_rejected=req.include_rejected,
-                              idempotency_key=idempotency_key, max_poses=settings.max_job_poses,
-                              max_active=settings.max_active_jobs)
+    job, created = submit_job(
+        ledger,
+        req.object_id,
+        grid,
+        req.simulation,
+        include_rejected=req.include_rejected,
+        idempotency_key=idempotency_key,
+        max_poses=settings.max_job_poses,
+        max_active=settings.max_active_jobs,
+    )
     if created:
         scheduler.wake()
     else:
@@ -125,8 +155,7 @@ class _FinishedStatuses:
 
     @staticmethod
     def _version(job: JobRow) -> tuple:
-        return (job.state, job.cancel_requested, job.chunks_done, job.chunks_failed, job.rows, job.finished_at,
-                job.error)
+        return (job.state, job.cancel_requested, job.chunks_done, job.chunks_failed, job.rows, job.finished_at, job.error)
 
     def get(self, job: JobRow) -> bytes | None:
         with self._lock:
@@ -157,7 +186,9 @@ def cancel_job(job_id: JobId, ledger: LedgerDep, scheduler: SchedulerDep) -> Job
 
 @router.get("/{job_id}/results", response_model=Manifest, responses=NOT_FOUND)
 def job_results(
-    job_id: JobId, ledger: LedgerDep, store: StoreDep,
+    job_id: JobId,
+    ledger: LedgerDep,
+    store: StoreDep,
     limit: Annotated[int, Query(ge=1, le=100_000)] = 10_000,
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
 ) -> Manifest:
@@ -167,10 +198,15 @@ def job_results(
     return Manifest(**m, limit=limit, offset=offset)
 
 
-@router.get("/{job_id}/chunks/{chunk}", response_class=Response, responses={
-    200: {"content": {"application/vnd.apache.parquet": {}}, "description": "the chunk's Parquet file"}, **NOT_FOUND})
+@router.get(
+    "/{job_id}/chunks/{chunk}",
+    response_class=Response,
+    responses={200: {"content": {"application/vnd.apache.parquet": {}}, "description": "the chunk's Parquet file"}, **NOT_FOUND},
+)
 async def download_chunk(
-    job_id: JobId, ledger: LedgerDep, store: StoreDep,
+    job_id: JobId,
+    ledger: LedgerDep,
+    store: StoreDep,
     chunk: Annotated[int, Path(ge=0, le=1 << 40, description="chunk number")],
 ) -> Response:
     """Download one committed chunk's Parquet file by its number."""
@@ -179,5 +215,8 @@ async def download_chunk(
     if row is None or row["state"] != "committed":
         raise HTTPException(404, f"chunk {chunk} of job {job_id} is not committed")
     data = await run_in_threadpool(store.read_chunk_bytes, job_id, row["relpath"])
-    return Response(data, media_type="application/vnd.apache.parquet", headers={
-        "ETag": f'"{row["sha256"]}"', "Content-Disposition": f'attachment; filename="chunk-{chunk:08d}.parquet"'})
+    return Response(
+        data,
+        media_type="application/vnd.apache.parquet",
+        headers={"ETag": f'"{row["sha256"]}"', "Content-Disposition": f'attachment; filename="chunk-{chunk:08d}.parquet"'},
+    )

@@ -24,9 +24,17 @@ _MESH_BODY = {
 }
 
 
-@router.post("", status_code=201, response_model=ObjectInfo, openapi_extra=_MESH_BODY,
-             responses={413: {"description": "body too large"}, 422: {"description": "not a usable mesh (reason given)"},
-                        429: {"description": "every CPU slot stayed busy (see Retry-After)"}})
+@router.post(
+    "",
+    status_code=201,
+    response_model=ObjectInfo,
+    openapi_extra=_MESH_BODY,
+    responses={
+        413: {"description": "body too large"},
+        422: {"description": "not a usable mesh (reason given)"},
+        429: {"description": "every CPU slot stayed busy (see Retry-After)"},
+    },
+)
 async def upload_object(
     request: Request,
     ledger: LedgerDep,
@@ -62,4 +70,4 @@ def get_object(object_id: Annotated[str, Path(max_length=64)], ledger: LedgerDep
     return ObjectInfo(**{k: meta[k] for k in ObjectInfo.model_fields})
 
 
-__all__ = ["router", "OBJECT_ID"]
+__all__ = ["OBJECT_ID", "router"]

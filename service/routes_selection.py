@@ -28,8 +28,11 @@ from .deps import Authorized, CpuSlotsDep, LedgerDep, StoreDep
 from .models import Strict
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Authorized])
-FILES = {"acronym": (ACRONYM_FILE, "application/x-hdf5"), "parquet": (POSES_FILE, "application/vnd.apache.parquet"),
-         "png": (PLOT_FILE, "image/png")}
+FILES = {
+    "acronym": (ACRONYM_FILE, "application/x-hdf5"),
+    "parquet": (POSES_FILE, "application/vnd.apache.parquet"),
+    "png": (PLOT_FILE, "image/png"),
+}
 
 
 class SelectionRequest(Strict):
@@ -37,12 +40,15 @@ class SelectionRequest(Strict):
     gamma: float = Field(0.5, ge=0, le=1, description="robust set threshold γ: robust_ε(r) ≥ γ")
     n: int = Field(100, ge=1, le=MAX_SELECT, description="robust grasps spread by farthest-point sampling under ρ")
     k: int = Field(5, ge=1, le=MAX_SELECT, description="grasps chosen from the spread ones that clear the support")
-    support: str = Field("stable-pose", max_length=32,
-                         description="stable-pose: the object rests on z = 0 in its most probable stable pose and "
-                                     "grasps whose gripper reaches below are removed; none: no support")
+    support: str = Field(
+        "stable-pose",
+        max_length=32,
+        description="stable-pose: the object rests on z = 0 in its most probable stable pose and "
+        "grasps whose gripper reaches below are removed; none: no support",
+    )
     omega: Annotated[float, Field(gt=0, le=MAX_OMEGA)] | Literal["paper", "graspgrid-v1"] = Field(
-        OMEGA_PAPER, description="ρ's weight ω [rad/m], or 'paper' (default, π/360 rad per mm) / 'graspgrid-v1' "
-                                 "(π/180 rad per mm)")
+        OMEGA_PAPER, description="ρ's weight ω [rad/m], or 'paper' (default, π/360 rad per mm) / 'graspgrid-v1' (π/180 rad per mm)"
+    )
 
 
 class SelectedGrasp(Strict):
@@ -77,50 +83,73 @@ def _select(tmpdir: str, store, job: dict, req: SelectionRequest) -> dict:
     from graspgrid.selection import SelectionSpec, job_grasps, manifest_chunks, select_grasps, write_selection
     from graspgrid.store import load_stored_object
 
-    spec = SelectionSpec(robust_eps=req.robust_eps, gamma=req.gamma, n=req.n, k=req.k, support=req.support,
-                         omega=req.omega)
+    spec = SelectionSpec(robust_eps=req.robust_eps, gamma=req.gamma, n=req.n, k=req.k, support=req.support, omega=req.omega)
     job_spec, job_id = job["spec"], job["job_id"]
     if job_spec.get("simulation") is None:
         raise SpecError(f"job {job_id} was not simulated: grasp selection needs its simulation labels")
-    grasps = job_grasps(manifest_chunks({"chunks": job["committed"]},
-                                        lambda relpath: store.read_chunk_bytes(job_id, relpath)), f"job {job_id}")
+    grasps = job_grasps(
+        manifest_chunks({"chunks": job["committed"]}, lambda relpath: store.read_chunk_bytes(job_id, relpath)), f"job {job_id}"
+    )
     obj = load_stored_object(store, job_spec["object_id"])
     gripper = GridSpec.from_dict(job_spec["grid"]).gripper_description()
     sel = select_grasps(grasps, obj.mesh, gripper, spec)
-    paths = write_selection(tmpdir, sel, grasps, obj, gripper, simulation_spec=job_spec["simulation"],
-                            grid_spec=job_spec["grid"], job_id=job_id)
+    paths = write_selection(
+        tmpdir, sel, grasps, obj, gripper, simulation_spec=job_spec["simulation"], grid_spec=job_spec["grid"], job_id=job_id
+    )
     t = pq.read_table(paths["poses"])
     P = np.stack([t.column(f"position_{c}").to_numpy() for c in "xyz"], axis=1)
     Q = np.stack([t.column(f"quat_{c}").to_numpy() for c in "wxyz"], axis=1)
     near = t.column("rho_to_nearest_chosen").to_numpy()
-    rows = [{"rank": int(r), "grasp_id": int(g), "position": P[i].tolist(), "quat": Q[i].tolist(),
-             "robustness": float(rb), "rho_to_nearest_chosen": None if np.isnan(d) else float(d)}
-            for i, (r, g, rb, d) in enumerate(zip(t.column("rank").to_pylist(), t.column("grasp_id").to_pylist(),
-                                                  t.column("robustness").to_pylist(), near))]
+    rows = [
+        {
+            "rank": int(r),
+            "grasp_id": int(g),
+            "position": P[i].tolist(),
+            "quat": Q[i].tolist(),
+            "robustness": float(rb),
+            "rho_to_nearest_chosen": None if np.isnan(d) else float(d),
+        }
+        for i, (r, g, rb, d) in enumerate(
+            zip(t.column("rank").to_pylist(), t.column("grasp_id").to_pylist(), t.column("robustness").to_pylist(), near)
+        )
+    ]
     return {"job_id": job_id, **sel.summary(), "grasps": rows}
 
 
-@router.post("/{job_id}/selection", response_model=SelectionResult, responses={  # a file response skips the model
-    200: {"content": {media: {} for _, media in FILES.values()},
-          "description": "the chosen grasps (json), or one file of the selection"},
-    404: {"description": "unknown job"}, 409: {"description": "the job has not finished"},
-    422: {"description": "bad selection, an empty robust set, too few grasps clear the support, or a job "
-                         "without simulation labels (reason given)"},
-    429: {"description": "every CPU slot busy (see Retry-After)"}})
+@router.post(
+    "/{job_id}/selection",
+    response_model=SelectionResult,
+    responses={  # a file response skips the model
+        200: {
+            "content": {media: {} for _, media in FILES.values()},
+            "description": "the chosen grasps (json), or one file of the selection",
+        },
+        404: {"description": "unknown job"},
+        409: {"description": "the job has not finished"},
+        422: {
+            "description": "bad selection, an empty robust set, too few grasps clear the support, or a job "
+            "without simulation labels (reason given)"
+        },
+        429: {"description": "every CPU slot busy (see Retry-After)"},
+    },
+)
 async def select_job_grasps(
     job_id: Annotated[str, Path(max_length=64, description="job id (32 hex digits)")],
-    req: SelectionRequest, ledger: LedgerDep, store: StoreDep, cpu: CpuSlotsDep,
-    format: Annotated[Literal["json", "acronym", "parquet", "png"],
-                      Query(description="json (default): the chosen grasps; acronym (.h5), parquet, png: that file")]
-    = "json",
+    req: SelectionRequest,
+    ledger: LedgerDep,
+    store: StoreDep,
+    cpu: CpuSlotsDep,
+    format: Annotated[
+        Literal["json", "acronym", "parquet", "png"],
+        Query(description="json (default): the chosen grasps; acronym (.h5), parquet, png: that file"),
+    ] = "json",
 ) -> SelectionResult | FileResponse:
     """Choose k diverse robust grasps of a finished, simulated job (the paper's real-robot selection)."""
     job = ledger.get_job(job_id)
     if job is None or job.get("kind") == "evaluation":
         raise HTTPException(404, f"unknown job {job_id!r}" if job is None else f"{job_id} is an evaluation, not a grid job")
     if job["state"] in ("queued", "running"):
-        raise HTTPException(409, f"job {job_id} is {job['state']}: select grasps when it has finished",
-                            headers={"Retry-After": "30"})
+        raise HTTPException(409, f"job {job_id} is {job['state']}: select grasps when it has finished", headers={"Retry-After": "30"})
     job = {**job, "committed": ledger.committed(job_id)}
     tmpdir = tempfile.mkdtemp(prefix="graspgrid-select-")
     try:
@@ -132,5 +161,9 @@ async def select_job_grasps(
         shutil.rmtree(tmpdir, ignore_errors=True)
         return SelectionResult(**result)
     name, media = FILES[format]
-    return FileResponse(FsPath(tmpdir) / name, media_type=media, filename=f"{job_id}-{name}",
-                        background=BackgroundTask(shutil.rmtree, tmpdir, ignore_errors=True))
+    return FileResponse(
+        FsPath(tmpdir) / name,
+        media_type=media,
+        filename=f"{job_id}-{name}",
+        background=BackgroundTask(shutil.rmtree, tmpdir, ignore_errors=True),
+    )

@@ -100,8 +100,16 @@ def stop_pid(proc: subprocess.Popen, sig=signal.SIGTERM, timeout: float = 15) ->
 class ControllerProcess:
     """``python -m service`` as a subprocess joined to ``ray_address``, on a free loopback port."""
 
-    def __init__(self, tmp: Path, ray_address: str, *, store: str | None = None, token: str | None = TOKEN,
-                 extra_env: dict | None = None, log_name: str = "controller.log"):
+    def __init__(
+        self,
+        tmp: Path,
+        ray_address: str,
+        *,
+        store: str | None = None,
+        token: str | None = TOKEN,
+        extra_env: dict | None = None,
+        log_name: str = "controller.log",
+    ):
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         self.env = {
@@ -118,15 +126,16 @@ class ControllerProcess:
         self.log = tmp / log_name
         self.proc: subprocess.Popen | None = None
 
-    def start(self, timeout: float = 90) -> "ControllerProcess":
+    def start(self, timeout: float = 90) -> ControllerProcess:
         with open(self.log, "ab") as fh:
-            self.proc = subprocess.Popen([sys.executable, "-m", "service"], cwd=PROJECT_ROOT, env=self.env,
-                                         stdout=fh, stderr=subprocess.STDOUT)
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "service"], cwd=PROJECT_ROOT, env=self.env, stdout=fh, stderr=subprocess.STDOUT
+            )
         try:
             wait_http(self.url + "/readyz", timeout, self.proc)
         except Exception:
             self.stop()
-            raise RuntimeError(f"controller did not start; log:\n{self.log.read_text()[-3000:]}")
+            raise RuntimeError(f"controller did not start; log:\n{self.log.read_text()[-3000:]}") from None
         return self
 
     def kill(self) -> None:
@@ -152,13 +161,14 @@ class MotoServer:
         self.log = tmp / "moto.log"
         exe = VENV_BIN / "moto_server"
         with open(self.log, "wb") as fh:
-            self.proc = subprocess.Popen([str(exe), "-H", "127.0.0.1", "-p", str(self.port)], stdout=fh,
-                                         stderr=subprocess.STDOUT)
+            self.proc = subprocess.Popen([str(exe), "-H", "127.0.0.1", "-p", str(self.port)], stdout=fh, stderr=subprocess.STDOUT)
         wait_http(f"http://{self.endpoint}/moto-api/", 30, self.proc)
 
     def uri(self, bucket: str, prefix: str = "results") -> str:
-        return (f"s3://testing:testing@{bucket}/{prefix}?endpoint_override={self.endpoint}&scheme=http"
-                "&region=us-east-1&allow_bucket_creation=true")
+        return (
+            f"s3://testing:testing@{bucket}/{prefix}?endpoint_override={self.endpoint}&scheme=http"
+            "&region=us-east-1&allow_bucket_creation=true"
+        )
 
     def make_bucket(self, bucket: str) -> None:
         import pyarrow.fs as pafs

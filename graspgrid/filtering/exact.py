@@ -57,6 +57,7 @@ class Classifier(Protocol):
         """positions (N,3) [m], quats (N,4) w,x,y,z hand poses in the object frame -> (N,) Outcome codes."""
         ...
 
+
 SURFACE_SAMPLE_EDGE = 0.004  # m, max edge after subdivision (the h above)
 
 

@@ -61,9 +61,7 @@ def _parse_yaml(text: str | bytes, where: str) -> object:
         raise SpecError(f"gripper file {where}: not valid YAML ({e.__class__.__name__})") from None
 
 
-def gripper_from_text(
-    text: str | bytes, *, base_dir: Path | None = None, meshes: dict[str, bytes] | None = None
-) -> GripperDescription:
+def gripper_from_text(text: str | bytes, *, base_dir: Path | None = None, meshes: dict[str, bytes] | None = None) -> GripperDescription:
     """The description in a gripper file's text; meshes by file name from ``meshes`` or ``base_dir``."""
     return build_description(parse_gripper_file(_parse_yaml(text, "(text)")), base_dir, meshes)
 

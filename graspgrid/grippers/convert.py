@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -62,7 +63,7 @@ def _write(path: Path, header: dict, parts: list[tuple[str, str, np.ndarray]], p
 def panda(data: Path, out: Path) -> None:
     import trimesh
 
-    mesh = trimesh.load(data / "panda" / "acronym" / "franka_gripper_collision_mesh.stl")
+    mesh = cast(trimesh.Trimesh, trimesh.load(data / "panda" / "acronym" / "franka_gripper_collision_mesh.stl"))
     parts = {}
     for p in mesh.split(only_watertight=False):
         c = p.bounds.mean(axis=0)
@@ -218,11 +219,26 @@ def robotiq(data: Path, out: Path) -> None:
             "left": ("left_finger", lo0, hi0),
             "right": ("right_finger", [-hi0[0], lo0[1], lo0[2]], [-lo0[0], hi0[1], hi0[2]]),
         },
-        {"type": "linkage", "joints": ["right_driver_joint", "right_coupler_joint", "right_spring_link_joint", "right_follower_joint",
-                                        "left_driver_joint", "left_coupler_joint", "left_spring_link_joint", "left_follower_joint"],
-         "pad_path": path_a},
-        {"max_opening": round(float(2 * lo0[0]), 7), "grasp_force": 235.0, "closing_speed": 0.15,
-         "masses": {"hand": 0.777441, "finger": 0.0595}},
+        {
+            "type": "linkage",
+            "joints": [
+                "right_driver_joint",
+                "right_coupler_joint",
+                "right_spring_link_joint",
+                "right_follower_joint",
+                "left_driver_joint",
+                "left_coupler_joint",
+                "left_spring_link_joint",
+                "left_follower_joint",
+            ],
+            "pad_path": path_a,
+        },
+        {
+            "max_opening": round(float(2 * lo0[0]), 7),
+            "grasp_force": 235.0,
+            "closing_speed": 0.15,
+            "masses": {"hand": 0.777441, "finger": 0.0595},
+        },
     )
 
 

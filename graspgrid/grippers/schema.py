@@ -33,7 +33,7 @@ that is not closed or not convex, pads outside their finger, pads that are not m
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal, cast
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError
@@ -114,7 +114,7 @@ class GripperFile(_Strict):
     tcp: Vec3
     parts: list[PartSpec] = Field(min_length=2, max_length=64)
     pads: PadsSpec
-    kinematics: Annotated[Union[PrismaticSpec, LinkageSpec], Field(discriminator="type")]
+    kinematics: Annotated[PrismaticSpec | LinkageSpec, Field(discriminator="type")]
     max_opening: float
     grasp_force: PositiveFloat
     closing_speed: PositiveFloat | None = None
@@ -174,7 +174,7 @@ def _mesh_part(spec: PartSpec, base_dir: Path | None, meshes: dict[str, bytes] |
             raise SpecError(f"gripper file: {where}: no mesh file {str(path)!r}")
         data, ext = path.read_bytes(), path.suffix.lstrip(".").lower()
     try:
-        m = trimesh.load(io.BytesIO(data), file_type=ext, force="mesh", process=True)
+        m = cast(trimesh.Trimesh, trimesh.load(io.BytesIO(data), file_type=ext, force="mesh", process=True))
     except Exception as e:  # trimesh raises many types for bad files
         raise SpecError(f"gripper file: {where}: unreadable mesh ({e.__class__.__name__}: {e})") from None
     if len(m.faces) == 0 or len(m.vertices) > 4 * MAX_VERTICES:
@@ -218,9 +218,7 @@ def _overlap(a: Part, b: Part) -> bool:
     return fcl.collide(cos[0], cos[1], fcl.CollisionRequest(), fcl.CollisionResult()) > 0
 
 
-def build_description(
-    f: GripperFile, base_dir: Path | None = None, meshes: dict[str, bytes] | None = None
-) -> GripperDescription:
+def build_description(f: GripperFile, base_dir: Path | None = None, meshes: dict[str, bytes] | None = None) -> GripperDescription:
     """The GripperDescription of a validated file; mesh paths relative to ``base_dir`` or from ``meshes``."""
     frame = _Frame(f.frame, f.scale)
     names = [p.name for p in f.parts]
@@ -259,10 +257,15 @@ def build_description(
     pad_y = (float(lpad.lo[1]), float(lpad.hi[1]))
     pad_z = (float(lpad.lo[2]), float(lpad.hi[2]))
     tcp = frame.points(f.tcp)[0]
-    if abs(tcp[0]) > opening / 2 or not (pad_y[0] - 1e-3 <= tcp[1] <= pad_y[1] + 1e-3) or not (pad_z[0] - 1e-3 <= tcp[2] <= pad_z[1] + 1e-3):
+    if (
+        abs(tcp[0]) > opening / 2
+        or not (pad_y[0] - 1e-3 <= tcp[1] <= pad_y[1] + 1e-3)
+        or not (pad_z[0] - 1e-3 <= tcp[2] <= pad_z[1] + 1e-3)
+    ):
         raise SpecError(f"gripper file: tcp: {tcp.round(5).tolist()} (hand frame) does not lie between the pads")
 
-    swept, path = None, ()
+    swept: Box | None = None
+    path: tuple[tuple[float, float, float], ...] = ()
     if isinstance(f.kinematics, PrismaticSpec):
         travel = f.scale * f.kinematics.travel
     else:
@@ -273,7 +276,7 @@ def build_description(
         hi = np.maximum((lpad.hi + shift).max(0), (rpad.hi + mirrored).max(0))
         swept = Box.from_bounds("closing_region", tuple(lo), tuple(hi))
         travel = float(abs(shift[-1, 0]))
-        path = tuple(tuple(float(x) for x in c) for c in centres)
+        path = tuple((float(x), float(y), float(z)) for x, y, z in centres)
     return GripperDescription(
         name=f.name,
         palm=palm,

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
 
@@ -126,7 +127,13 @@ class DrawResult:
 
 
 def draw_feasible(
-    sampler: Sampler, feasibility: Classifier, n: int, *, max_attempts: int | None = None, batch: int = 8192, progress=None
+    sampler: Sampler,
+    feasibility: Classifier,
+    n: int,
+    *,
+    max_attempts: int | None = None,
+    batch: int = 8192,
+    progress: Callable[[int], object] | None = None,
 ) -> DrawResult:
     """Draw candidates from ``sampler`` until ``n`` pass ``feasibility.classify`` (outcome 0).
 

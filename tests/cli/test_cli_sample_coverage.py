@@ -101,8 +101,20 @@ def test_sample_errors_are_clear(tmp_path, capsys):
     assert r.returncode == 2 and "attempts" in r.stderr
     r = _main(capsys, "sample", "--object", "builtin:box", "--sampler", "uniform", "--n", "5", "--out", str(tmp_path / "x.csv"))
     assert r.returncode == 2 and ".npy or .parquet" in r.stderr
-    r = _main(capsys, "sample", "--object", "builtin:box", "--sampler", "uniform", "--n", "5", "--gripper", "no_such_gripper",
-              "--out", str(tmp_path / "x.npy"))
+    r = _main(
+        capsys,
+        "sample",
+        "--object",
+        "builtin:box",
+        "--sampler",
+        "uniform",
+        "--n",
+        "5",
+        "--gripper",
+        "no_such_gripper",
+        "--out",
+        str(tmp_path / "x.npy"),
+    )
     assert r.returncode == 2 and "unknown gripper 'no_such_gripper'" in r.stderr
 
 
@@ -140,8 +152,21 @@ def test_coverage_of_the_reference_by_itself_is_complete(tmp_path, capsys):
     assert out["precision"] is None and out["reference_labels"] == "feasible"
     assert out["robust"]["size"] > 0 and out["robust"]["coverage"]["0"] == 1.0 and out["robust"]["cov2"] == 1.0
     # --eps repeated and --eps with several values mean the same; --omega graspgrid-v1: 1mm = pi/180 rad
-    r = _main(capsys, "coverage", "--reference", str(ref), "--samples", str(samples), "--eps", "0", "--eps", "1mm", "0.5",
-              "--omega", "graspgrid-v1")
+    r = _main(
+        capsys,
+        "coverage",
+        "--reference",
+        str(ref),
+        "--samples",
+        str(samples),
+        "--eps",
+        "0",
+        "--eps",
+        "1mm",
+        "0.5",
+        "--omega",
+        "graspgrid-v1",
+    )
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["cov1"] == {"0": 1.0, "0.0174533": 1.0, "0.5": 1.0} and out["omega"] == pytest.approx(17.4532925)
     r = _main(capsys, "coverage", "--reference", str(ref), "--samples", str(samples), "--omega", "sideways")

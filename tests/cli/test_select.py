@@ -30,8 +30,7 @@ def run_job(ledger: Ledger, store: ResultsStore, object_id: str, simulation: dic
     job, _ = submit_job(ledger, object_id, GRID, simulation)
     while claimed := ledger.claim(16):
         for job_id, k, spec in claimed:
-            m = run_chunk(store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"),
-                          bool(spec.get("include_rejected")), k)
+            m = run_chunk(store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"), bool(spec.get("include_rejected")), k)
             ledger.commit_chunk(job_id, k, m)
     write_manifest(ledger, store, job["job_id"])
     return job["job_id"]
@@ -43,8 +42,11 @@ def jobs(tmp_path_factory):
     store, ledger = ResultsStore(root), Ledger(str(root / "ledger.sqlite"))
     box = resolve_object("builtin:box")
     register_object(ledger, store, box)
-    out = {"root": root, "simulated": run_job(ledger, store, box.object_id, SimulationSpec().to_dict()),
-           "filtered": run_job(ledger, store, box.object_id, None)}
+    out = {
+        "root": root,
+        "simulated": run_job(ledger, store, box.object_id, SimulationSpec().to_dict()),
+        "filtered": run_job(ledger, store, box.object_id, None),
+    }
     out["queued"] = submit_job(ledger, box.object_id, GridSpec(step=0.05, so3_level=0), None)[0]["job_id"]
     ledger.close()
     return out
@@ -58,8 +60,9 @@ def _select(capsys, jobs, job, *args):
 
 def test_select_writes_poses_h5_and_plot(jobs, tmp_path, capsys):
     out = tmp_path / "sel"
-    code, stdout, err = _select(capsys, jobs, "simulated", "--robust-eps", "34mm", "--gamma", "0.05", "--n", "100",
-                                "--k", "5", "--out", out)
+    code, stdout, err = _select(
+        capsys, jobs, "simulated", "--robust-eps", "34mm", "--gamma", "0.05", "--n", "100", "--k", "5", "--out", out
+    )
     assert code == 0, err
     s = json.loads(stdout.strip().splitlines()[-1])
     assert s["chosen"] == 5 and s["spread"] == 100 and s["spread_colliding"] > 0 and s["rest_probability"] > 0
@@ -77,21 +80,23 @@ def test_select_writes_poses_h5_and_plot(jobs, tmp_path, capsys):
         np.testing.assert_array_equal(f["grasps/grasp_ids"][()], t.column("grasp_id").to_numpy())
     assert open(s["plot"], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
     # the same command again: the same grasps
-    code, stdout2, _ = _select(capsys, jobs, "simulated", "--robust-eps", "34mm", "--gamma", "0.05", "--out",
-                               tmp_path / "again")
+    code, stdout2, _ = _select(capsys, jobs, "simulated", "--robust-eps", "34mm", "--gamma", "0.05", "--out", tmp_path / "again")
     assert code == 0
     again = pq.read_table(json.loads(stdout2.strip().splitlines()[-1])["poses"])
     assert again.column("grasp_id").to_pylist() == t.column("grasp_id").to_pylist()
 
 
-@pytest.mark.parametrize("job, args, message", [
-    ("simulated", ["--robust-eps", "0.3", "--n", "3", "--k", "4"], "k = 4 chosen grasps is more than the n = 3"),
-    ("simulated", ["--robust-eps", "0.3", "--support", "table"], "unknown support mode 'table'"),
-    ("simulated", ["--robust-eps", "0.3", "--gamma", "1"], "is empty: lower gamma"),
-    ("simulated", ["--robust-eps", "0.3", "--omega", "sideways"], "omega"),
-    ("filtered", ["--robust-eps", "0.3"], "was not simulated"),
-    ("queued", ["--robust-eps", "0.3"], "has not finished"),
-])
+@pytest.mark.parametrize(
+    "job, args, message",
+    [
+        ("simulated", ["--robust-eps", "0.3", "--n", "3", "--k", "4"], "k = 4 chosen grasps is more than the n = 3"),
+        ("simulated", ["--robust-eps", "0.3", "--support", "table"], "unknown support mode 'table'"),
+        ("simulated", ["--robust-eps", "0.3", "--gamma", "1"], "is empty: lower gamma"),
+        ("simulated", ["--robust-eps", "0.3", "--omega", "sideways"], "omega"),
+        ("filtered", ["--robust-eps", "0.3"], "was not simulated"),
+        ("queued", ["--robust-eps", "0.3"], "has not finished"),
+    ],
+)
 def test_bad_input_exits_2_naming_the_problem(jobs, tmp_path, capsys, job, args, message):
     code, _, err = _select(capsys, jobs, job, *args, "--out", tmp_path / "x")
     assert code == 2 and message in err, err
@@ -99,6 +104,5 @@ def test_bad_input_exits_2_naming_the_problem(jobs, tmp_path, capsys, job, args,
 
 
 def test_unknown_job(tmp_path, capsys, jobs):
-    code = main(["select", "--job", "ef" * 16, "--store", str(jobs["root"]), "--robust-eps", "0.3",
-                 "--out", str(tmp_path / "x")])
+    code = main(["select", "--job", "ef" * 16, "--store", str(jobs["root"]), "--robust-eps", "0.3", "--out", str(tmp_path / "x")])
     assert code == 2 and "unknown job" in capsys.readouterr().err

@@ -76,7 +76,9 @@ def test_simulate_acronym_file(tmp_path, capsys, monkeypatch, box_grasps):
     assert t.column("object_in_gripper").to_pylist() == [True, False]
     spec = json.loads(t.schema.metadata[b"graspgrid.simulation_spec"])
     assert (spec["density"], spec["friction"]) == (300.0, 0.8)
-    assert main(["simulate", "--object", "builtin:box", "--poses", str(h5), "--out", str(out), "--density", "200", "--friction", "0.5"]) == 0
+    assert (
+        main(["simulate", "--object", "builtin:box", "--poses", str(h5), "--out", str(out), "--density", "200", "--friction", "0.5"]) == 0
+    )
     spec = json.loads(pq.read_table(out).schema.metadata[b"graspgrid.simulation_spec"])
     assert (spec["density"], spec["friction"]) == (200.0, 0.5)
 

@@ -59,7 +59,7 @@ def test_rerun_replaces_the_file_byte_for_byte(proc, tmp_path):
     before = file_sha256(a.path)
     b = proc.process(3, tmp_path)
     assert a.path == b.path and before == file_sha256(b.path) == b.sha256
-    files = [f for f in os.listdir(os.path.dirname(a.path))]
+    files = list(os.listdir(os.path.dirname(a.path)))
     assert files == [os.path.basename(a.path)]  # no temporaries, no duplicates
 
 

@@ -36,8 +36,16 @@ def box_reference(tmp_path_factory):
 
 def test_evaluate_sampler_curves(box_reference, tmp_path):
     obj, ref = box_reference
-    spec = EvaluationSpec(sampler="antipodal", params={"alpha": np.pi / 6}, n=300, seed=1, chunk_samples=100,
-                          eps=(0.2, 0.6), robust=RobustSpec(eps=0.7, gamma=0.05), missed_k=5)
+    spec = EvaluationSpec(
+        sampler="antipodal",
+        params={"alpha": np.pi / 6},
+        n=300,
+        seed=1,
+        chunk_samples=100,
+        eps=(0.2, 0.6),
+        robust=RobustSpec(eps=0.7, gamma=0.05),
+        missed_k=5,
+    )
     ev = evaluate_sampler(obj, ref, spec)
     assert ev.checkpoints[-1] == 300 and len(ev.positions) == 300
     for curve in ev.coverage.values():

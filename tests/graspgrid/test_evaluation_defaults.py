@@ -60,7 +60,9 @@ def test_binding_stores_explicit_derived_radii():
     given = bind_to_reference(row, EvaluationSpec(sampler="uniform", n=5, eps=[0.1]))
     assert given.evaluation.eps == (0.1,) and given.evaluation.eps_source is None
     with pytest.raises(SpecError, match="eps must be explicit in a job"):
-        EvaluationJobSpec(evaluation=EvaluationSpec(sampler="uniform", n=5, simulate=False), object_id="a", reference_job_id="b", grid=COARSE)
+        EvaluationJobSpec(
+            evaluation=EvaluationSpec(sampler="uniform", n=5, simulate=False), object_id="a", reference_job_id="b", grid=COARSE
+        )
 
 
 def test_default_radii_cover_a_coarse_reference(box_reference, tmp_path):

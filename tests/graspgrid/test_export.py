@@ -23,8 +23,7 @@ from graspgrid.transforms import poses_to_matrices
 
 GRID = GridSpec(step=0.02, so3_level=0, chunk_size=500)
 SIM = SimulationSpec().to_dict()
-ACRONYM_REF = Path(__file__).resolve().parents[3] / "shared/data/acronym" / \
-    "Table_99cf659ae2fe4b87b72437fd995483b_0.009700376721042367.h5"
+ACRONYM_REF = Path(__file__).resolve().parents[3] / "shared/data/acronym" / "Table_99cf659ae2fe4b87b72437fd995483b_0.009700376721042367.h5"
 
 
 @pytest.fixture(scope="module")
@@ -54,25 +53,40 @@ def filtered(box, tmp_path_factory):
 
 
 def _export(dataset, box, fmt, out, sim=SIM, **opts):
-    return export_grasps(dataset, fmt, out, ExportObject.from_object(box, sim), simulation_spec=sim,
-                         grid_spec=GRID.to_dict(), job_id="0" * 32, options=ExportOptions(**opts))
+    return export_grasps(
+        dataset,
+        fmt,
+        out,
+        ExportObject.from_object(box, sim),
+        simulation_spec=sim,
+        grid_spec=GRID.to_dict(),
+        job_id="0" * 32,
+        options=ExportOptions(**opts),
+    )
 
 
 def _h5(path) -> dict:
     with h5py.File(path, "r") as f:
         q = f["grasps/qualities/graspgrid_mujoco"]
-        return {"transforms": f["grasps/transforms"][()], "ids": f["grasps/grasp_ids"][()],
-                "labels": q["object_in_gripper"][()], "final_opening": q["final_opening"][()],
-                "motions": np.stack([q[m][()] for m in MOTION_FIELDS], axis=1), "attrs": dict(f.attrs),
-                "flex": "grasps/qualities/flex" in f}
+        return {
+            "transforms": f["grasps/transforms"][()],
+            "ids": f["grasps/grasp_ids"][()],
+            "labels": q["object_in_gripper"][()],
+            "final_opening": q["final_opening"][()],
+            "motions": np.stack([q[m][()] for m in MOTION_FIELDS], axis=1),
+            "attrs": dict(f.attrs),
+            "flex": "grasps/qualities/flex" in f,
+        }
 
 
 def test_acronym_file_holds_the_chunk_rows(simulated, box, tmp_path):
     d, rows = simulated
     s = _export(d, box, "acronym", tmp_path / "g.h5")
     h = _h5(tmp_path / "g.h5")
-    want_T = poses_to_matrices(np.stack([rows[c] for c in ("position_x", "position_y", "position_z")], 1),
-                               np.stack([rows[c] for c in ("quat_w", "quat_x", "quat_y", "quat_z")], 1))
+    want_T = poses_to_matrices(
+        np.stack([rows[c] for c in ("position_x", "position_y", "position_z")], 1),
+        np.stack([rows[c] for c in ("quat_w", "quat_x", "quat_y", "quat_z")], 1),
+    )
     assert s.rows == len(rows["grasp_id"]) and s.successes == sum(rows["object_in_gripper"])
     np.testing.assert_array_equal(h["ids"], rows["grasp_id"])
     np.testing.assert_array_equal(h["transforms"], want_T)  # bit for bit: what the simulator was fed
@@ -125,8 +139,13 @@ def test_graspgen_and_npz_carry_the_same_grasps(simulated, box, tmp_path):
     np.testing.assert_array_equal(np.array(g["grasps"]["final_opening"], float), h["final_opening"])
     assert g["graspgrid"]["simulation_spec_hash"] == SimulationSpec().content_hash()
     z = np.load(tmp_path / "g.npz", allow_pickle=False)
-    for key, want in (("transforms", h["transforms"]), ("labels", h["labels"]), ("ids", h["ids"]),
-                      ("motions", h["motions"]), ("final_opening", h["final_opening"])):
+    for key, want in (
+        ("transforms", h["transforms"]),
+        ("labels", h["labels"]),
+        ("ids", h["ids"]),
+        ("motions", h["motions"]),
+        ("final_opening", h["final_opening"]),
+    ):
         np.testing.assert_array_equal(z[key], want)
     meta = json.loads(str(z["meta"]))
     assert meta["motions_columns"] == list(MOTION_FIELDS) and meta["simulation_spec_hash"] == h["attrs"]["simulation_spec_hash"]
@@ -183,12 +202,22 @@ def test_existing_output_refused_and_failed_export_leaves_nothing(simulated, box
         _export(d, box, "acronym", out)
     assert out.read_bytes() == b"old"
     for fmt in ("acronym", "graspgen", "npz"):
+
         def boom(done, total, rows):
             if done == 2:
                 raise KeyboardInterrupt  # an interrupted export, half way
+
         with pytest.raises(KeyboardInterrupt):
-            export_grasps(d, fmt, out, ExportObject.from_object(box, SIM), simulation_spec=SIM,
-                          grid_spec=GRID.to_dict(), overwrite=True, progress=boom)
+            export_grasps(
+                d,
+                fmt,
+                out,
+                ExportObject.from_object(box, SIM),
+                simulation_spec=SIM,
+                grid_spec=GRID.to_dict(),
+                overwrite=True,
+                progress=boom,
+            )
         assert out.read_bytes() == b"old"  # untouched, and no temporaries or spools left
         assert sorted(p.name for p in tmp_path.iterdir()) == ["g.h5"]
 

@@ -13,14 +13,16 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from graspgrid.catalog import resolve_object
-from graspgrid.filtering.fast import COVER_FACTOR, MIN_GROUP, FastFeasibilityFilter
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome, outcome_counts
+from graspgrid.filtering.fast import COVER_FACTOR, MIN_GROUP, FastFeasibilityFilter
 from graspgrid.grid import GridPlan, GridSpec
-from graspgrid.gripper import franka_panda, get_gripper
+from graspgrid.gripper import get_gripper
 from graspgrid.objects import load_object
 from graspgrid.transforms import xyzw_to_wxyz
 
-G = franka_panda()
+# The contact constructions below place object faces exactly on the faces of box parts (grazing to
+# the last bit), so they use the box Panda; convex parts are covered pose for pose per gripper.
+G = get_gripper("franka_panda_boxes")
 IDENT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
@@ -61,19 +63,23 @@ def _assert_same(obj, p, q, fast=None, exact=None):
     r = exact.classify(p, q)
     x = fast.classify(p, q)
     bad = np.flatnonzero(r != x)
-    assert len(bad) == 0, (
-        f"{len(bad)} of {len(p)} poses disagree, e.g. {bad[:5]}: exact {r[bad[:5]]} vs fast {x[bad[:5]]}"
-    )
+    assert len(bad) == 0, f"{len(bad)} of {len(p)} poses disagree, e.g. {bad[:5]}: exact {r[bad[:5]]} vs fast {x[bad[:5]]}"
     return r, fast
 
 
 # ------------------------------------------------------------------ synthetic objects
 
 
+@pytest.mark.parametrize("make,n_orient", [(lambda: resolve_object("builtin:box"), 4), (_cup, 3), (_plate, 4)], ids=["box", "cup", "plate"])
 @pytest.mark.parametrize(
-    "make,n_orient", [(lambda: resolve_object("builtin:box"), 4), (_cup, 3), (_plate, 4)], ids=["box", "cup", "plate"]
+    "gripper",
+    [
+        "franka_panda",
+        "franka_panda_boxes",
+        pytest.param("umi_gripper", marks=pytest.mark.slow),
+        pytest.param("robotiq_2f85", marks=pytest.mark.slow),
+    ],
 )
-@pytest.mark.parametrize("gripper", ["franka_panda", "franka_panda_boxes", "umi_gripper", "robotiq_2f85"])
 def test_grid_orientations_agree_exactly(make, n_orient, gripper):
     obj, g = make(), get_gripper(gripper)
     p, q = _grid_orientations(obj, n_orient, seed=11, gripper=gripper)
@@ -238,7 +244,7 @@ def test_triangle_covering_radius_bound():
     pts = tri[:, :1] + u[..., :1] * (tri[:, 1:2] - tri[:, :1]) + u[..., 1:] * (tri[:, 2:3] - tri[:, :1])
     dist = np.linalg.norm(pts[:, :, None] - tri[:, None], axis=-1).min(-1).max(-1)
     assert np.all(dist <= longest / np.sqrt(3) + 1e-12)
-    assert COVER_FACTOR >= 1 / np.sqrt(3)
+    assert 1 / np.sqrt(3) <= COVER_FACTOR
 
 
 # ------------------------------------------------------------------ YCB objects

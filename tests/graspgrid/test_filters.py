@@ -62,8 +62,13 @@ def test_builtin_box_agrees_with_independent_check():
 
 
 @pytest.mark.parametrize(
-    "name,n", [("025_mug", 1500), ("037_scissors", 1500),
-               pytest.param("025_mug", 10_000, marks=pytest.mark.slow), pytest.param("037_scissors", 10_000, marks=pytest.mark.slow)],
+    "name,n",
+    [
+        ("025_mug", 1500),
+        ("037_scissors", 1500),
+        pytest.param("025_mug", 10_000, marks=pytest.mark.slow),
+        pytest.param("037_scissors", 10_000, marks=pytest.mark.slow),
+    ],
 )
 def test_ycb_agrees_with_independent_check(ycb_object, name, n):
     obj = ycb_object(name)
@@ -78,7 +83,7 @@ def test_finger_wholly_inside_a_solid_is_a_collision(ycb_object):
     obj = ycb_object("036_wood_block")  # 10 x 10 x 21 cm: room for a whole finger inside
     p, q = _finger_inside_poses(obj.mesh, 300, seed=3)
     assert len(p) >= 100
-    fast, decided = _compare(obj, p, q, min_decided=0.95)
+    fast, _decided = _compare(obj, p, q, min_decided=0.95)
     assert np.all(fast == Outcome.COLLISION)
 
 

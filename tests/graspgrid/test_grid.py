@@ -37,24 +37,40 @@ def test_spec_hash_is_stable_and_sensitive():
     a = GridSpec(step=0.005, so3_level=3, chunk_size=1000)
     assert a.content_hash() == GridSpec(step=0.005, so3_level=3, chunk_size=1000).content_hash()
     assert a.content_hash() == GridSpec.from_dict(json.loads(json.dumps(a.to_dict()))).content_hash()
-    others = [GridSpec(step=0.01, so3_level=3, chunk_size=1000), GridSpec(step=0.005, so3_level=2, chunk_size=1000),
-              GridSpec(step=0.005, so3_level=3, chunk_size=999)]
+    others = [
+        GridSpec(step=0.01, so3_level=3, chunk_size=1000),
+        GridSpec(step=0.005, so3_level=2, chunk_size=1000),
+        GridSpec(step=0.005, so3_level=3, chunk_size=999),
+    ]
     assert len({a.content_hash(), *(o.content_hash() for o in others)}) == 4
     assert a.to_dict()["gripper_hash"] == franka_panda().content_hash()
 
 
 def test_spec_hash_is_pinned():
     """The hash is part of every results path: it must not drift between releases unless the schema bumps."""
-    assert GridSpec().to_dict() == {"schema": 1, "step": 0.005, "so3_level": 3, "chunk_size": 131072,
-                                    "gripper": "franka_panda", "gripper_hash": franka_panda().content_hash(),
-                                    "so3_convention": "yershova"}
+    assert GridSpec().to_dict() == {
+        "schema": 1,
+        "step": 0.005,
+        "so3_level": 3,
+        "chunk_size": 131072,
+        "gripper": "franka_panda",
+        "gripper_hash": franka_panda().content_hash(),
+        "so3_convention": "yershova",
+    }
 
 
 @pytest.mark.parametrize(
     "kwargs,match",
-    [({"step": 0.0001}, "step"), ({"step": 1.0}, "step"), ({"step": float("nan")}, "step"), ({"so3_level": 9}, "so3_level"),
-     ({"so3_level": 1.5}, "so3_level"), ({"chunk_size": 0}, "chunk_size"), ({"chunk_size": 1 << 30}, "chunk_size"),
-     ({"gripper": "nope"}, "gripper")],
+    [
+        ({"step": 0.0001}, "step"),
+        ({"step": 1.0}, "step"),
+        ({"step": float("nan")}, "step"),
+        ({"so3_level": 9}, "so3_level"),
+        ({"so3_level": 1.5}, "so3_level"),
+        ({"chunk_size": 0}, "chunk_size"),
+        ({"chunk_size": 1 << 30}, "chunk_size"),
+        ({"gripper": "nope"}, "gripper"),
+    ],
 )
 def test_spec_bounds(kwargs, match):
     with pytest.raises(SpecError, match=match):

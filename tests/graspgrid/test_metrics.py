@@ -88,7 +88,7 @@ def test_the_index_is_exact_for_its_omega(omega):
     eps = np.quantile(D.min(axis=1), [0.2, 0.6]).tolist()
     _check_decisions(PoseIndex(t1, q1, omega=omega, workers=1), t2, q2, D, eps)
     i, jj = PoseIndex(t1, q1, omega=omega).pairs_within(t2, q2, eps[1])
-    bi, bj = np.nonzero(D <= eps[1])
+    bi, bj = np.nonzero(eps[1] >= D)
     assert set(zip(i.tolist(), jj.tolist())) == set(zip(bi.tolist(), bj.tolist()))
 
 
@@ -324,10 +324,12 @@ def test_threshold_decisions_ties_exactly_at_eps():
 def test_threshold_decisions_near_the_w0_hemisphere_boundary():
     """Orientations with w ~ 0, where q and -q' are close: both signs must be searched."""
     rng = np.random.default_rng(4)
+
     def near_w0(n):
         q = rand_quats(rng, n)
         q[:, 0] = rng.normal(scale=0.02, size=n)
         return q / np.linalg.norm(q, axis=1, keepdims=True)
+
     t1, q1 = rng.uniform(-0.01, 0.01, (2000, 3)), near_w0(2000)
     t2, q2 = rng.uniform(-0.01, 0.01, (500, 3)), near_w0(500)
     q2[::2] *= -1
@@ -336,7 +338,7 @@ def test_threshold_decisions_near_the_w0_hemisphere_boundary():
     eps = np.quantile(D.min(axis=1), [0.1, 0.5, 0.9]).tolist()
     _check_decisions(idx, t2, q2, D, eps)
     _check_decisions(idx, t2, q2, D, eps, max_distance=eps[1])
-    d, j = idx.nearest(t2, q2)
+    d, _j = idx.nearest(t2, q2)
     np.testing.assert_allclose(d, D.min(axis=1), rtol=0, atol=1e-12)
 
 

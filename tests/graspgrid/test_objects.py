@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 import trimesh
@@ -84,7 +83,7 @@ def test_zero_volume_fin_is_removed(box):
 def test_open_mesh_is_repaired_or_rejected(box):
     # a box with one face missing: open, manifold3d cannot close a hole
     open_box = trimesh.Trimesh(box.vertices, box.faces[2:], process=False)
-    with pytest.raises(NonClosedMeshError, match="not a closed solid|not closed"):
+    with pytest.raises(NonClosedMeshError, match=r"not a closed solid|not closed"):
         load_object(_export(open_box, "ply"), file_type="ply")
 
 
@@ -111,7 +110,7 @@ def test_ycb_objects_round_trip_through_the_store_format(ycb_object, name):
 def test_size_sanity_and_explicit_scale(box):
     mm = box.copy()
     mm.apply_scale(1000.0)  # a 50 x 50 x 100 "mm" box read as metres: 100 m
-    with pytest.raises(AbsurdSizeError, match="larger than 1 m|more than 1"):
+    with pytest.raises(AbsurdSizeError, match=r"larger than 1 m|more than 1"):
         load_object(_export(mm, "stl"), file_type="stl")
     obj = load_object(_export(mm, "stl"), file_type="stl", scale=0.001)
     assert np.max(obj.extents) == pytest.approx(0.1)

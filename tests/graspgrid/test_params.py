@@ -19,8 +19,7 @@ from graspgrid.errors import SpecError
 from graspgrid.params import MAX_ABS, MAX_DEPTH, MAX_TEXT, check_number, parse_number
 
 # deadline: a value that took long to parse fails the example; database=None: no .hypothesis/ in the checkout
-FAST = settings(deadline=timedelta(milliseconds=500), max_examples=300, database=None,
-                suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(deadline=timedelta(milliseconds=500), max_examples=300, database=None, suppress_health_check=[HealthCheck.too_slow])
 
 
 @dataclass(frozen=True)
@@ -50,8 +49,7 @@ def _unary(op: str, e: Expr) -> Expr:
 def _binary(op: str, a: Expr, b: Expr) -> Expr:
     v = None
     if a.value is not None and b.value is not None and not (op == "/" and b.value == 0.0):
-        r = {"+": a.value + b.value, "-": a.value - b.value, "*": a.value * b.value,
-             "/": a.value / b.value if b.value else math.nan}[op]
+        r = {"+": a.value + b.value, "-": a.value - b.value, "*": a.value * b.value, "/": a.value / b.value if b.value else math.nan}[op]
         v = r if _in_bounds(r) else None
     return Expr(f"({a.text}{op}{b.text})", v, max(a.depth, b.depth) + 1)
 
@@ -83,7 +81,7 @@ def test_grammar_trees_match_the_reference_or_break_a_bound(e):
     got = parse_number("alpha", e.text)
     assert type(got) is float and got == e.value
     # Python itself, on the same text (safe here: the grammar has no power, names other than pi, or calls)
-    assert got == eval(e.text.replace("π", "pi"), {"__builtins__": {}}, {"pi": math.pi})  # noqa: S307
+    assert got == eval(e.text.replace("π", "pi"), {"__builtins__": {}}, {"pi": math.pi})
 
 
 @FAST
@@ -132,42 +130,59 @@ def test_power_names_calls_attributes_and_unicode_digits_are_rejected(text):
         parse_number("s_min", text)
 
 
-@pytest.mark.parametrize("text, reason", [
-    ("pi*9**9**9", "power"),
-    ("9**9**9**9", "power"),
-    ("1" * 60, "exceeds"),
-    ("1e400", "exceeds"),
-    ("1e309", "exceeds"),
-    ("1e6*2", "exceeds"),
-    ("(" * 30 + "1" + ")" * 30, "parentheses nested deeper"),
-    ("-" * 40 + "1", "nested deeper"),
-    ("1" * 65, "longer than 64"),
-    ("١", "not allowed"),
-    ("1٢", "not allowed"),
-    ("nan", "not a finite number"),
-    ("-inf", "not a finite number"),
-    ("Infinity", "not a finite number"),
-    ("1/0", "division by zero"),
-    ("pi/(pi-pi)", "division by zero"),
-    ("", "empty"),
-    ("   ", "empty"),
-    ("e", "unknown name"),
-    ("0x10", "not allowed"),
-    ("1_000", "not allowed"),
-    ("2pi", "not an arithmetic expression"),
-    ("__import__('os')", "not allowed"),
-    ("pi.real", "not allowed"),
-])
+@pytest.mark.parametrize(
+    "text, reason",
+    [
+        ("pi*9**9**9", "power"),
+        ("9**9**9**9", "power"),
+        ("1" * 60, "exceeds"),
+        ("1e400", "exceeds"),
+        ("1e309", "exceeds"),
+        ("1e6*2", "exceeds"),
+        ("(" * 30 + "1" + ")" * 30, "parentheses nested deeper"),
+        ("-" * 40 + "1", "nested deeper"),
+        ("1" * 65, "longer than 64"),
+        ("١", "not allowed"),
+        ("1٢", "not allowed"),
+        ("nan", "not a finite number"),
+        ("-inf", "not a finite number"),
+        ("Infinity", "not a finite number"),
+        ("1/0", "division by zero"),
+        ("pi/(pi-pi)", "division by zero"),
+        ("", "empty"),
+        ("   ", "empty"),
+        ("e", "unknown name"),
+        ("0x10", "not allowed"),
+        ("1_000", "not allowed"),
+        ("2pi", "not an arithmetic expression"),
+        ("__import__('os')", "not allowed"),
+        ("pi.real", "not allowed"),
+    ],
+)
 def test_bad_values_name_the_parameter_and_the_reason(text, reason):
     with pytest.raises(SpecError, match=rf"^parameter 'alpha': .*({reason})"):
         parse_number("alpha", text)
 
 
-@pytest.mark.parametrize("text, value", [
-    ("pi/6", math.pi / 6), ("0", 0.0), ("1.5", 1.5), ("-pi/4", -math.pi / 4), ("π/2", math.pi / 2),
-    ("2*pi", 2 * math.pi), (" 0.5 ", 0.5), ("1e-3", 0.001), ("-.5", -0.5), ("007", 7.0), ("(pi)/(2)", math.pi / 2),
-    ("+1", 1.0), ("1e6", 1e6), ("-1e6", -1e6),
-])
+@pytest.mark.parametrize(
+    "text, value",
+    [
+        ("pi/6", math.pi / 6),
+        ("0", 0.0),
+        ("1.5", 1.5),
+        ("-pi/4", -math.pi / 4),
+        ("π/2", math.pi / 2),
+        ("2*pi", 2 * math.pi),
+        (" 0.5 ", 0.5),
+        ("1e-3", 0.001),
+        ("-.5", -0.5),
+        ("007", 7.0),
+        ("(pi)/(2)", math.pi / 2),
+        ("+1", 1.0),
+        ("1e6", 1e6),
+        ("-1e6", -1e6),
+    ],
+)
 def test_the_paper_s_values_read_as_before(text, value):
     got = parse_number("alpha", text)
     assert type(got) is float and got == value
@@ -176,5 +191,5 @@ def test_the_paper_s_values_read_as_before(text, value):
 def test_numbers_are_checked_too():
     assert check_number("alpha", 3) == 3.0 and type(check_number("alpha", 3)) is float
     for bad in (math.inf, -math.inf, math.nan, 1e7, 10**400):
-        with pytest.raises(SpecError, match="parameter 'alpha': .*exceeds"):
+        with pytest.raises(SpecError, match=r"parameter 'alpha': .*exceeds"):
             check_number("alpha", bad)

@@ -88,8 +88,10 @@ def test_plane_collisions_of_box_and_convex_parts():
         tried += 1
         low = min(float(part_vertices(p)[:, 2].min()) for p in gripper.collision_parts)
         high = max(float(part_vertices(p)[:, 2].max()) for p in gripper.collision_parts)
-        T = poses_to_matrices(np.array([[0, 0, -low + 1e-4], [0, 0, -low - 1e-3], [0.2, 0, high + 1e-4],
-                                        [0, 0, high - 1e-3]]), np.stack([ident, ident, flip, flip]))
+        T = poses_to_matrices(
+            np.array([[0, 0, -low + 1e-4], [0, 0, -low - 1e-3], [0.2, 0, high + 1e-4], [0, 0, high - 1e-3]]),
+            np.stack([ident, ident, flip, flip]),
+        )
         np.testing.assert_array_equal(plane_collisions(T, rest, gripper), [False, True, False, True], err_msg=name)
         # the resting transform applies: lifting the plane by 1 cm makes the clear pose collide
         lifted = np.eye(4)
@@ -112,8 +114,9 @@ def test_selection_is_diverse_robust_and_clear_of_the_plane(box_job, tmp_path):
     gripper = get_gripper(g.reference.spec.gripper)
     spec = SelectionSpec(robust_eps=EPS, gamma=GAMMA, n=100, k=5, support="stable-pose")
     sel = select_grasps(g, obj.mesh, gripper, spec)
-    rp, rq, members, _ = robust_reference(g.reference.spec.step, g.reference.spec.orientations(),
-                                            g.reference.orientation, g.reference.ijk, EPS, GAMMA)
+    rp, rq, members, _ = robust_reference(
+        g.reference.spec.step, g.reference.spec.orientations(), g.reference.orientation, g.reference.ijk, EPS, GAMMA
+    )
     assert len(sel.chosen) == 5 and set(sel.chosen.tolist()) <= set(members.tolist())
     assert np.all(sel.robustness >= GAMMA)
     # none of the chosen grasps reaches below the plane in the most probable resting pose
@@ -129,25 +132,35 @@ def test_selection_is_diverse_robust_and_clear_of_the_plane(box_job, tmp_path):
     # support none: the whole robust set is the pool
     free = select_grasps(g, obj.mesh, gripper, SelectionSpec(robust_eps=EPS, gamma=GAMMA, n=100, k=5, support="none"))
     free_min, free_randoms = float(free.nearest_chosen.min()), _random_min_rho(rp, rq, 5)
-    print(json.dumps({"references": len(g.reference), "robust_set": len(members), "robust_clear": int(clear.sum()),
-                      "spread": len(sel.spread), "spread_colliding": int(sel.spread_collides.sum()),
-                      "stable_pose": {"chosen_min_rho": chosen_min, "random_median": float(np.median(randoms)),
-                                      "random_max": max(randoms)},
-                      "none": {"chosen_min_rho": free_min, "random_median": float(np.median(free_randoms)),
-                               "random_max": max(free_randoms)}, "rest_probability": prob}))
+    print(
+        json.dumps(
+            {
+                "references": len(g.reference),
+                "robust_set": len(members),
+                "robust_clear": int(clear.sum()),
+                "spread": len(sel.spread),
+                "spread_colliding": int(sel.spread_collides.sum()),
+                "stable_pose": {"chosen_min_rho": chosen_min, "random_median": float(np.median(randoms)), "random_max": max(randoms)},
+                "none": {"chosen_min_rho": free_min, "random_median": float(np.median(free_randoms)), "random_max": max(free_randoms)},
+                "rest_probability": prob,
+            }
+        )
+    )
     assert chosen_min > max(randoms) and free_min > max(free_randoms)
     assert not free.spread_collides.any() and free.rest is None and free_min >= chosen_min - 1e-12
     # deterministic
     again = select_grasps(g, obj.mesh, gripper, spec)
     np.testing.assert_array_equal(again.chosen, sel.chosen)
     # omega is the selection's: another reading gives distances twice as large
-    v1 = select_grasps(g, obj.mesh, gripper, SelectionSpec(robust_eps=2 * EPS, gamma=GAMMA, n=100, k=5,
-                                                           support="none", omega=OMEGA_GRASPGRID_V1))
+    v1 = select_grasps(
+        g, obj.mesh, gripper, SelectionSpec(robust_eps=2 * EPS, gamma=GAMMA, n=100, k=5, support="none", omega=OMEGA_GRASPGRID_V1)
+    )
     assert v1.robust_set_size == free.robust_set_size  # the same balls: ε and ω both doubled
 
     # outputs: Parquet rows with robustness and ρ to the nearest chosen, the ACRONYM h5, a PNG
-    paths = write_selection(tmp_path / "sel", sel, g, obj, gripper, simulation_spec=_sim_spec(box_job),
-                            grid_spec=g.reference.spec.to_dict(), job_id="ab" * 16)
+    paths = write_selection(
+        tmp_path / "sel", sel, g, obj, gripper, simulation_spec=_sim_spec(box_job), grid_spec=g.reference.spec.to_dict(), job_id="ab" * 16
+    )
     t = pq.read_table(paths["poses"])
     assert t.num_rows == 5 and t.column("rank").to_pylist() == [0, 1, 2, 3, 4]
     np.testing.assert_allclose(t.column("rho_to_nearest_chosen").to_numpy(), sel.nearest_chosen)
@@ -172,8 +185,12 @@ def test_bad_input(box_job, tmp_path):
         SelectionSpec(robust_eps=EPS, n=5, k=6)
     with pytest.raises(SpecError, match="unknown support mode 'table'"):
         SelectionSpec(robust_eps=EPS, support="table")
-    for kw, match in ((dict(robust_eps=-1), "robust_eps"), (dict(robust_eps=EPS, gamma=2), "gamma"),
-                      (dict(robust_eps=EPS, n=0), "n must be"), (dict(robust_eps=EPS, omega=0), "omega")):
+    for kw, match in (
+        (dict(robust_eps=-1), "robust_eps"),
+        (dict(robust_eps=EPS, gamma=2), "gamma"),
+        (dict(robust_eps=EPS, n=0), "n must be"),
+        (dict(robust_eps=EPS, omega=0), "omega"),
+    ):
         with pytest.raises(SpecError, match=match):
             SelectionSpec(**kw)
     with pytest.raises(SpecError, match=r"robust set .* is empty"):

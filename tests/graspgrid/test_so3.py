@@ -96,9 +96,18 @@ def test_bad_levels_are_rejected(bad):
 # in nested order (cos θ, φ in degrees: faces 0-3 north, 4-7 equator, 8-11 south), times
 # ψ_k = (k + 1/2) 2π/6, the Hopf tuple read as (x, y, z, w) as Yershova's reference files store it.
 LEVEL0_PIXELS = [
-    (2 / 3, 45), (2 / 3, 135), (2 / 3, 225), (2 / 3, 315),
-    (0.0, 0), (0.0, 90), (0.0, 180), (0.0, 270),
-    (-2 / 3, 45), (-2 / 3, 135), (-2 / 3, 225), (-2 / 3, 315),
+    (2 / 3, 45),
+    (2 / 3, 135),
+    (2 / 3, 225),
+    (2 / 3, 315),
+    (0.0, 0),
+    (0.0, 90),
+    (0.0, 180),
+    (0.0, 270),
+    (-2 / 3, 45),
+    (-2 / 3, 135),
+    (-2 / 3, 225),
+    (-2 / 3, 315),
 ]
 
 

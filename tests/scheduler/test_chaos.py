@@ -19,10 +19,10 @@ import pytest
 
 from graspgrid.catalog import resolve_object
 from graspgrid.grid import GridSpec
-from scheduler.store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger
+from scheduler.store import ResultsStore
 from tests.ray_helpers import ControllerProcess, cluster_raylet_pids, expected_feasible
 
 pytestmark = [pytest.mark.chaos, pytest.mark.cluster]
@@ -85,8 +85,9 @@ def test_killing_workers_mid_chunk_loses_and_duplicates_nothing(ray_cluster, tmp
     killed = []
     try:
         deadline = time.monotonic() + 240
-        while len(killed) < 6 and time.monotonic() < deadline and ledger.get_job(job["job_id"])["state"] == "running" \
-                or ledger.get_job(job["job_id"])["state"] == "queued":
+        while (len(killed) < 6 and time.monotonic() < deadline and ledger.get_job(job["job_id"])["state"] == "running") or ledger.get_job(
+            job["job_id"]
+        )["state"] == "queued":
             busy = busy_chunk_workers(ray_cluster, MIN_AGE_S)
             if busy:
                 time.sleep(0.03)  # well inside the chunk
@@ -124,8 +125,9 @@ def test_controller_sigkill_and_restart_resumes(ray_cluster, tmp_path, chaos_fea
             ply = trimesh.exchange.ply.export_ply(trimesh.creation.box(extents=(0.05, 0.05, 0.10)), encoding="binary")
             oid = api.post("/v1/objects", params={"format": "ply"}, content=ply).json()["object_id"]
             grid = {"step": CHAOS_GRID["step"], "so3_level": CHAOS_GRID["so3_level"]}
-            job_id = api.post("/v1/jobs", json={"object_id": oid, "grid": grid, "simulate": False,
-                                                "chunk_size": CHAOS_GRID["chunk_size"]}).json()["job_id"]
+            job_id = api.post(
+                "/v1/jobs", json={"object_id": oid, "grid": grid, "simulate": False, "chunk_size": CHAOS_GRID["chunk_size"]}
+            ).json()["job_id"]
             seen = []
             while True:
                 j = api.get(f"/v1/jobs/{job_id}").json()

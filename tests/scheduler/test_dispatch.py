@@ -9,10 +9,10 @@ import pytest
 
 from graspgrid.catalog import resolve_object
 from graspgrid.grid import GridPlan, GridSpec
-from scheduler.store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger
+from scheduler.store import ResultsStore
 from tests.ray_helpers import TINY, MotoServer, expected_feasible
 
 pytestmark = pytest.mark.cluster
@@ -142,12 +142,15 @@ def test_s3_store_through_the_cluster(ray_cluster, tmp_path, box, feasible):
         moto.stop()
 
 
-@pytest.mark.parametrize("point", [
-    pytest.param("before_write", marks=pytest.mark.chaos),  # each ~15 s (fresh runtime-env workers):
-    pytest.param("mid_write", marks=pytest.mark.chaos),  # the default suite keeps one; the store-level
-    pytest.param("before_rename", marks=pytest.mark.chaos),  # tests cover all four points by default
-    "after_rename",
-])
+@pytest.mark.parametrize(
+    "point",
+    [
+        pytest.param("before_write", marks=pytest.mark.chaos),  # each ~15 s (fresh runtime-env workers):
+        pytest.param("mid_write", marks=pytest.mark.chaos),  # the default suite keeps one; the store-level
+        pytest.param("before_rename", marks=pytest.mark.chaos),  # tests cover all four points by default
+        "after_rename",
+    ],
+)
 def test_worker_crash_at_each_write_point_during_a_job(ray_cluster, tmp_path, box, point):
     """A Ray worker dies (os._exit) at a point of writing chunk 2: Ray retries it; no torn, lost or extra file."""
     ledger, store, job = _setup(tmp_path, box, chunk_size=2048)  # 8 chunks

@@ -45,8 +45,16 @@ def reference(ray_cluster, tmp_path_factory):
 
 def test_evaluation_job_equals_the_in_process_evaluation(reference):
     ledger, store, sched, ref = reference["ledger"], reference["store"], reference["sched"], reference["job"]
-    spec = EvaluationSpec(sampler="antipodal", params={"alpha": "pi/6"}, n=300, seed=3, eps=[0.2, 0.4],
-                          chunk_samples=100, robust=RobustSpec(eps=0.5, gamma=0.05), missed_k=5)
+    spec = EvaluationSpec(
+        sampler="antipodal",
+        params={"alpha": "pi/6"},
+        n=300,
+        seed=3,
+        eps=[0.2, 0.4],
+        chunk_samples=100,
+        robust=RobustSpec(eps=0.5, gamma=0.05),
+        missed_k=5,
+    )
     ev, created = submit_evaluation(ledger, store, ref["job_id"], spec)
     assert created and ev["kind"] == "evaluation" and ev["num_chunks"] == 4
     stored = EvaluationJobSpec.from_dict(ev["spec"])  # canonical params, simulate resolved from the reference
@@ -58,10 +66,26 @@ def test_evaluation_job_equals_the_in_process_evaluation(reference):
     assert done["rows"] == 300 and done["simulated"] == 300
 
     curves = json.loads(store.read_eval_file(ev["job_id"], "curves.json"))
-    local = evaluate_sampler(reference["obj"], load_reference(store.dataset_dir(ref["job_id"])),
-                             replace(spec, params={"alpha": np.pi / 6}, simulate=True), sim_spec=SimulationSpec()).to_dict()
-    for key in ("checkpoints", "coverage", "robust_coverage", "precision", "grid_precision", "missed", "attempts",
-                "robust_set_size", "references", "params", "samples", "spec_hash"):
+    local = evaluate_sampler(
+        reference["obj"],
+        load_reference(store.dataset_dir(ref["job_id"])),
+        replace(spec, params={"alpha": np.pi / 6}, simulate=True),
+        sim_spec=SimulationSpec(),
+    ).to_dict()
+    for key in (
+        "checkpoints",
+        "coverage",
+        "robust_coverage",
+        "precision",
+        "grid_precision",
+        "missed",
+        "attempts",
+        "robust_set_size",
+        "references",
+        "params",
+        "samples",
+        "spec_hash",
+    ):
         assert curves[key] == local[key], key
     assert 0 < curves["precision"][-1] < 1 and curves["references"] == ref["sim_succeeded"]
     cpu = np.array(curves["cpu_seconds"])
@@ -87,7 +111,7 @@ def test_evaluation_job_equals_the_in_process_evaluation(reference):
     # plot and missed grasps
     assert store.read_eval_file(ev["job_id"], "coverage.png")[:8] == b"\x89PNG\r\n\x1a\n"
     missed_path = store.job_dir(ev["job_id"]) + "/evaluation/missed.parquet"
-    p, q, _ = load_pose_set(missed_path)
+    p, _q, _ = load_pose_set(missed_path)
     missed = pq.read_table(missed_path)
     d = missed.column("distance").to_numpy()
     assert len(p) == 5 and np.all(np.diff(d) <= 0)
@@ -143,19 +167,39 @@ def test_evaluation_bad_input_is_a_typed_error(reference, tmp_path):
 def test_a_stored_version_1_evaluation_runs_as_before(reference):
     """A job stored in the flat form of version 1 (a ledger written before the spec was versioned) runs unchanged."""
     ledger, store, sched, ref = reference["ledger"], reference["store"], reference["sched"], reference["job"]
-    spec = EvaluationSpec(sampler="approach", params={"alpha": 0.2, "beta": 0.1}, n=60, chunk_samples=30, seed=5,
-                          eps=[0.3], missed_k=3, omega="graspgrid-v1")  # what a spec stored without omega means
+    spec = EvaluationSpec(
+        sampler="approach", params={"alpha": 0.2, "beta": 0.1}, n=60, chunk_samples=30, seed=5, eps=[0.3], missed_k=3, omega="graspgrid-v1"
+    )  # what a spec stored without omega means
     new, _ = submit_evaluation(ledger, store, ref["job_id"], spec)
     job = EvaluationJobSpec.from_dict(new["spec"])
     ev = job.evaluation
-    flat = {"kind": "evaluation", "object_id": job.object_id, "reference_job_id": job.reference_job_id,
-            "grid": job.grid.to_dict(), "sampler": ev.sampler, "params": dict(ev.params), "seed": ev.seed, "n": ev.n,
-            "chunk_samples": ev.chunk_samples, "num_sample_chunks": ev.num_sample_chunks, "eps": list(ev.eps),
-            "robust": None, "missed_k": ev.missed_k, "checkpoints": ev.checkpoints,
-            "simulation": job.simulation.to_dict()}
+    flat = {
+        "kind": "evaluation",
+        "object_id": job.object_id,
+        "reference_job_id": job.reference_job_id,
+        "grid": job.grid.to_dict(),
+        "sampler": ev.sampler,
+        "params": dict(ev.params),
+        "seed": ev.seed,
+        "n": ev.n,
+        "chunk_samples": ev.chunk_samples,
+        "num_sample_chunks": ev.num_sample_chunks,
+        "eps": list(ev.eps),
+        "robust": None,
+        "missed_k": ev.missed_k,
+        "checkpoints": ev.checkpoints,
+        "simulation": job.simulation.to_dict(),
+    }
     assert EvaluationJobSpec.from_dict(flat) == job
-    old, _ = ledger.create_job(object_id=job.object_id, spec=flat, grid_hash=ref["grid_hash"],
-                               num_chunks=ev.num_sample_chunks + 1, total_poses=ev.n, kind="evaluation", gated=True)
+    old, _ = ledger.create_job(
+        object_id=job.object_id,
+        spec=flat,
+        grid_hash=ref["grid_hash"],
+        num_chunks=ev.num_sample_chunks + 1,
+        total_poses=ev.n,
+        kind="evaluation",
+        gated=True,
+    )
     sched.wake()
     done = [sched.wait_job(j["job_id"], timeout=300) for j in (new, old)]
     assert [d["state"] for d in done] == ["succeeded", "succeeded"], [ledger.job_errors(d["job_id"]) for d in done]
@@ -174,11 +218,9 @@ def test_worker_crash_mid_sample_write_changes_nothing(reference, tmp_path):
     with sqlite3.connect(copy) as dst:
         reference["ledger"]._db.backup(dst)
     ledger = Ledger(str(copy))
-    env = {"GRASPGRID_FAULT_POINT": "mid_write", "GRASPGRID_FAULT_CHUNK": "1",
-           "GRASPGRID_FAULT_ONCE": str(tmp_path / "fired")}
+    env = {"GRASPGRID_FAULT_POINT": "mid_write", "GRASPGRID_FAULT_CHUNK": "1", "GRASPGRID_FAULT_ONCE": str(tmp_path / "fired")}
     sched = Scheduler(ledger, store, max_in_flight=2, task_options={"runtime_env": {"env_vars": env}}).start()
-    spec = EvaluationSpec(sampler="approach", params={"alpha": 0.3, "beta": 0.2}, n=240, chunk_samples=80, seed=11,
-                          eps=[0.3])
+    spec = EvaluationSpec(sampler="approach", params={"alpha": 0.3, "beta": 0.2}, n=240, chunk_samples=80, seed=11, eps=[0.3])
     try:
         ev, _ = submit_evaluation(ledger, store, ref["job_id"], spec)
         sched.wake()
@@ -190,7 +232,6 @@ def test_worker_crash_mid_sample_write_changes_nothing(reference, tmp_path):
     assert len(store.list_chunk_files(ev["job_id"])) == 3
     assert store.sweep_temporaries(ev["job_id"]) == 1  # the half-written temporary, never a visible chunk file
     curves = json.loads(store.read_eval_file(ev["job_id"], "curves.json"))
-    local = evaluate_sampler(reference["obj"], load_reference(store.dataset_dir(ref["job_id"])), spec,
-                             sim_spec=SimulationSpec()).to_dict()
+    local = evaluate_sampler(reference["obj"], load_reference(store.dataset_dir(ref["job_id"])), spec, sim_spec=SimulationSpec()).to_dict()
     assert curves["coverage"] == local["coverage"] and curves["precision"] == local["precision"]
     ledger.close()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from graspgrid.grid import GridPlan, GridSpec
@@ -12,8 +14,16 @@ OID = "00112233445566aa"
 
 
 def _manifest(k, rows=2, poses=10):
-    return {"chunk": k, "relpath": f"r/{k}", "sha256": "0" * 64, "bytes": 1, "rows": rows, "poses": poses,
-            "counts": {"feasible": rows, "empty": 3, "collision": poses - rows - 3}, "attempt": 1}
+    return {
+        "chunk": k,
+        "relpath": f"r/{k}",
+        "sha256": "0" * 64,
+        "bytes": 1,
+        "rows": rows,
+        "poses": poses,
+        "counts": {"feasible": rows, "empty": 3, "collision": poses - rows - 3},
+        "attempt": 1,
+    }
 
 
 @pytest.fixture
@@ -25,8 +35,7 @@ def ledger(tmp_path):
 
 
 def _job(ledger, n=5, **kw):
-    return ledger.create_job(object_id=OID, spec={"object_id": OID}, grid_hash="g", num_chunks=n,
-                             total_poses=10 * n, **kw)[0]
+    return ledger.create_job(object_id=OID, spec={"object_id": OID}, grid_hash="g", num_chunks=n, total_poses=10 * n, **kw)[0]
 
 
 def test_claim_is_bounded_and_lazy(ledger):
@@ -149,7 +158,7 @@ def test_rows_are_typed_and_read_by_column_name(ledger):
     j = _job(ledger, n=2)
     assert isinstance(j, JobRow) and j.state == j["state"] == "queued" and j.get("kind") == "grid"
     assert dict(j)["total_poses"] == 20 and j.spec == {"object_id": OID}
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         j.state = "running"  # frozen
     ledger.claim(1)
     ledger.commit_chunk(j.job_id, 0, _manifest(0))
@@ -206,8 +215,7 @@ def _lock_holder(path):
 
     from tests.ray_helpers import PROJECT_ROOT
 
-    p = subprocess.Popen([sys.executable, "-c", _HOLD_LOCK, str(path)], cwd=PROJECT_ROOT, stdout=subprocess.PIPE,
-                         text=True)
+    p = subprocess.Popen([sys.executable, "-c", _HOLD_LOCK, str(path)], cwd=PROJECT_ROOT, stdout=subprocess.PIPE, text=True)
     assert p.stdout.readline().strip() == "locked"
     return p
 

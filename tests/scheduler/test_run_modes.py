@@ -26,7 +26,11 @@ def _env():
 def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
     r = subprocess.run(
         [sys.executable, "-m", "cli.main", "run", "--step", "0.02", "--level", "0", "--chunk-size", "2048"],
-        cwd=tmp_path, env={**_env(), "PYTHONPATH": str(PROJECT_ROOT)}, capture_output=True, text=True, timeout=300,
+        cwd=tmp_path,
+        env={**_env(), "PYTHONPATH": str(PROJECT_ROOT)},
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert r.returncode == 0, r.stderr[-3000:]
     summary = json.loads(r.stdout.strip().splitlines()[-1])
@@ -48,11 +52,30 @@ def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
     def evaluate(*extra):
         return subprocess.run(
             [sys.executable, "-m", "cli.main", "evaluate", "--reference-job", summary["job_id"], *extra],
-            cwd=tmp_path, env={**_env(), "PYTHONPATH": str(PROJECT_ROOT)}, capture_output=True, text=True,
-            timeout=300)
+            cwd=tmp_path,
+            env={**_env(), "PYTHONPATH": str(PROJECT_ROOT)},
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
 
-    e = evaluate("--sampler", "antipodal", "--param", "alpha=pi/2", "--n", "300", "--chunk-samples", "100",
-                 "--eps", "10mm", "20mm", "--robust-eps", "20mm", "--gamma", "0.05")
+    e = evaluate(
+        "--sampler",
+        "antipodal",
+        "--param",
+        "alpha=pi/2",
+        "--n",
+        "300",
+        "--chunk-samples",
+        "100",
+        "--eps",
+        "10mm",
+        "20mm",
+        "--robust-eps",
+        "20mm",
+        "--gamma",
+        "0.05",
+    )
     assert e.returncode == 0, e.stderr[-3000:]
     ev = json.loads(e.stdout.strip().splitlines()[-1])
     assert ev["state"] == "succeeded" and ev["references"] == summary["sim_succeeded"]
@@ -74,8 +97,13 @@ def test_graspgrid_serve_embedded_ray(tmp_path):
     port = free_port()
     env = {**_env(), "GRASPGRID_DEV_MODE": "1", "PYTHONPATH": str(PROJECT_ROOT)}
     with open(tmp_path / "serve.log", "wb") as log:
-        p = subprocess.Popen([sys.executable, "-m", "cli.main", "serve", "--port", str(port), "--workers", "2"],
-                             cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT)
+        p = subprocess.Popen(
+            [sys.executable, "-m", "cli.main", "serve", "--port", str(port), "--workers", "2"],
+            cwd=tmp_path,
+            env=env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+        )
     try:
         wait_http(f"http://127.0.0.1:{port}/readyz", 120, p)
         import httpx

@@ -34,9 +34,16 @@ def box_chunks():
     for k in range(4):
         c = plan.chunk(k)
         o = flt.classify(c.positions, c.quats)
-        meta = ChunkMeta(object_id=obj.object_id, grid_spec=spec.to_dict(), grid_hash=spec.content_hash(), chunk=k,
-                         id_start=int(c.ids[0]), id_stop=int(c.ids[-1]) + 1, counts=outcome_counts(o),
-                         include_rejected=False)
+        meta = ChunkMeta(
+            object_id=obj.object_id,
+            grid_spec=spec.to_dict(),
+            grid_hash=spec.content_hash(),
+            chunk=k,
+            id_start=int(c.ids[0]),
+            id_stop=int(c.ids[-1]) + 1,
+            counts=outcome_counts(o),
+            include_rejected=False,
+        )
         out.append((chunk_table(c, o), meta))
     return obj, out
 
@@ -60,8 +67,9 @@ def test_local_roundtrip_dataset_duckdb_pandas(tmp_path, box_chunks):
     assert len(set(t.column("grasp_id").to_pylist())) == rows
     df = pd.read_parquet(store.dataset_dir(JOB))
     assert len(df) == rows
-    n = duckdb.sql(f"SELECT count(DISTINCT grasp_id) FROM read_parquet('{store.dataset_dir(JOB)}/**/*.parquet',"
-                   " hive_partitioning=true)").fetchall()[0][0]
+    n = duckdb.sql(
+        f"SELECT count(DISTINCT grasp_id) FROM read_parquet('{store.dataset_dir(JOB)}/**/*.parquet', hive_partitioning=true)"
+    ).fetchall()[0][0]
     assert n == rows
     # a rerun replaces, never duplicates
     _write_all(store, box_chunks)

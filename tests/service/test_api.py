@@ -50,8 +50,12 @@ def object_id(api):
 
 
 def _job_body(object_id, **over):
-    body = {"object_id": object_id, "grid": {"step": TINY["step"], "so3_level": TINY["so3_level"]},
-            "chunk_size": TINY["chunk_size"], "simulate": False}  # filter only, unless a test asks to simulate
+    body = {
+        "object_id": object_id,
+        "grid": {"step": TINY["step"], "so3_level": TINY["so3_level"]},
+        "chunk_size": TINY["chunk_size"],
+        "simulate": False,
+    }  # filter only, unless a test asks to simulate
     body.update(over)
     return body
 
@@ -109,7 +113,7 @@ def test_end_to_end_exact_results(api, controller, object_id):
     listed = api.get("/v1/jobs", params={"state": "succeeded"}).json()["jobs"]
     assert job_id in {x["job_id"] for x in listed}
     stored = (controller.tmp / "store" / "jobs" / job_id / "manifest.json").read_text()
-    assert '"rows": %d' % want in stored
+    assert f'"rows": {want}' in stored
 
 
 def test_idempotency_key(api, object_id):
@@ -168,8 +172,17 @@ def _poll_eval(api, eid, timeout=300):
 def test_evaluation_over_http(api, simulated_job):
     """POST /v1/evaluations against the simulated reference: status, curves, plot, missed grasps, samples."""
     ref = simulated_job["job_id"]
-    body = {"reference_job_id": ref, "sampler": "approach", "params": {"alpha": 0, "beta": "0"}, "n": 400,
-            "chunk_samples": 150, "seed": 7, "eps": [0.2, 0.4], "robust": {"eps": 0.5, "gamma": 0.05}, "missed_k": 4}
+    body = {
+        "reference_job_id": ref,
+        "sampler": "approach",
+        "params": {"alpha": 0, "beta": "0"},
+        "n": 400,
+        "chunk_samples": 150,
+        "seed": 7,
+        "eps": [0.2, 0.4],
+        "robust": {"eps": 0.5, "gamma": 0.05},
+        "missed_k": 4,
+    }
     r = api.post("/v1/evaluations", json=body, headers={"Idempotency-Key": "eval-1"})
     assert r.status_code == 201, r.text
     eid = r.json()["evaluation_id"]

@@ -31,9 +31,11 @@ pytestmark = pytest.mark.cluster
 @pytest.fixture(scope="module")
 def fuzz_controller(ray_cluster, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("fuzz")
-    c = ControllerProcess(tmp, ray_cluster.address, extra_env={
-        "GRASPGRID_MAX_JOB_POSES": "20000", "GRASPGRID_MAX_BODY_BYTES": str(1 << 20),
-        "GRASPGRID_MAX_EVALUATION_SAMPLES": "50"}).start()
+    c = ControllerProcess(
+        tmp,
+        ray_cluster.address,
+        extra_env={"GRASPGRID_MAX_JOB_POSES": "20000", "GRASPGRID_MAX_BODY_BYTES": str(1 << 20), "GRASPGRID_MAX_EVALUATION_SAMPLES": "50"},
+    ).start()
     c.tmp = tmp
     yield c
     c.stop()
@@ -42,10 +44,30 @@ def fuzz_controller(ray_cluster, tmp_path_factory):
 def test_no_server_errors(fuzz_controller):
     exe = VENV_BIN / "schemathesis"
     r = subprocess.run(
-        [str(exe), "run", f"{fuzz_controller.url}/openapi.json", "-H", f"Authorization: Bearer {TOKEN}",
-         "--checks", "not_a_server_error", "--max-examples", "30", "--seed", "4", "--workers", "1",
-         "--request-timeout", "30", "--suppress-health-check", "all", "--no-color"],
-        capture_output=True, text=True, timeout=400, cwd=fuzz_controller.tmp,  # its cache dir goes there
+        [
+            str(exe),
+            "run",
+            f"{fuzz_controller.url}/openapi.json",
+            "-H",
+            f"Authorization: Bearer {TOKEN}",
+            "--checks",
+            "not_a_server_error",
+            "--max-examples",
+            "30",
+            "--seed",
+            "4",
+            "--workers",
+            "1",
+            "--request-timeout",
+            "30",
+            "--suppress-health-check",
+            "all",
+            "--no-color",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=400,
+        cwd=fuzz_controller.tmp,  # its cache dir goes there
     )
     out = r.stdout + r.stderr
     assert r.returncode == 0, out[-6000:]
@@ -55,8 +77,9 @@ def test_no_server_errors(fuzz_controller):
     assert "Traceback" not in log, log[-4000:]
 
 
-param_strings = st.one_of(expressions.map(lambda e: e.text), forbidden, st.text(max_size=64),
-                          st.text(alphabet="0123456789.eE+-*/() piπ", max_size=64)).filter(lambda t: len(t) <= 64)
+param_strings = st.one_of(
+    expressions.map(lambda e: e.text), forbidden, st.text(max_size=64), st.text(alphabet="0123456789.eE+-*/() piπ", max_size=64)
+).filter(lambda t: len(t) <= 64)
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +92,7 @@ def fuzz_api(fuzz_controller):
 @given(name=st.sampled_from(["alpha", "beta"]), text=param_strings)
 def test_generated_parameter_strings_are_422_or_pass_validation(fuzz_api, name, text):
     """No 5xx; 422 naming the reason iff the core parser rejects the string; else the unknown reference's 404."""
-    r = fuzz_api.post("/v1/evaluations", json={"reference_job_id": "f" * 32, "sampler": "approach",
-                                               "params": {name: text}, "n": 10})
+    r = fuzz_api.post("/v1/evaluations", json={"reference_job_id": "f" * 32, "sampler": "approach", "params": {name: text}, "n": 10})
     try:
         sampler_params("approach", {name: text})
     except SpecError as e:

@@ -98,10 +98,12 @@ def test_selection_json_and_files(api, jobs):
 def test_errors(api, jobs, object_id):
     sim, filt = jobs["simulated"], jobs["filtered"]
     assert api.post(f"/v1/jobs/{'a' * 32}/selection", json=BODY).status_code == 404
-    for body, message in (({**BODY, "k": 6, "n": 5}, "k = 6 chosen grasps is more than the n = 5"),
-                          ({**BODY, "support": "table"}, "unknown support mode 'table'"),
-                          ({**BODY, "gamma": 1.0}, "is empty"),
-                          ({**BODY, "n": 3, "k": 3}, "fewer than k = 3")):
+    for body, message in (
+        ({**BODY, "k": 6, "n": 5}, "k = 6 chosen grasps is more than the n = 5"),
+        ({**BODY, "support": "table"}, "unknown support mode 'table'"),
+        ({**BODY, "gamma": 1.0}, "is empty"),
+        ({**BODY, "n": 3, "k": 3}, "fewer than k = 3"),
+    ):
         r = api.post(f"/v1/jobs/{sim}/selection", json=body, timeout=120)
         assert r.status_code == 422 and message in r.json()["detail"], r.text
     assert api.post(f"/v1/jobs/{sim}/selection", json={**BODY, "robust_eps": -1}).status_code == 422
@@ -109,8 +111,7 @@ def test_errors(api, jobs, object_id):
     r = api.post(f"/v1/jobs/{filt}/selection", json=BODY)
     assert r.status_code == 422 and "not simulated" in r.json()["detail"]
     assert api.post(f"/v1/jobs/{sim}/selection", json=BODY, headers={"Authorization": ""}).status_code == 401
-    r = api.post("/v1/jobs", json={"object_id": object_id, "grid": {"step": 0.01, "so3_level": 1}, "chunk_size": 64,
-                                   "simulation": None})
+    r = api.post("/v1/jobs", json={"object_id": object_id, "grid": {"step": 0.01, "so3_level": 1}, "chunk_size": 64, "simulation": None})
     assert r.status_code == 201, r.text
     running = r.json()["job_id"]
     try:

@@ -12,9 +12,9 @@ import ray
 from graspgrid.catalog import resolve_object
 from graspgrid.errors import ChunkFileError, DeterministicError
 from graspgrid.grid import GridSpec
-from scheduler.store import ResultsStore
 from scheduler.jobs import register_object
 from scheduler.ledger import Ledger
+from scheduler.store import ResultsStore
 from tests.ray_helpers import TINY
 from workers import chunk_task
 from workers.chunk_task import process_chunk, run_chunk
@@ -60,8 +60,7 @@ def test_run_chunk_on_a_ycb_object(tmp_path, ycb_object):
     mug = ycb_object("025_mug")
     st = ResultsStore(tmp_path / "store")
     register_object(Ledger(":memory:"), st, mug)
-    m = run_chunk(st.uri, JOB, mug.object_id, GridSpec(step=0.02, so3_level=0, chunk_size=4096).to_dict(), None,
-                  False, 0)
+    m = run_chunk(st.uri, JOB, mug.object_id, GridSpec(step=0.02, so3_level=0, chunk_size=4096).to_dict(), None, False, 0)
     assert m["poses"] == 4096 and m["rows"] == m["counts"]["feasible"] > 0
 
 
@@ -78,8 +77,7 @@ def test_simulation_without_module_or_bad_spec_is_a_spec_error(store, box):
 @pytest.mark.cluster
 def test_ray_task_on_both_nodes(ray_cluster, store, box):
     grid = GridSpec(**TINY).to_dict()
-    refs = [process_chunk.options(max_retries=1).remote(store.uri, JOB, box.object_id, grid, None, False, k)
-            for k in range(8)]
+    refs = [process_chunk.options(max_retries=1).remote(store.uri, JOB, box.object_id, grid, None, False, k) for k in range(8)]
     ms = ray.get(refs, timeout=120)
     assert [m["chunk"] for m in ms] == list(range(8))
     assert len(store.list_chunk_files(JOB)) == 8
@@ -89,7 +87,8 @@ def test_ray_task_on_both_nodes(ray_cluster, store, box):
 @pytest.mark.cluster
 def test_deterministic_error_reaches_the_driver_typed(ray_cluster, store):
     ref = process_chunk.options(max_retries=2, retry_exceptions=[]).remote(
-        store.uri, JOB, "0123456789abcdef", GridSpec(**TINY).to_dict(), None, False, 0)
+        store.uri, JOB, "0123456789abcdef", GridSpec(**TINY).to_dict(), None, False, 0
+    )
     with pytest.raises(ray.exceptions.RayTaskError) as e:
         ray.get(ref, timeout=120)
     assert isinstance(e.value.cause, ChunkFileError)

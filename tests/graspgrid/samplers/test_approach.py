@@ -30,7 +30,7 @@ def test_approach_00_is_exactly_along_the_inward_normal(box, panda):
     base = p + s.z_base * R[:, :, 2]
     np.testing.assert_allclose(base, f["p"] + f["s"][:, None] * f["n"], atol=1e-12)
     assert f["s"].min() >= 0 and f["s"].max() <= s.finger_length
-    assert s.finger_length == pytest.approx(panda.fingertip_z - 0.0585)
+    assert s.finger_length == pytest.approx(panda.fingertip_z - panda.left_finger.lo[2])  # base of the finger part
 
 
 @pytest.mark.parametrize("alpha,beta", [(0.0, np.pi), (np.pi / 2, 0.0), (0.4, 0.3)])

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from graspgrid.filtering.exact import FeasibilityFilter
-from graspgrid.samplers import CONFIGURATIONS, make_sampler
 from graspgrid.filtering.prefilter import DELTA, CertifiedFilter, inscribed_balls
+from graspgrid.samplers import CONFIGURATIONS, make_sampler
 from graspgrid.transforms import quat_to_matrix
 
 

@@ -25,10 +25,17 @@ def test_unknown_names_before_values():
         sampler_params("gpd", {})
 
 
-@pytest.mark.parametrize("value, reason", [
-    ("pi*9**9**9", "power"), (True, "expected a number"), (None, "expected a number"), ([1], "expected a number"),
-    (math.nan, "not finite"), ("sobol", "not allowed"),
-])
+@pytest.mark.parametrize(
+    "value, reason",
+    [
+        ("pi*9**9**9", "power"),
+        (True, "expected a number"),
+        (None, "expected a number"),
+        ([1], "expected a number"),
+        (math.nan, "not finite"),
+        ("sobol", "not allowed"),
+    ],
+)
 def test_bad_numeric_values(value, reason):
     with pytest.raises(SpecError, match=rf"parameter 'alpha': .*{reason}"):
         parse_param("alpha", value)

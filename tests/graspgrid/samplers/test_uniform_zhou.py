@@ -23,7 +23,7 @@ def test_random_rotations_are_uniform():
 
 def test_uniform_positions_within_the_region(box, panda):
     s = make_sampler("uniform", box, panda, seed=0)
-    p, q, drawn = s.candidates(20000)
+    p, _q, drawn = s.candidates(20000)
     assert drawn == 20000 and 0 < len(p) < drawn  # provably-empty candidates are dropped
     assert np.all(p >= s.lo) and np.all(p <= s.hi)
     assert np.allclose(s.hi - s.lo, box.extents + 2 * 0.1195, atol=2e-4)

@@ -70,9 +70,7 @@ def test_phase_segments_continue_bitwise_like_one_rollout(box, sim_cache, box_gr
     gm = build_model(box, spec, cache_dir=sim_cache)
     m = gm.model
     states = gm.initial_states(T)
-    _, whole = mujoco.rollout.rollout(
-        m, mujoco.MjData(m), states, gm.controls[None], initial_warmstart=np.zeros((len(T), m.nv))
-    )
+    _, whole = mujoco.rollout.rollout(m, mujoco.MjData(m), states, gm.controls[None], initial_warmstart=np.zeros((len(T), m.nv)))
     for nthread in (1, 2):
         runner = EpisodeRunner(m, gm.controls, spec.phase_steps, nthread)
         try:
@@ -100,9 +98,7 @@ def test_phase_segments_continue_bitwise_like_one_rollout(box, sim_cache, box_gr
         for i in range(len(T)):
             s, parts = states[i : i + 1], []
             for a, b in runner.segments:
-                st, se = mujoco.rollout.rollout(
-                    m, mujoco.MjData(m), s, gm.controls[None, a:b], initial_warmstart=np.zeros((1, m.nv))
-                )
+                st, se = mujoco.rollout.rollout(m, mujoco.MjData(m), s, gm.controls[None, a:b], initial_warmstart=np.zeros((1, m.nv)))
                 parts.append(se[0])
                 s = st[:, -1]
             cold.append(np.concatenate(parts))

@@ -7,8 +7,8 @@ import pytest
 
 from graspgrid.simulation import GraspSimulator, SimulationSpec
 
-SHARED_H5 = Path(__file__).resolve().parents[4] / "shared" / "data" / "acronym" / (
-    "Table_99cf659ae2fe4b87b72437fd995483b_0.009700376721042367.h5"
+SHARED_H5 = (
+    Path(__file__).resolve().parents[4] / "shared" / "data" / "acronym" / ("Table_99cf659ae2fe4b87b72437fd995483b_0.009700376721042367.h5")
 )
 # bench/fidelity.py --n 200 with the default spec measured 0.785 (see the doc); the floor sits just under it.
 AGREEMENT_FLOOR = 0.77

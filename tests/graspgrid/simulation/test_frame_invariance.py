@@ -18,8 +18,8 @@ from graspgrid.transforms import quat_to_matrix
 
 from .conftest import BOX_ACROSS_5CM, TCP_Z, hand_pose, rot_y
 
-SHARED_H5 = Path(__file__).resolve().parents[4] / "shared" / "data" / "acronym" / (
-    "Table_99cf659ae2fe4b87b72437fd995483b_0.009700376721042367.h5"
+SHARED_H5 = (
+    Path(__file__).resolve().parents[4] / "shared" / "data" / "acronym" / ("Table_99cf659ae2fe4b87b72437fd995483b_0.009700376721042367.h5")
 )
 
 
@@ -31,9 +31,9 @@ def moved(mesh: trimesh.Trimesh, T: np.ndarray, M: np.ndarray, density=150.0):
     return obj, np.einsum("ij,njk->nik", M, T)
 
 
-def rigid(R=np.eye(3), t=(0, 0, 0)) -> np.ndarray:
+def rigid(R=None, t=(0, 0, 0)) -> np.ndarray:
     M = np.eye(4)
-    M[:3, :3], M[:3, 3] = R, t
+    M[:3, :3], M[:3, 3] = np.eye(3) if R is None else R, t
     return M
 
 

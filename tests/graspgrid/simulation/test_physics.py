@@ -4,22 +4,27 @@ import numpy as np
 import pytest
 
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome
-from graspgrid.gripper import franka_panda
+from graspgrid.gripper import get_gripper
 from graspgrid.simulation.rollout import GraspSimulator
 from graspgrid.simulation.spec import SimulationSpec
 
 from .conftest import BOX_ACROSS_5CM, FINGERTIP_Z, TCP_Z, hand_pose, rot_y
 
+# The poses here are constructed from the box Panda's faces (pads on the 5 cm faces, fingertips on an
+# edge), so the hand is the box Panda; the convex-part Panda is simulated in test_model / test_rollout.
+GRIPPER = "franka_panda_boxes"
+BOXES = get_gripper(GRIPPER)
+
 
 @pytest.fixture(scope="module")
 def box_sim(box, sim_cache):
-    with GraspSimulator(box, SimulationSpec(), cache_dir=sim_cache) as sim:
+    with GraspSimulator(box, SimulationSpec(gripper=GRIPPER), cache_dir=sim_cache) as sim:
         yield sim
 
 
 def test_box_centre_grasp_across_5cm_is_held_firmly(box, box_sim):
     T = np.stack([hand_pose(BOX_ACROSS_5CM, [0, dy, TCP_Z + dz]) for dy, dz in [(0, 0), (0.01, 0), (0, 0.005)]])
-    assert np.all(FeasibilityFilter(box, franka_panda()).classify_matrices(T) == Outcome.FEASIBLE)
+    assert np.all(FeasibilityFilter(box, BOXES).classify_matrices(T) == Outcome.FEASIBLE)
     r = box_sim.simulate(T)
     assert list(r.status) == ["ok"] * 3
     assert r.object_in_gripper.all()
@@ -34,7 +39,7 @@ def test_box_approached_across_its_10cm_side_is_not_feasible(box):
     """Closing across the 10 cm side: wider than the 8 cm opening, so the open fingers collide."""
     R = np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])  # the box's 10 cm z axis along the closing axis x
     T = np.stack([hand_pose(R, [0, 0, TCP_Z + dz]) for dz in (0.0, 0.01, 0.02, 0.03)])
-    assert np.all(FeasibilityFilter(box, franka_panda()).classify_matrices(T) == Outcome.COLLISION)
+    assert np.all(FeasibilityFilter(box, BOXES).classify_matrices(T) == Outcome.COLLISION)
 
 
 def test_fingertips_catching_only_an_edge_mostly_lose_the_box_while_shaking(box, box_sim):
@@ -48,7 +53,7 @@ def test_fingertips_catching_only_an_edge_mostly_lose_the_box_while_shaking(box,
     # wedge apex 2..10 mm short of the fingertips; the box's widest section lies beyond them
     zs = [FINGERTIP_Z + half_diag - depth for depth in (0.026, 0.022, 0.018, 0.014, 0.010, 0.006)]
     T = np.stack([hand_pose(R, [0, 0, z]) for z in zs])
-    assert np.all(FeasibilityFilter(box, franka_panda()).classify_matrices(T) == Outcome.FEASIBLE)
+    assert np.all(FeasibilityFilter(box, BOXES).classify_matrices(T) == Outcome.FEASIBLE)
     r = box_sim.simulate(T)
     assert np.all(r.status == "ok")
     lost = ~r.object_in_gripper
@@ -71,8 +76,8 @@ def test_fingers_on_a_thin_cup_rim_do_not_pass_through_the_wall(cup, sim_cache):
             c = np.array([0, 0, FINGERTIP_Z - depth]) - Rh @ (Rz @ np.array([0.0375, 0, 0.04]))
             Ts.append(hand_pose(Rh, c))
     Ts = np.stack(Ts)
-    assert np.all(FeasibilityFilter(cup, franka_panda()).classify_matrices(Ts) == Outcome.FEASIBLE)
-    with GraspSimulator(cup, SimulationSpec(), cache_dir=sim_cache) as sim:
+    assert np.all(FeasibilityFilter(cup, BOXES).classify_matrices(Ts) == Outcome.FEASIBLE)
+    with GraspSimulator(cup, SimulationSpec(gripper=GRIPPER), cache_dir=sim_cache) as sim:
         assert len(sim.gm.decomposition) > 4
         r = sim.simulate(Ts)
     assert np.all(r.status == "ok")
@@ -84,7 +89,7 @@ def test_fingers_on_a_thin_cup_rim_do_not_pass_through_the_wall(cup, sim_cache):
 
 def test_mujoco_default_softness_would_pass_through_the_wall(cup, sim_cache):
     """The counter-check: with MuJoCo's default solref/solimp and no finger inertia, the fingers sink through."""
-    soft = SimulationSpec(solref_timeconst=0.02, solimp_dmin=0.9, solimp_dmax=0.95, finger_armature=0.0)
+    soft = SimulationSpec(solref_timeconst=0.02, solimp_dmin=0.9, solimp_dmax=0.95, finger_armature=0.0, gripper=GRIPPER)
     R = np.diag([-1.0, 1, -1])
     T = hand_pose(R, np.array([0, 0, FINGERTIP_Z - 0.01]) - R @ np.array([0.0375, 0, 0.04]))
     with GraspSimulator(cup, soft, cache_dir=sim_cache) as sim:
@@ -96,7 +101,7 @@ def test_motion_integrals_separate_firm_from_slipping(box, box_sim, sim_cache):
     T = hand_pose(BOX_ACROSS_5CM, [0, 0, TCP_Z])[None]
     firm = box_sim.simulate(T)
     # the same grasp with slippery pads and a feeble squeeze: the shakes drag the box out
-    slippery = SimulationSpec(friction=0.05, grasp_force=0.5)
+    slippery = SimulationSpec(friction=0.05, grasp_force=0.5, gripper=GRIPPER)
     with GraspSimulator(box, slippery, cache_dir=sim_cache) as sim:
         slip = sim.simulate(T)
     assert firm.object_in_gripper[0]

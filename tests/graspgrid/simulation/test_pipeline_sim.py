@@ -1,6 +1,5 @@
 """ChunkProcessor's optional simulation step and filling the simulation columns of filter-only chunk files."""
 
-import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -82,6 +81,5 @@ def test_fill_rejects_a_chunk_of_another_object(box, cup, sim_cache, tmp_path):
     from graspgrid.errors import ChunkFileError
 
     s = ChunkProcessor(box, GRID).process(0, tmp_path)
-    with GraspSimulator(box, SimulationSpec(), cache_dir=sim_cache) as sim:
-        with pytest.raises(ChunkFileError):
-            simulate_chunk_file(s.path, cup, sim)
+    with GraspSimulator(box, SimulationSpec(), cache_dir=sim_cache) as sim, pytest.raises(ChunkFileError):
+        simulate_chunk_file(s.path, cup, sim)

@@ -132,9 +132,8 @@ def test_non_finite_poses_are_rejected(box, sim_cache):
 
     bad = np.eye(4)[None].copy()
     bad[0, 0, 3] = np.nan
-    with GraspSimulator(box, SimulationSpec(), cache_dir=sim_cache) as sim:
-        with pytest.raises(SpecError):
-            sim.simulate(bad)
+    with GraspSimulator(box, SimulationSpec(), cache_dir=sim_cache) as sim, pytest.raises(SpecError):
+        sim.simulate(bad)
 
 
 def test_choke_point_raises_on_huge_values():
