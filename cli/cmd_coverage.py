@@ -29,10 +29,8 @@ OMEGA_HELP = (
 )
 
 
-def register(sub) -> None:
-    p = sub.add_parser("coverage", help="coverage and precision of a sample set against a reference dataset")
-    p.add_argument("--reference", type=Path, required=True, help="reference dataset: results directory or chunk file")
-    p.add_argument("--samples", type=Path, required=True, help="samples: .npy (N,4,4) or .parquet pose table")
+def add_metric_args(p, *, eps_default: str) -> None:
+    """The ρ arguments coverage and evaluate share: --eps (cov1 radii), --omega, --robust-eps, --gamma."""
     p.add_argument(
         "--eps",
         nargs="+",
@@ -40,11 +38,18 @@ def register(sub) -> None:
         default=None,
         metavar="E",
         help="cov1 radii: rad, or '<x>mm' / '<x>deg' (the ρ of x mm under --omega); repeatable, or "
-        "several after one --eps; default 5mm 10mm 20mm",
+        f"several after one --eps; default {eps_default}",
     )
     p.add_argument("--omega", default="paper", help=OMEGA_HELP)
     p.add_argument("--robust-eps", default=None, metavar="E", help="also report robust coverage with this robustness ε")
     p.add_argument("--gamma", type=float, default=0.5, help="robustness threshold γ of the robust set (default 0.5)")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("coverage", help="coverage and precision of a sample set against a reference dataset")
+    p.add_argument("--reference", type=Path, required=True, help="reference dataset: results directory or chunk file")
+    p.add_argument("--samples", type=Path, required=True, help="samples: .npy (N,4,4) or .parquet pose table")
+    add_metric_args(p, eps_default=" ".join(DEFAULT_EPS))
     p.add_argument("--workers", type=int, default=-1, help="KD-tree query threads (-1: all cores)")
     p.set_defaults(func=run)
 

@@ -22,7 +22,7 @@ from graspgrid.evaluation import sampler_label
 from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
 from graspgrid.metrics import omega_value, to_mm_deg
 
-from .cmd_coverage import OMEGA_HELP, parse_eps
+from .cmd_coverage import add_metric_args, parse_eps
 from .cmd_run import DEFAULT_OUT
 from .cmd_sample import add_sampler_args, parse_params
 from .common import print_json
@@ -36,18 +36,7 @@ def register(sub) -> None:
     p.add_argument("--n", type=int, required=True, help="budget: feasible samples to draw")
     p.add_argument("--chunk-samples", type=int, default=1000, help="feasible samples per chunk / Ray task (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="random seed; chunk k draws from stream (seed, k)")
-    p.add_argument(
-        "--eps",
-        nargs="+",
-        action="extend",
-        default=None,
-        metavar="E",
-        help="cov1 radii: rad, or '<x>mm' / '<x>deg' (the ρ of x mm under --omega); default 1x and 2x the "
-        "reference's resolution, omega*step + (60°/2^L)/2",
-    )
-    p.add_argument("--omega", default="paper", help=OMEGA_HELP)
-    p.add_argument("--robust-eps", default=None, metavar="E", help="also compute robust coverage with this robustness ε")
-    p.add_argument("--gamma", type=float, default=0.5, help="robust set threshold γ (default 0.5)")
+    add_metric_args(p, eps_default="1x and 2x the reference's resolution, omega*step + (60°/2^L)/2")
     p.add_argument("--missed", type=int, default=20, help="list this many farthest reference grasps (default 20)")
     p.add_argument("--no-simulate", action="store_true", help="do not simulate the samples (no precision)")
     p.add_argument("--gripper", default="franka_panda", help="gripper of the samples: the reference's (default franka_panda)")

@@ -152,6 +152,24 @@ class ControllerProcess:
         return httpx.Client(base_url=self.url, headers=headers, timeout=60)
 
 
+def submit_and_finish(api, body: dict, timeout: float = 300) -> dict:
+    """POST ``body`` to /v1/jobs on a test controller (an httpx client), poll until the job ends; its status.
+
+    Fails the test unless the job succeeded.
+    """
+    r = api.post("/v1/jobs", json=body)
+    assert r.status_code == 201, r.text
+    job_id = r.json()["job_id"]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        j = api.get(f"/v1/jobs/{job_id}").json()
+        if j["state"] not in ("queued", "running"):
+            assert j["state"] == "succeeded", j
+            return j
+        time.sleep(0.3)
+    raise TimeoutError(job_id)
+
+
 class MotoServer:
     """moto's S3-compatible server on 127.0.0.1 (a real HTTP server), stopped by PID."""
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import io
 import json
-import time
 
 import h5py
 import numpy as np
@@ -14,7 +13,7 @@ import pytest
 import trimesh
 
 from graspgrid.simulation.spec import SimulationSpec
-from tests.ray_helpers import ControllerProcess
+from tests.ray_helpers import ControllerProcess, submit_and_finish
 
 pytestmark = pytest.mark.cluster
 GRID = {"step": 0.03, "so3_level": 0}  # builtin box: a few hundred feasible poses
@@ -41,18 +40,8 @@ def object_id(api):
     return r.json()["object_id"]
 
 
-def _finished(api, object_id, simulation, chunk_size=1024, timeout=300):
-    r = api.post("/v1/jobs", json={"object_id": object_id, "grid": GRID, "chunk_size": chunk_size, "simulation": simulation})
-    assert r.status_code == 201, r.text
-    job_id = r.json()["job_id"]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        j = api.get(f"/v1/jobs/{job_id}").json()
-        if j["state"] not in ("queued", "running"):
-            assert j["state"] == "succeeded", j
-            return j
-        time.sleep(0.3)
-    raise TimeoutError(job_id)
+def _finished(api, object_id, simulation, chunk_size=1024):
+    return submit_and_finish(api, {"object_id": object_id, "grid": GRID, "chunk_size": chunk_size, "simulation": simulation})
 
 
 @pytest.fixture(scope="module")

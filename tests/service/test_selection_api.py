@@ -5,7 +5,6 @@ as the in-process selection) and the files read back; 404 / 409 / 422 / 401."""
 from __future__ import annotations
 
 import io
-import time
 
 import h5py
 import numpy as np
@@ -18,7 +17,7 @@ from graspgrid.metrics import rho_matrix
 from graspgrid.selection import plane_collisions, stable_pose
 from graspgrid.simulation.spec import SimulationSpec
 from graspgrid.transforms import poses_to_matrices
-from tests.ray_helpers import ControllerProcess
+from tests.ray_helpers import ControllerProcess, submit_and_finish
 
 pytestmark = pytest.mark.cluster
 GRID = {"step": 0.02, "so3_level": 0}  # builtin-size box: ~180 successful grasps
@@ -47,18 +46,9 @@ def object_id(api):
     return r.json()["object_id"]
 
 
-def _finished(api, object_id, simulation, timeout=300):
-    r = api.post("/v1/jobs", json={"object_id": object_id, "grid": GRID, "chunk_size": 4096, "simulation": simulation})
-    assert r.status_code == 201, r.text
-    job_id = r.json()["job_id"]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        j = api.get(f"/v1/jobs/{job_id}").json()
-        if j["state"] not in ("queued", "running"):
-            assert j["state"] == "succeeded", j
-            return job_id
-        time.sleep(0.3)
-    raise TimeoutError(job_id)
+def _finished(api, object_id, simulation):
+    body = {"object_id": object_id, "grid": GRID, "chunk_size": 4096, "simulation": simulation}
+    return submit_and_finish(api, body)["job_id"]
 
 
 @pytest.fixture(scope="module")
