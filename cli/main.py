@@ -17,6 +17,7 @@ from . import (
     cmd_export,
     cmd_filter,
     cmd_grid,
+    cmd_gripper,
     cmd_run,
     cmd_sample,
     cmd_select,
@@ -37,6 +38,7 @@ COMMANDS = [
     cmd_export,
     cmd_view,
     cmd_select,
+    cmd_gripper,
 ]
 
 
