@@ -324,6 +324,9 @@ class GripperDescription:
     closing_speed: float = 0.0  # [m/s] of each pad when closing; 0 = not stated (the simulation spec decides)
     swept_region: Box | None = None  # linkage fingers: the bounding box of the pads along their path
     pad_path: tuple[tuple[float, float, float], ...] = ()  # linkage fingers: left pad centre, open -> closed [m]
+    # linkage fingers: the MJCF text of the linkage (bodies, joints, tendon, equality constraints, no geometry) that
+    # the simulation puts the convex parts on (gripper file ``simulation: {model: mjcf}``); not part of the hash
+    simulation_mjcf: str = field(default="", compare=False, repr=False)
 
     # ----------------------------------------------------------------- derived
 
@@ -373,6 +376,7 @@ class GripperDescription:
     def to_dict(self) -> dict:
         d = asdict(self)
         d.pop("notes")
+        d.pop("simulation_mjcf")
         return d
 
     def content_hash(self) -> str:
@@ -428,7 +432,7 @@ GRIPPERS = {
 
 
 class LinkageSimulationUnsupported(SpecError):
-    """The simulation cannot model this gripper's linkage fingers yet."""
+    """The simulation cannot model this gripper's linkage fingers: its description carries no linkage MJCF."""
 
 
 def get_gripper(name: str) -> GripperDescription:

@@ -4,6 +4,7 @@
 
 * ``franka_panda.yaml`` — the three convex parts (palm, two fingers) of ACRONYM's
   ``franka_gripper_collision_mesh.stl`` (already in the ACRONYM hand frame, fingers open).
+* ``robotiq_2f85_linkage.xml`` — the 2F-85's linkage for the simulation (:func:`robotiq_linkage_mjcf`).
 * ``umi_gripper.yaml`` / ``robotiq_2f85.yaml`` — mujoco_menagerie's MJCF compiled by MuJoCo at
   the open pose (all joints 0); every collision geom becomes the convex hull of its vertices
   there, grouped by the finger it moves with. The 2F-85's pad path comes from closing the
@@ -238,8 +239,62 @@ def robotiq(data: Path, out: Path) -> None:
             "grasp_force": 235.0,
             "closing_speed": 0.15,
             "masses": {"hand": 0.777441, "finger": 0.0595},
+            "simulation": {"model": "mjcf", "mjcf": "robotiq_2f85_linkage.xml"},
         },
     )
+    robotiq_linkage_mjcf(data, out)
+
+
+def _swap_side(name: str) -> str:
+    """menagerie's right_* sits at +x, graspgrid's left finger: swap the side prefixes."""
+    for a, b in (("right_", "left_"), ("left_", "right_")):
+        if name.startswith(a):
+            return b + name[len(a) :]
+    return name
+
+
+def robotiq_linkage_mjcf(data: Path, out: Path) -> None:
+    """``robotiq_2f85_linkage.xml``: menagerie's 2f85.xml without geometry, sides named as graspgrid's.
+
+    Kept: bodies, inertials, joints (and their defaults), the tendon, the equality constraints and the
+    contact exclusions; dropped: meshes, materials, geoms, sites and the
+    visual-only silicone pad bodies. The actuator is kept to name the drive's transmission (the simulation
+    replaces it by force motors on it). The collision geometry comes from the gripper file's convex parts,
+    put on the bodies of the same names.
+    """
+    import xml.etree.ElementTree as ET
+
+    src = data / "grippers" / "robotiq_2f85" / "2f85.xml"
+    root = ET.parse(src).getroot()
+    for tag in ("asset", "option"):
+        for el in root.findall(tag):
+            root.remove(el)
+    root.find("compiler").attrib.pop("meshdir", None)  # type: ignore[union-attr]
+    parents = {c: p for p in root.iter() for c in p}
+    for el in list(root.iter()):
+        if el.tag in ("geom", "site", "mesh") or (el.tag == "body" and el.get("name", "").endswith("silicone_pad")):
+            parents[el].remove(el)
+    for el in list(root.iter("default")):
+        if el.get("class") in ("visual", "collision"):
+            parents[el].remove(el)
+    for el in root.iter():
+        for key in ("name", "body1", "body2", "joint", "joint1", "joint2", "tendon"):
+            if key in el.attrib:
+                el.set(key, _swap_side(el.get(key, "")))
+    # the pad-carrying member (follower) is named after the gripper file's finger part it carries
+    for el in root.iter():
+        for key in ("name", "body1", "body2"):
+            if el.get(key, "").endswith("_follower"):
+                el.set(key, el.get(key, "").replace("_follower", "_finger"))
+    ET.indent(root)
+    text = ET.tostring(root, encoding="unicode")
+    header = (
+        "<!-- Robotiq 2F-85 linkage (bodies, inertials, joints, tendon, equality constraints, the actuator's transmission) from "
+        "google-deepmind/mujoco_menagerie robotiq_2f85/2f85.xml @04674c8d0a4e12e33980a9e47fb604adc281fcc8 "
+        "(BSD-2-Clause, ROS-Industrial), without geometry; menagerie's right_* bodies (+x) are named left_* here, "
+        "its *_follower bodies *_finger. Written by graspgrid.grippers.convert. -->\n"
+    )
+    (out / "robotiq_2f85_linkage.xml").write_text(header + text + "\n")
 
 
 def main(argv=None) -> int:

@@ -2748,3 +2748,4 @@ max_opening: 0.0854
 grasp_force: 235.0
 closing_speed: 0.15
 masses: {hand: 0.777441, finger: 0.0595}
+simulation: {model: mjcf, mjcf: robotiq_2f85_linkage.xml}

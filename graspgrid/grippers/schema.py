@@ -23,7 +23,9 @@ A gripper file describes one parallel-jaw gripper in its *open* pose::
     grasp_force: 70                  # [N]
     closing_speed: 0.05              # [m/s], optional
     masses: {hand: 0.73, finger: 0.015}   # [kg]
-    simulation: {model: generated}   # or {model: mjcf, mjcf: gripper.xml}
+    simulation: {model: generated}   # or {model: mjcf, mjcf: linkage.xml}: linkage fingers' bodies, joints,
+                                     # tendon and equality constraints (no geometry; the parts go on the
+                                     # MJCF bodies of their names), written in the hand frame
 
 Unknown keys are errors. Every check that fails raises :class:`~graspgrid.errors.SpecError`
 naming the field: fingers that overlap when open, a zero or negative opening, a mesh part
@@ -277,6 +279,7 @@ def build_description(f: GripperFile, base_dir: Path | None = None, meshes: dict
         swept = Box.from_bounds("closing_region", tuple(lo), tuple(hi))
         travel = float(abs(shift[-1, 0]))
         path = tuple((float(x), float(y), float(z)) for x, y, z in centres)
+    mjcf = _simulation_mjcf(f, base_dir, meshes)
     return GripperDescription(
         name=f.name,
         palm=palm,
@@ -295,4 +298,35 @@ def build_description(f: GripperFile, base_dir: Path | None = None, meshes: dict
         closing_speed=float(f.closing_speed or 0.0),
         swept_region=swept,
         pad_path=path,
+        simulation_mjcf=mjcf,
     )
+
+
+MAX_MJCF_BYTES = 1_000_000
+
+
+def _simulation_mjcf(f: GripperFile, base_dir: Path | None, meshes: dict[str, bytes] | None) -> str:
+    """The text of the linkage MJCF that ``simulation.mjcf`` names ('' for a generated model)."""
+    sim = f.simulation
+    if sim.model == "generated":
+        if sim.mjcf is not None:
+            raise SpecError("gripper file: simulation.mjcf: given with model 'generated' (use model: mjcf)")
+        return ""
+    if not isinstance(f.kinematics, LinkageSpec):
+        raise SpecError("gripper file: simulation.model: an MJCF model is for linkage fingers (prismatic ones are generated)")
+    name = sim.mjcf or ""
+    if not name:
+        raise SpecError("gripper file: simulation.mjcf: model 'mjcf' needs the MJCF file's name")
+    if meshes is not None and name in meshes:
+        data = meshes[name]
+    else:
+        path = None if base_dir is None else (base_dir / name).resolve()
+        if path is None or not path.is_file():
+            raise SpecError(f"gripper file: simulation.mjcf: no MJCF file {name!r}")
+        data = path.read_bytes()
+    if len(data) > MAX_MJCF_BYTES:
+        raise SpecError(f"gripper file: simulation.mjcf: larger than {MAX_MJCF_BYTES} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SpecError("gripper file: simulation.mjcf: not UTF-8 text") from None

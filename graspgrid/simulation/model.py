@@ -59,15 +59,37 @@ import mujoco
 import numpy as np
 
 from ..errors import MeshError
-from ..gripper import ConvexPart, GripperDescription, LinkageSimulationUnsupported, Part, get_gripper
+from ..gripper import ConvexPart, GripperDescription, Part, get_gripper
 from ..objects import GraspObject
 from ..transforms import matrix_to_quat
 from .decomposition import Decomposition, decompose
 from .spec import SimulationSpec
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
-SENSOR_LAYOUT = {"clock": (0, 1), "pos": (1, 4), "quat": (4, 8), "fingers": (8, 10), "touch": (10, 12)}
-NSENSOR = 12
+SENSOR_LAYOUT = {"clock": (0, 1), "pos": (1, 4), "quat": (4, 8), "fingers": (8, 10), "touch": (10, 12), "pads": (12, 18)}
+NSENSOR = 18
+
+
+@dataclass(frozen=True)
+class PadOpening:
+    """The distance between the pads from the pad sensors (linkage hands, whose joints are not the opening).
+
+    left_x0, right_x0 : the pad geoms' x in the hand frame when open [m]. max_opening : [m].
+    closed : the opening [m] at or below which the pads count as closed on nothing (no object between them).
+    """
+
+    left_x0: float
+    right_x0: float
+    max_opening: float
+    closed: float
+
+    def opening(self, row: np.ndarray) -> float:
+        """The opening [m] in one sensor row: the open distance less both pads' travel along x."""
+        pads = row[slice(*SENSOR_LAYOUT["pads"])]
+        return float(self.max_opening - ((self.left_x0 - pads[0]) + (pads[3] - self.right_x0)))
+
+
+MIN_CLOSED_GAP = 0.0005  # m: pads closer than this (or than the described fully closed opening) hold nothing between them
 
 
 @dataclass
@@ -96,6 +118,14 @@ class GraspModel:
         jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object")
         self.object_state_slice = slice(1 + int(m.jnt_qposadr[jid]), 1 + int(m.jnt_qposadr[jid]) + 7)
         self._controls = _controls(self.spec, m)
+        self.pad_opening: PadOpening | None = None
+        if self.gripper.kinematics != "prismatic":
+            mujoco.mj_setState(m, d, self.base_state, STATE_SPEC)
+            mujoco.mj_forward(m, d)
+            g = self.gripper
+            closed = max(g.max_opening - 2 * g.finger_travel, MIN_CLOSED_GAP)
+            pads = d.sensordata[slice(*SENSOR_LAYOUT["pads"])]
+            self.pad_opening = PadOpening(float(pads[0]), float(pads[3]), g.max_opening, closed)
 
     def initial_states(self, hand_poses: np.ndarray) -> np.ndarray:
         """(N, nstate) initial states for (N,4,4) hand poses in the object frame [m]."""
@@ -131,11 +161,6 @@ def build_model(
     """Compile the gripper-and-object model of ``obj`` (decomposing it if needed)."""
     spec = spec or SimulationSpec()
     gripper = get_gripper(spec.gripper)
-    if gripper.kinematics != "prismatic":
-        raise LinkageSimulationUnsupported(
-            f"gripper {gripper.name!r}: linkage simulation not supported yet (its filter and grid work; "
-            "simulate a prismatic gripper such as franka_panda or umi_gripper)"
-        )
     dec = decomposition or decompose(obj.mesh, spec.decomposition, cache_dir=cache_dir)
     xml = model_xml(obj, spec, gripper, dec)
     try:
@@ -200,38 +225,43 @@ def _object_inertial(obj: GraspObject, density: float) -> str:
     )
 
 
-def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescription, dec: Decomposition) -> str:
-    """The MJCF text of the model (see the module docstring)."""
-    tc, dr = spec.solref_timeconst, spec.solref_dampratio
-    solref = _f(tc, dr)
-    solimp = _f(spec.solimp_dmin, spec.solimp_dmax, spec.solimp_width, 0.5, 2)
+@dataclass
+class _Hand:
+    """The gripper's part of the MJCF (fragments) and the effective inertias of the hand drives."""
+
+    assets: list[str]
+    defaults: str
+    inertial: str  # the hand body's own inertial
+    body: str  # geoms and finger bodies inside the hand body
+    sections: str  # tendon / equality / contact sections
+    motors: str
+    finger_joints: tuple[str, str]
+    touch: tuple[str, str]  # contact sensor attributes naming each finger
+    m_lin: float  # [kg] along the approach axis
+    I_ang: float  # [kg m^2] about the closing axis through the TCP
+
+
+def _pad_geom(gripper: GripperDescription, side: str) -> str:
+    """The pad of ``side`` as its own geom: visual and sensing only (it never collides; module docstring)."""
+    pad = gripper.pad(side)
+    return f'<geom name="{side}_pad" type="box" pos="{_f(*pad.center)}" size="{_f(*pad.half_extents)}" class="pad"/>'
+
+
+def _prismatic_hand(spec: SimulationSpec, gripper: GripperDescription, solref: str, solimp: str) -> _Hand:
+    """Palm body with two slide-jointed fingers coupled by an equality, each pushed by a motor."""
     damping = spec.grasp_force / spec.closing_speed
     palm_lo = np.min([b.lo for b in gripper.palm], axis=0)
     palm_hi = np.max([b.hi for b in gripper.palm], axis=0)
     palm_c = (palm_lo + palm_hi) / 2
     hand_I = _box_inertia(gripper.hand_mass, (palm_hi - palm_lo) / 2)
-    # Effective inertias of the hand drives, for the servo gains.
     fing_half = np.asarray(gripper.left_finger.half_extents)
     m_lin = spec.hand_armature_linear + gripper.hand_mass + 2 * gripper.finger_mass
     tcp = gripper.tcp_z
     r_palm = palm_c[1] ** 2 + (palm_c[2] - tcp) ** 2
     r_fing = gripper.left_finger.center[1] ** 2 + (gripper.left_finger.center[2] - tcp) ** 2
     I_ang = spec.hand_armature_angular + hand_I[0] + gripper.hand_mass * r_palm + 2 * gripper.finger_mass * r_fing
-    w = 2 * math.pi * spec.hand_servo_frequency
-    kp_lin, kv_lin = m_lin * w * w, 2 * m_lin * w
-    kp_ang, kv_ang = I_ang * w * w, 2 * I_ang * w
     travel = gripper.finger_travel
-
-    meshes, geoms = [], []
     part_assets, palm_list, finger_geoms = _hand_geoms(gripper)
-    meshes.extend(part_assets)
-    com = np.asarray(obj.mass_properties.center_of_mass, np.float64)
-    for i, (v, f) in enumerate(dec.hulls):
-        meshes.append(
-            f'<mesh name="hull{i}" inertia="convex" vertex="{_f(*(v - com).ravel())}" face="{" ".join(str(int(x)) for x in f.ravel())}"/>'
-        )
-        geoms.append(f'<geom name="object_hull{i}" type="mesh" mesh="hull{i}" class="object"/>')
-
     fingers = []
     for side, box, axis in (("left", gripper.left_finger, -1.0), ("right", gripper.right_finger, 1.0)):
         fI = _box_inertia(gripper.finger_mass, fing_half)
@@ -242,12 +272,72 @@ def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescriptio
         <joint name="{side}" type="slide" axis="{_f(axis, 0, 0)}" range="0 {travel!r}" limited="true"
                damping="{damping!r}" armature="{spec.finger_armature!r}"
                solreflimit="{solref}" solimplimit="{solimp}"/>
-        {(chr(10) + "        ").join(finger_geoms[side])}
+        {(chr(10) + "        ").join([*finger_geoms[side], _pad_geom(gripper, side)])}
       </body>"""
         )
-
     palm_geoms = "\n      ".join(palm_list)
+    return _Hand(
+        assets=part_assets,
+        defaults="",
+        inertial=f'<inertial pos="{_f(*palm_c)}" mass="{gripper.hand_mass!r}" diaginertia="{_f(*hand_I)}"/>',
+        body=f"{palm_geoms}\n      {''.join(fingers)}",
+        sections=f"""<equality>
+    <joint joint1="right" joint2="left" polycoef="0 1 0 0 0" solref="{solref}" solimp="{solimp}"/>
+  </equality>""",
+        motors=f"""<motor name="left_motor" joint="left" gear="{spec.grasp_force!r}" ctrlrange="0 1"/>
+    <motor name="right_motor" joint="right" gear="{spec.grasp_force!r}" ctrlrange="0 1"/>""",
+        finger_joints=("left", "right"),
+        touch=('body2="left_finger"', 'body2="right_finger"'),
+        m_lin=m_lin,
+        I_ang=I_ang,
+    )
+
+
+def _linkage_hand_parts(spec: SimulationSpec, gripper: GripperDescription) -> _Hand:
+    """The gripper's own linkage (:mod:`~graspgrid.simulation.linkage`) inside a massless hand body."""
+    from .linkage import linkage_hand
+
+    lk = linkage_hand(gripper, spec)
+    return _Hand(
+        assets=lk.assets,
+        defaults=lk.defaults,
+        # the linkage's bodies carry every mass; the hand body only holds the drive joints (a token inertia)
+        inertial='<inertial pos="0 0 0" mass="1e-6" diaginertia="1e-12 1e-12 1e-12"/>',
+        body=lk.bodies,
+        sections=lk.sections,
+        motors=lk.motors,
+        finger_joints=lk.finger_joints,
+        touch=(f'subtree2="{lk.touch_subtrees[0]}"', f'subtree2="{lk.touch_subtrees[1]}"'),
+        m_lin=spec.hand_armature_linear + lk.mass,
+        I_ang=spec.hand_armature_angular + lk.inertia_x,
+    )
+
+
+def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescription, dec: Decomposition) -> str:
+    """The MJCF text of the model (see the module docstring)."""
+    tc, dr = spec.solref_timeconst, spec.solref_dampratio
+    solref = _f(tc, dr)
+    solimp = _f(spec.solimp_dmin, spec.solimp_dmax, spec.solimp_width, 0.5, 2)
+    if gripper.kinematics == "prismatic":
+        hand = _prismatic_hand(spec, gripper, solref, solimp)
+    else:
+        hand = _linkage_hand_parts(spec, gripper)
+    # Effective inertias of the hand drives, for the servo gains.
+    w = 2 * math.pi * spec.hand_servo_frequency
+    kp_lin, kv_lin = hand.m_lin * w * w, 2 * hand.m_lin * w
+    kp_ang, kv_ang = hand.I_ang * w * w, 2 * hand.I_ang * w
+    tcp = gripper.tcp_z
+
+    meshes, geoms = list(hand.assets), []
+    com = np.asarray(obj.mass_properties.center_of_mass, np.float64)
+    for i, (v, f) in enumerate(dec.hulls):
+        meshes.append(
+            f'<mesh name="hull{i}" inertia="convex" vertex="{_f(*(v - com).ravel())}" face="{" ".join(str(int(x)) for x in f.ravel())}"/>'
+        )
+        geoms.append(f'<geom name="object_hull{i}" type="mesh" mesh="hull{i}" class="object"/>')
+
     fr = spec.friction
+    lj, rj = hand.finger_joints
     return f"""<mujoco model="graspgrid_{gripper.name}_{obj.object_id}">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
   <option timestep="{spec.timestep!r}" gravity="0 0 0" integrator="implicitfast" cone="{spec.cone}">
@@ -258,17 +348,18 @@ def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescriptio
     <geom friction="{fr!r} {spec.torsional_friction!r} {spec.rolling_friction!r}" condim="{spec.condim}" solref="{solref}" solimp="{solimp}"/>
     <default class="hand"><geom contype="1" conaffinity="2"/></default>
     <default class="object"><geom contype="2" conaffinity="1"/></default>
+    <default class="pad"><geom contype="0" conaffinity="0" group="4" rgba="0.9 0.45 0.1 0.5"/></default>
+    {hand.defaults}
   </default>
   <asset>
     {chr(10).join("    " + m for m in meshes).strip()}
   </asset>
   <worldbody>
     <body name="hand">
-      <inertial pos="{_f(*palm_c)}" mass="{gripper.hand_mass!r}" diaginertia="{_f(*hand_I)}"/>
+      {hand.inertial}
       <joint name="hand_z" type="slide" axis="0 0 1" armature="{spec.hand_armature_linear!r}"/>
       <joint name="hand_rx" type="hinge" axis="1 0 0" pos="0 0 {tcp!r}" armature="{spec.hand_armature_angular!r}"/>
-      {palm_geoms}
-      {"".join(fingers)}
+      {hand.body}
     </body>
     <body name="object">
       <freejoint name="object"/>
@@ -276,12 +367,9 @@ def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescriptio
       {chr(10).join("      " + g for g in geoms).strip()}
     </body>
   </worldbody>
-  <equality>
-    <joint joint1="right" joint2="left" polycoef="0 1 0 0 0" solref="{solref}" solimp="{solimp}"/>
-  </equality>
+  {hand.sections}
   <actuator>
-    <motor name="left_motor" joint="left" gear="{spec.grasp_force!r}" ctrlrange="0 1"/>
-    <motor name="right_motor" joint="right" gear="{spec.grasp_force!r}" ctrlrange="0 1"/>
+    {hand.motors}
     <general name="hand_z_servo" joint="hand_z" gainprm="{_f(kp_lin)}" biastype="affine" biasprm="{_f(0, -kp_lin, -kv_lin)}"/>
     <general name="hand_rx_servo" joint="hand_rx" gainprm="{_f(kp_ang)}" biastype="affine" biasprm="{_f(0, -kp_ang, -kv_ang)}"/>
   </actuator>
@@ -289,10 +377,12 @@ def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescriptio
     <clock name="clock"/>
     <framepos name="object_pos" objtype="body" objname="object" reftype="xbody" refname="hand"/>
     <framequat name="object_quat" objtype="body" objname="object" reftype="xbody" refname="hand"/>
-    <jointpos name="left_q" joint="left"/>
-    <jointpos name="right_q" joint="right"/>
-    <contact name="touch_left" body1="object" body2="left_finger" data="found" num="1"/>
-    <contact name="touch_right" body1="object" body2="right_finger" data="found" num="1"/>
+    <jointpos name="left_q" joint="{lj}"/>
+    <jointpos name="right_q" joint="{rj}"/>
+    <contact name="touch_left" body1="object" {hand.touch[0]} data="found" num="1"/>
+    <contact name="touch_right" body1="object" {hand.touch[1]} data="found" num="1"/>
+    <framepos name="left_pad_pos" objtype="geom" objname="left_pad" reftype="xbody" refname="hand"/>
+    <framepos name="right_pad_pos" objtype="geom" objname="right_pad" reftype="xbody" refname="hand"/>
   </sensor>
 </mujoco>
 """

@@ -37,14 +37,18 @@ numbers null, the error message as its reason); one bad grasp never fails a chun
 
 Labels (per grasp; ACRONYM's field names)
 ------------------------------------------
-object_in_gripper : the object touches both fingers at the end of the episode.
+object_in_gripper : the object touches both fingers at the end of the episode; for a linkage hand
+    (whose members other than the pads can touch it) it also keeps the pads apart: their opening
+    at the end, from the pad geoms' positions, is above the fully closed one (:class:`~graspgrid.
+    simulation.model.PadOpening`), so an object held behind pads that closed on each other is not in it.
 object_motion_during_closing_linear / _angular : ∫|v| dt [m] and ∫|ω| dt [rad] of the
     object's centre of mass / orientation relative to the hand during closing,
     computed as sums of per-step displacements and rotation angles.
 object_motion_during_shaking_linear / _angular : the same over the shaking steps of the
     episode (over the linear shake only when the object was lost there); null when the
     object was lost during closing (no shaking step in its episode).
-final_opening : distance between the pads at the end of the closing phase [m] (the grasp width
+final_opening : distance between the pads at the end of the closing phase [m] (prismatic fingers: from
+    their joints; linkage fingers: from the pad geoms' positions) (the grasp width
     the gripper settled at; ACRONYM-style exports carry it).
 sim_unstable_reason : why an unstable grasp is unstable (null when ok).
 in_gripper_after_closing : (diagnostic, not written to chunk files) the object touched both
@@ -62,7 +66,7 @@ import numpy as np
 from ..errors import SimulationDivergedError, SpecError
 from ..objects import GraspObject
 from .episode import EpisodeRunner
-from .model import SENSOR_LAYOUT, GraspModel, build_model
+from .model import SENSOR_LAYOUT, GraspModel, PadOpening, build_model
 from .spec import SimulationSpec
 
 STATUS_OK, STATUS_UNSTABLE = "ok", "unstable"
@@ -195,8 +199,10 @@ class GraspSimulator:
         runner = self._episodes
         assert runner is not None, "GraspSimulator.simulate after close()"
 
+        pads = self.gm.pad_opening
+
         def decided(record: np.ndarray, warning: str | None) -> bool:
-            return episode_decided(record, self.spec, max_opening, warning)
+            return episode_decided(record, self.spec, max_opening, warning, pads=pads)
 
         for a in range(0, len(T), self.batch_size):
             idx = np.arange(a, min(a + self.batch_size, len(T)))
@@ -222,7 +228,7 @@ class GraspSimulator:
             res.object_in_gripper[i] = False
             res.reasons[int(i)] = str(e)
             return
-        lab = trajectory_labels(sens, self.spec, self.gm.gripper.max_opening)
+        lab = trajectory_labels(sens, self.spec, self.gm.gripper.max_opening, pads=self.gm.pad_opening)
         res.object_in_gripper[i] = lab["object_in_gripper"]
         res.closing_linear[i] = lab["closing_linear"]
         res.closing_angular[i] = lab["closing_angular"]
@@ -268,27 +274,40 @@ def check_trajectory(sens: np.ndarray, spec: SimulationSpec, warning: str | None
         )
 
 
-def trajectory_labels(sens: np.ndarray, spec: SimulationSpec, max_opening: float) -> dict:
-    """Labels of one checked (T, nsensor) sensor record (see the module docstring)."""
+def trajectory_labels(sens: np.ndarray, spec: SimulationSpec, max_opening: float, pads: PadOpening | None = None) -> dict:
+    """Labels of one checked (T, nsensor) sensor record (see the module docstring).
+
+    ``pads`` (linkage hands, :attr:`GraspModel.pad_opening`): the opening comes from the pads'
+    positions, and the object is in the gripper only if it also keeps the pads apart.
+    """
     n_close = spec.phase_steps[0]
     dp, dth = _step_motion(sens)
     last = sens[-1]
     closed = sens[max(n_close - 1, 0)]
-    q_closed = closed[slice(*SENSOR_LAYOUT["fingers"])]
     touch = last[slice(*SENSOR_LAYOUT["touch"])]
     touch_closed = closed[slice(*SENSOR_LAYOUT["touch"])]
+    held, held_closed = bool(touch[0] > 0 and touch[1] > 0), bool(touch_closed[0] > 0 and touch_closed[1] > 0)
+    if pads is None:
+        q_closed = closed[slice(*SENSOR_LAYOUT["fingers"])]
+        final_opening = float(max(0.0, max_opening - q_closed.sum()))
+    else:
+        final_opening = max(0.0, pads.opening(closed))
+        held = held and pads.opening(last) > pads.closed
+        held_closed = held_closed and final_opening > pads.closed
     return {
-        "object_in_gripper": bool(touch[0] > 0 and touch[1] > 0),
-        "in_gripper_after_closing": bool(touch_closed[0] > 0 and touch_closed[1] > 0),
+        "object_in_gripper": held,
+        "in_gripper_after_closing": held_closed,
         "closing_linear": float(dp[:n_close].sum()),
         "closing_angular": float(dth[:n_close].sum()),
         "shaking_linear": float(dp[n_close:].sum()),
         "shaking_angular": float(dth[n_close:].sum()),
-        "final_opening": float(max(0.0, max_opening - q_closed.sum())),
+        "final_opening": final_opening,
     }
 
 
-def episode_decided(sens: np.ndarray, spec: SimulationSpec, max_opening: float, warning: str | None = None) -> bool:
+def episode_decided(
+    sens: np.ndarray, spec: SimulationSpec, max_opening: float, warning: str | None = None, *, pads: PadOpening | None = None
+) -> bool:
     """Whether a grasp's episode ends with the (T, nsensor) record so far (T = a phase end).
 
     True when the record is unstable (:func:`check_trajectory` raises) or
@@ -301,7 +320,7 @@ def episode_decided(sens: np.ndarray, spec: SimulationSpec, max_opening: float, 
         check_trajectory(sens, spec, warning)
     except SimulationDivergedError:
         return True
-    return not trajectory_labels(sens, spec, max_opening)["object_in_gripper"]
+    return not trajectory_labels(sens, spec, max_opening, pads)["object_in_gripper"]
 
 
 def simulate_grasps(
