@@ -50,6 +50,7 @@ BENCH_ARGS_sim           := --objects 004_sugar_box --n 30 --threads 1
 BENCH_ARGS_fidelity      := --n 40
 BENCH_ARGS_pipeline      := --step 0.02 --level 0 --no-sim
 BENCH_ARGS_api_load      := --jobs 200 --pollers 10 --seconds 5
+BENCH_ARGS_grippers      := --objects 025_mug --step 0.04 --level 1 --grippers franka_panda,robotiq_2f85
 BENCH_RECORD = $(PY) -c 'import json, sys; n, a, p = sys.argv[1:]; last = open(p).read().splitlines()[-1]; \
 	print(json.dumps({"script": n, "args": a, "result": json.loads(last)}))'
 
