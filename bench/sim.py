@@ -19,7 +19,8 @@ The last line of the output is one JSON object::
                  "early_stop_speedup": {"wall": ..., "cpu": ...}, "early_stop_rate": ...,
                  "agreement_half_timestep": ..., ...}, ...}, "spec_hash": ..., ...}
 
-Usage: ``python bench/sim.py [--n 500] [--objects 025_mug 004_sugar_box ...]``
+Usage: ``python bench/sim.py [--n 500] [--objects 025_mug 004_sugar_box ...] [--gripper NAME|FILE] [--threads 1]
+[--no-half-timestep]`` (``--gripper``: the grid, filter and simulation gripper, default franka_panda).
 """
 
 from __future__ import annotations
@@ -89,9 +90,9 @@ def feasible_grid_grasps(obj, grid: GridSpec, n: int, seed: int) -> tuple[np.nda
 
 def run_object(name: str, args) -> dict:
     obj = resolve_object(f"ycb:{name}")
-    spec = SimulationSpec()
+    spec = SimulationSpec(gripper=args.gripper)
     t0 = time.perf_counter()
-    _ids, T = feasible_grid_grasps(obj, GridSpec(step=args.step, so3_level=args.level), args.n, args.seed)
+    _ids, T = feasible_grid_grasps(obj, GridSpec(step=args.step, so3_level=args.level, gripper=args.gripper), args.n, args.seed)
     t_filter = time.perf_counter() - t0
     t0 = time.perf_counter()
     gm = build_model(obj, spec)
@@ -124,6 +125,18 @@ def run_object(name: str, args) -> dict:
         else:
             out.setdefault("identical_across_threads", True)
             out["identical_across_threads"] &= identical(ref, res)
+    out.update(
+        {
+            "success_rate": round(ref.succeeded / len(T), 4),
+            "held_after_closing_rate": round(float(np.mean(ref.in_gripper_after_closing)), 4),
+            "early_stop_rate": round(float(np.mean(ref.episode_steps < spec.total_steps)), 4),
+            "steps_simulated_fraction": round(float(ref.episode_steps.sum()) / (spec.total_steps * len(T)), 4),
+            "unstable": ref.unstable,
+        }
+    )
+    if not args.half_timestep:
+        print(f"{name}: {json.dumps(out, sort_keys=True)}", flush=True)
+        return out
     half = spec.with_timestep(spec.timestep / 2)
     with GraspSimulator(obj, half, nthread=max(args.threads), batch_size=args.batch_size) as sim:
         t0 = time.perf_counter()
@@ -156,14 +169,17 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--gripper", default="franka_panda", help="gripper name or file (grid, filter and simulation)")
+    p.add_argument("--no-half-timestep", dest="half_timestep", action="store_false", help="skip the half-timestep run")
     args = p.parse_args()
     t0 = time.perf_counter()
     results = {name: run_object(name, args) for name in args.objects}
-    spec = SimulationSpec()
+    spec = SimulationSpec(gripper=args.gripper)
     print(
         json.dumps(
             {
                 "bench": "sim",
+                "gripper": args.gripper,
                 "objects": results,
                 "spec_hash": spec.content_hash(),
                 "timestep": spec.timestep,

@@ -14,7 +14,7 @@ from graspgrid.grippers import gripper_from_text
 from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model
 from graspgrid.simulation.model import SENSOR_LAYOUT, STATE_SPEC
 
-from .conftest import BOX_ACROSS_5CM, hand_pose
+from .conftest import BOX_ACROSS_5CM, hand_pose, rot_y
 
 SPEC = SimulationSpec(gripper="robotiq_2f85")
 GRIPPERS_DIR = Path(__file__).resolve().parents[3] / "graspgrid" / "grippers"
@@ -152,3 +152,31 @@ def test_missing_linkage_mjcf_file_is_a_spec_error():
     text = (GRIPPERS_DIR / "robotiq_2f85.yaml").read_text().replace("robotiq_2f85_linkage.xml", "no_such.xml")
     with pytest.raises(SpecError, match="simulation.mjcf"):
         gripper_from_text(text, base_dir=GRIPPERS_DIR)
+
+
+def test_pad_geoms_leave_the_panda_labels_bit_identical(box, sim_cache):
+    """The same model without the pad geoms and pad sensors gives bitwise the same labels (franka_panda)."""
+    import re
+
+    from graspgrid.simulation.model import GraspModel
+
+    gm = build_model(box, SimulationSpec(), cache_dir=sim_cache)
+    xml = re.sub(r'\s*<geom name="(left|right)_pad"[^>]*/>', "", gm.xml)
+    xml = re.sub(r'\s*<framepos name="(left|right)_pad_pos"[^>]*/>', "", xml)
+    assert xml != gm.xml and "_pad" not in xml
+    bare = GraspModel(
+        model=mujoco.MjModel.from_xml_string(xml), spec=gm.spec, gripper=gm.gripper, decomposition=gm.decomposition, xml=xml, com=gm.com
+    )
+    # across the box's 5 cm side, tilted and ever shallower: from held to slipping out to missed
+    poses = [
+        hand_pose(rot_y(tilt) @ BOX_ACROSS_5CM, [0.0, 0.004 * k, 0.1034 + dz])
+        for k, (tilt, dz) in enumerate([(0, 0), (10, 0.01), (20, 0.02), (25, 0.027), (5, 0.031), (0, 0.034), (30, 0.03), (15, 0.04)])
+    ]
+    T = np.stack(poses)
+    with GraspSimulator(box, gm.spec, model=gm) as a, GraspSimulator(box, gm.spec, model=bare) as b:
+        ra, rb = a.simulate(T), b.simulate(T)
+    assert 0 < ra.succeeded < len(T), "the poses should mix held and lost grasps"
+    for name in ("object_in_gripper", "in_gripper_after_closing", "episode_steps", "status"):
+        assert np.array_equal(getattr(ra, name), getattr(rb, name)), name
+    for name in ("closing_linear", "closing_angular", "shaking_linear", "shaking_angular", "final_opening"):
+        assert np.array_equal(getattr(ra, name).view(np.uint64), getattr(rb, name).view(np.uint64)), name
