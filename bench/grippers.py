@@ -14,10 +14,10 @@ simulated with the default SimulationSpec), then reads the job's Parquet dataset
   (of the feasible poses), ``unstable`` (``sim_status == "unstable"``),
 * ``wall_s`` (the whole subprocess, Ray start included) and ``job_s`` (the job itself).
 
-A gripper the simulation cannot model yet (``LinkageSimulationUnsupported``, the Robotiq 2F-85's
-linkage) is run again with ``--no-simulate``: its row has the filter counts and
-``"simulation": "unsupported"``, the simulation counts null. Once its simulation exists the same
-command reports its numbers (``"simulation": "ok"``).
+A gripper the simulation cannot model (every failed chunk recorded ``LinkageSimulationUnsupported``
+in the ledger: a linkage gripper without its linkage MJCF) is run again with ``--no-simulate``: its
+row has the filter counts and ``"simulation": "unsupported"``, the simulation counts null. Every
+gripper the simulation models reports ``"simulation": "ok"`` with its numbers.
 
 Prints one JSON line per gripper x object and, last, one JSON summary line (``skipped`` when
 no object's mesh is found); ``--table`` prints a markdown table just before it. Usage::

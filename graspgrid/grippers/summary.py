@@ -34,7 +34,8 @@ def gripper_summary(desc: GripperDescription) -> dict:
     ``parts`` lists every collision part with its body, kind (``box`` or ``convex``, with its hull
     vertex count) and bounding box; ``pads`` are the 1 mm pad boxes on the open fingers' inner faces;
     ``closing_region`` is the box the filter tests for object volume (for linkage fingers the
-    bounding box of the pads swept along ``pad_path``).
+    bounding box of the pads swept along ``pad_path``); ``simulation_model`` is ``generated`` (the
+    MuJoCo hand built from the parts) or ``mjcf`` (the gripper file's linkage MJCF carrying the parts).
     """
     parts = []
     for body, members in parts_by_body(desc).items():
@@ -55,6 +56,8 @@ def gripper_summary(desc: GripperDescription) -> dict:
         "grasp_force": desc.max_grasp_force,
         "closing_speed": desc.closing_speed or None,
         "masses": {"hand": desc.hand_mass, "finger": desc.finger_mass},
+        # how the simulation builds the hand: from the parts, or the file's linkage MJCF with the parts on it
+        "simulation_model": "mjcf" if getattr(desc, "simulation_mjcf", "") else "generated",
     }
     if desc.pad_path:
         out["pad_path"] = [[round(v, 6) for v in p] for p in desc.pad_path]

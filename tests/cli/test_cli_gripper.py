@@ -75,6 +75,7 @@ def test_check_the_documented_example_prints_its_summary(tmp_path):
         ("right_finger", "right_finger", "box"),
     }
     assert set(s["pads"]) == {"left", "right"} and len(s["hash"]) == 16
+    assert s["simulation_model"] == "generated"
 
 
 def test_check_a_builtin_file_reports_its_convex_parts():
@@ -82,6 +83,7 @@ def test_check_a_builtin_file_reports_its_convex_parts():
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
     assert s["name"] == "robotiq_2f85" and s["kinematics"] == "linkage" and len(s["pad_path"]) >= 2
+    assert s["simulation_model"] == "mjcf"  # its linkage MJCF, named by the file
     assert all(p["kind"] == "convex" and p["vertices"] >= 4 for p in s["parts"])
 
 
