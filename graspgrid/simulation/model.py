@@ -34,6 +34,15 @@ Bodies, joints and actuators
   (control 0 or 1) against a joint damper ``grasp_force / closing_speed``. The finger
   box's inner face over the description's pad_y / pad_z range is the pad; the whole
   box collides (as in the collision filter).
+* linkage grippers (``kinematics: linkage``) instead carry the gripper's own linkage MJCF
+  under the hand body: its bodies, joints, tendon and equality constraints, the same convex
+  parts on the bodies of their names, force motors on its drive (see
+  :mod:`~graspgrid.simulation.linkage`: the gripper's grasp force and closing speed).
+* ``left_pad`` / ``right_pad`` — every gripper's pads (:meth:`GripperDescription.pad`) as their
+  own box geoms on the pad-carrying finger body. They never collide (contype / conaffinity 0,
+  group 4): colliding pads inside the finger solids would add contacts and change every
+  label; the collision geometry stays exactly the filter's parts. They are for the pad
+  position sensors (a linkage hand's opening and in-gripper test) and for viewers.
 * ``object`` — free joint; one mesh geom per convex piece of the decomposition;
   explicit inertia of the watertight mesh at ``spec.density``.
 
@@ -46,8 +55,10 @@ diverging simulation shows up as NaN / runaway values in the sensors (see rollou
 Sensors (one row per step; :data:`SENSOR_LAYOUT`)
 -------------------------------------------------
 clock [s] · object COM position in the hand frame (3) [m] · object inertial-frame
-orientation in the hand frame (4, w x y z) · finger joint positions (2) [m] · whether
-the object touches the left / right finger (2, contact counts).
+orientation in the hand frame (4, w x y z) · finger joint positions (2) [m; a linkage
+hand's drive joints, rad] · whether the object touches the left / right finger (2, contact
+counts; a linkage finger is the subtree of all its members) · the left and right pad geoms'
+centres in the hand frame (6) [m].
 """
 
 from __future__ import annotations
@@ -318,10 +329,7 @@ def model_xml(obj: GraspObject, spec: SimulationSpec, gripper: GripperDescriptio
     tc, dr = spec.solref_timeconst, spec.solref_dampratio
     solref = _f(tc, dr)
     solimp = _f(spec.solimp_dmin, spec.solimp_dmax, spec.solimp_width, 0.5, 2)
-    if gripper.kinematics == "prismatic":
-        hand = _prismatic_hand(spec, gripper, solref, solimp)
-    else:
-        hand = _linkage_hand_parts(spec, gripper)
+    hand = _prismatic_hand(spec, gripper, solref, solimp) if gripper.kinematics == "prismatic" else _linkage_hand_parts(spec, gripper)
     # Effective inertias of the hand drives, for the servo gains.
     w = 2 * math.pi * spec.hand_servo_frequency
     kp_lin, kv_lin = hand.m_lin * w * w, 2 * hand.m_lin * w

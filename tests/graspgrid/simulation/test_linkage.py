@@ -150,7 +150,7 @@ def test_linkage_without_mjcf_is_unsupported(box, sim_cache):
 
 def test_missing_linkage_mjcf_file_is_a_spec_error():
     text = (GRIPPERS_DIR / "robotiq_2f85.yaml").read_text().replace("robotiq_2f85_linkage.xml", "no_such.xml")
-    with pytest.raises(SpecError, match="simulation.mjcf"):
+    with pytest.raises(SpecError, match=r"simulation\.mjcf"):
         gripper_from_text(text, base_dir=GRIPPERS_DIR)
 
 
