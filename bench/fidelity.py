@@ -65,6 +65,8 @@ def build_spec(spec_json: str | None, sets: list[str], base: dict | None = None)
             dec[k.split(".", 1)[1]] = _parse_value(v)
         else:
             d[k] = _parse_value(v)
+            if k == "gripper":
+                d.pop("gripper_hash", None)  # the base's gripper's geometry hash; the new gripper's is derived
     d["decomposition"] = dec
     return SimulationSpec.from_dict(d)
 

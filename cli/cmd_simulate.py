@@ -80,7 +80,10 @@ def sim_spec_from_args(args, acronym=None):
     if getattr(args, "gripper", None) is not None:
         over["gripper"] = args.gripper
     if over:
-        spec = SimulationSpec.from_dict({**spec.to_dict(), **over})
+        d = spec.to_dict()
+        if "gripper" in over:
+            d.pop("gripper_hash", None)  # the other gripper's geometry hash comes from it
+        spec = SimulationSpec.from_dict({**d, **over})
     if args.timestep is not None:
         spec = spec.with_timestep(args.timestep)
     return spec

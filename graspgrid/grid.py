@@ -62,7 +62,8 @@ class GridSpec:
     step : lattice spacing [m] (default 5 mm).
     so3_level : Hopf grid level L (72 * 8^L orientations; L = 3 is 7.5°).
     chunk_size : grasp ids per chunk.
-    gripper : name of the gripper description the bound and filters use.
+    gripper : the gripper description the bound and filters use: a built-in name, an uploaded
+        gripper's id (its content hash; the stored dict then adds ``gripper_name``) or a file.
     so3_convention : component order of the Hopf grid (:mod:`graspgrid.so3`): "yershova"
         (default, the paper's rotations) or "legacy" (specs stored without the field; their
         hashes are unchanged, so older results stay readable under their own hash).
@@ -100,14 +101,17 @@ class GridSpec:
         return so3_grid(self.so3_level, self.so3_convention)
 
     def to_dict(self) -> dict:
+        gripper = self.gripper_description()
         d = {
             "schema": GRID_SCHEMA_VERSION,
             "step": self.step,
             "so3_level": self.so3_level,
             "chunk_size": self.chunk_size,
             "gripper": self.gripper,
-            "gripper_hash": self.gripper_description().content_hash(),
+            "gripper_hash": gripper.content_hash(),
         }
+        if self.gripper == d["gripper_hash"]:  # an uploaded gripper, named by its id: record its name too
+            d["gripper_name"] = gripper.name
         if self.so3_convention != LEGACY:  # legacy specs keep the dict, hence the hash, they always had
             d["so3_convention"] = self.so3_convention
         return d

@@ -380,9 +380,13 @@ class GripperDescription:
         return d
 
     def content_hash(self) -> str:
-        """Stable 16-hex-digit hash of the geometry and limits (not of ``notes``)."""
-        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":")).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
+        """Stable 16-hex-digit hash of the geometry and limits (not of ``notes``); computed once per description."""
+        cached = self.__dict__.get("_content_hash")
+        if cached is None:
+            blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":")).encode()
+            cached = hashlib.sha256(blob).hexdigest()[:16]
+            object.__setattr__(self, "_content_hash", cached)  # not a field: asdict, eq and hash ignore it
+        return cached
 
 
 def franka_panda_boxes() -> GripperDescription:

@@ -8,6 +8,10 @@ credentials from the usual AWS environment variables, or ``s3://KEY:SECRET@bucke
 Layout under the root (this module's part; the job layout is ``scheduler.store``'s)::
 
     objects/<object id>.ply      processed object geometry (binary PLY, float64 vertices, metres)
+    grippers/<gripper id>.json   uploaded grippers' normalized descriptions (graspgrid.grippers.stored)
+
+Every store registers itself with :func:`graspgrid.grippers.add_gripper_store` when opened, so a
+process that opened a store (a worker, the controller) resolves uploaded gripper ids from it.
 
 Atomicity. Every write replaces a whole file. On a local filesystem it goes to a hidden
 temporary file in the target directory, is fsynced and renamed over the final path; on an
@@ -68,6 +72,9 @@ class ObjectStore:
         self.is_local = isinstance(self.fs, pafs.LocalFileSystem)
         if self.is_local:
             os.makedirs(self.root, exist_ok=True)
+        from .grippers import add_gripper_store
+
+        add_gripper_store(self)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({redact_uri(self.uri)!r})"
@@ -98,6 +105,45 @@ class ObjectStore:
             return self._read(p)
         except FileNotFoundError:
             raise ChunkFileError(f"object {object_id} is not in the results store {self.display_uri}") from None
+
+    # ------------------------------------------------------------------ grippers
+
+    def _gripper_path(self, gripper_id: str) -> str:
+        return self.path("grippers", check_id("gripper id", gripper_id) + ".json")
+
+    def put_gripper(self, desc) -> tuple[str, bool]:
+        """Store a GripperDescription's normalized form under its content hash; (id, created). Idempotent:
+        a gripper already stored is not written again."""
+        from .grippers.stored import description_to_stored
+
+        gid = desc.content_hash()
+        p = self._gripper_path(gid)
+        if self._info(p).type == pafs.FileType.File:
+            return gid, False
+        self._write_atomic(p, description_to_stored(desc))
+        return gid, True
+
+    def load_gripper(self, gripper_id: str):
+        """The stored GripperDescription ``gripper_id``, or None if this store has none by that id.
+
+        ChunkFileError if the stored copy does not rebuild as that id."""
+        from .grippers.stored import description_from_stored
+
+        try:
+            data = self._read(self._gripper_path(gripper_id))
+        except FileNotFoundError:
+            return None
+        return description_from_stored(data, gripper_id)
+
+    def list_gripper_ids(self) -> list[str]:
+        """Ids of every gripper stored here, sorted (temporaries excluded)."""
+        base = self.path("grippers")
+        try:
+            infos = self.fs.get_file_info(pafs.FileSelector(base, allow_not_found=True))
+        except OSError as e:
+            raise StoreUnavailableError(f"cannot list {base}: {e}") from e
+        names = (i.path.rsplit("/", 1)[-1] for i in infos if i.type == pafs.FileType.File)
+        return sorted(n[: -len(".json")] for n in names if n.endswith(".json") and _ID_RE.match(n[: -len(".json")]))
 
     # ------------------------------------------------------------------ primitives
 

@@ -2,8 +2,8 @@
 
 Routes (OpenAPI at ``/openapi.json``, docs at ``/docs``): ``GET /healthz`` (liveness),
 ``GET /readyz`` (ledger, store, Ray and dispatch loop ready), and under ``/v1`` (bearer
-token required) objects, jobs and sampler evaluations (:mod:`service.routes_objects`,
-:mod:`service.routes_jobs`, :mod:`service.routes_evaluations`).
+token required) objects, grippers, jobs and sampler evaluations (:mod:`service.routes_objects`,
+:mod:`service.routes_grippers`, :mod:`service.routes_jobs`, :mod:`service.routes_evaluations`).
 Error mapping: a core :class:`~graspgrid.errors.DeterministicError` (bad mesh, spec out of
 bounds) is 422 with its message; an unknown object or job 404; a reference job not finished yet 409; a reused Idempotency-Key
 with another body 409; a :class:`~graspgrid.errors.RetryableError` 503; a body over the
@@ -28,7 +28,7 @@ from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError
 from scheduler.jobs import IdempotencyConflictError, JobTooLargeError, UnknownObjectError
 from scheduler.ledger import ActiveJobLimitError
 
-from . import routes_evaluations, routes_export, routes_jobs, routes_objects, routes_selection, routes_ui
+from . import routes_evaluations, routes_export, routes_grippers, routes_jobs, routes_objects, routes_selection, routes_ui
 from .deps import Authorized, ControllerDep
 from .middleware import BodySizeLimit
 from .models import Health
@@ -61,6 +61,7 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     app.state.controller = controller
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     app.include_router(routes_objects.router)
+    app.include_router(routes_grippers.router)
     app.include_router(routes_jobs.router)
     app.include_router(routes_evaluations.router)
     app.include_router(routes_export.router)

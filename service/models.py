@@ -15,6 +15,7 @@ from graspgrid.simulation.spec import SimulationSpec
 from graspgrid.so3 import MAX_LEVEL
 
 OBJECT_ID = r"^[0-9a-f]{16}$"
+GRIPPER_REF = r"^[A-Za-z0-9_-]{1,64}$"  # a built-in's name or an uploaded gripper's id: never a path
 JOB_ID = r"^[0-9a-f]{32}$"
 JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 MeshFormat = Literal["obj", "stl", "ply", "glb", "off"]
@@ -35,7 +36,11 @@ class ObjectInfo(Strict):
 class GridRequest(Strict):
     step: float = Field(0.005, ge=MIN_STEP, le=MAX_STEP, description="lattice spacing [m]")
     so3_level: int = Field(3, ge=0, le=MAX_LEVEL, description="Hopf SO(3) grid level L: 72 * 8^L orientations")
-    gripper: Literal["franka_panda"] = "franka_panda"
+    gripper: str = Field(
+        "franka_panda",
+        pattern=GRIPPER_REF,
+        description="gripper: a built-in's name or an uploaded gripper's id (GET /v1/grippers); the job's simulation uses it too",
+    )
 
 
 def _default_simulation() -> dict[str, Any]:
@@ -72,6 +77,22 @@ class JobRequest(Strict):
                 raise ValueError("simulate is false but a simulation spec was given: drop one of them")
             self.simulation = None
         return self
+
+
+class GripperInfo(Strict):
+    id: str = Field(description="what a job's grid.gripper names: a built-in's name, or an uploaded gripper's content hash")
+    name: str = Field(description="the gripper file's name")
+    source: Literal["builtin", "uploaded"]
+    content_hash: str = Field(description="content hash of the geometry and limits (16 hex digits); an uploaded gripper's id")
+    max_opening: float = Field(description="distance between the open pads [m]")
+    num_parts: int = Field(description="convex collision parts (palm, fingers, linkage members)")
+    kinematics: Literal["prismatic", "linkage"]
+
+
+class GripperList(Strict):
+    grippers: list[GripperInfo]
+    limit: int
+    offset: int
 
 
 class ChunkCounts(Strict):
@@ -201,7 +222,7 @@ class EvaluationRequest(Strict):
     gripper: str = Field(
         "franka_panda",
         pattern=r"^[A-Za-z0-9_-]{1,64}$",
-        description="name of the samples' gripper description (no paths); must be the reference grid's gripper",
+        description="the samples' gripper: a built-in's name or an uploaded gripper's id (no paths); must be the reference grid's gripper",
     )
     omega: Annotated[float, Field(gt=0, le=MAX_OMEGA)] | Literal["paper", "graspgrid-v1"] = Field(
         OMEGA_PAPER,

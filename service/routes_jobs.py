@@ -10,7 +10,9 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Path, Query, Response
 from fastapi.concurrency import run_in_threadpool
 
+from graspgrid.errors import SpecError
 from graspgrid.grid import GridSpec
+from graspgrid.simulation.spec import SimulationSpec, build_sim_spec
 from scheduler.dispatch import manifest
 from scheduler.jobs import submit_job
 from scheduler.ledger import TERMINAL, Ledger
@@ -63,6 +65,23 @@ def job_status(ledger: Ledger, job: JobRow, summary: ChunkSummary | None = None)
     )
 
 
+def job_simulation(req: JobRequest, grid: GridSpec) -> dict | None:
+    """The job's simulation spec dict for its grid's gripper (None: filter only); SpecError (422) naming the field.
+
+    Omitted: the default spec for that gripper. Given without ``gripper``: that gripper. The stored dict is the
+    whole spec, ``gripper_hash`` included, so workers check the geometry they load against the one submitted.
+    """
+    if req.simulation is None:
+        return None
+    d = {} if "simulation" not in req.model_fields_set else dict(req.simulation)
+    d.setdefault("gripper", grid.gripper)
+    if d["gripper"] != grid.gripper:
+        raise SpecError(f"simulation.gripper: {d['gripper']!r} is not the grid's gripper {grid.gripper!r}: leave it out")
+    spec = build_sim_spec(d)
+    assert isinstance(spec, SimulationSpec)  # d is a dict
+    return spec.to_dict()
+
+
 def _job_or_404(ledger: Ledger, job_id: str) -> JobRow:
     job = ledger.get_job(job_id)
     if job is None:
@@ -102,7 +121,7 @@ def create_job(
         ledger,
         req.object_id,
         grid,
-        req.simulation,
+        job_simulation(req, grid),
         include_rejected=req.include_rejected,
         idempotency_key=idempotency_key,
         max_poses=settings.max_job_poses,

@@ -30,6 +30,9 @@ class Settings(BaseSettings):
     max_retries: int = Field(4, ge=0, le=100, description="Ray retries per chunk task (worker death, RetryableError)")
     max_submissions: int = Field(3, ge=1, le=100, description="controller resubmissions of a chunk after Ray gave up")
     max_body_bytes: int = Field(64 * MiB, ge=1024, le=4096 * MiB, description="largest request body [bytes]; larger: 413")
+    max_gripper_bytes: int = Field(
+        16 * MiB, ge=1024, le=1024 * MiB, description="largest gripper upload, the file and its meshes together [bytes]; larger: 413"
+    )
     # 2e10: five times the largest paper-resolution grid (5 mm / L = 3 on a YCB object, ~3.7e9 poses),
     # room for a 5 mm / L = 4 grid of a mid-sized object; a 5 mm / L = 5 grid (~3e10 on a 10 cm box)
     # is refused until the operator raises it.

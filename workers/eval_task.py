@@ -63,7 +63,8 @@ def _context(store, job: EvaluationJobSpec) -> dict:
         return {"obj": obj, "filter": feasibility, "simulator": sim}
 
     sim_key = "none" if job.simulation is None else job.simulation.content_hash()
-    return CONTEXTS.get((job.object_id, job.evaluation.gripper, sim_key), build)
+    gripper_key = job.evaluation.gripper_description().content_hash()  # the geometry, not just its name
+    return CONTEXTS.get((job.object_id, gripper_key, sim_key), build)
 
 
 def sample_relpath(object_id: str, k: int) -> str:
@@ -78,11 +79,11 @@ def run_sample_chunk(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict
     from graspgrid.evaluation import draw_sample_chunk
 
     t0 = time.perf_counter()
+    store = _store(store_uri)  # first: an uploaded gripper in the spec resolves from this store
     job = EvaluationJobSpec.from_dict(spec)
     ev = job.evaluation
     if not 0 <= k < job.num_sample_chunks:
         raise ChunkFileError(f"evaluation {job_id} has no sample chunk {k}")
-    store = _store(store_uri)
     attempt = store.mark_attempt(job_id, k)
     ctx = _context(store, job)
     part = draw_sample_chunk(ctx["obj"], ev, k, feasibility=ctx["filter"], simulator=ctx["simulator"])
@@ -149,8 +150,8 @@ def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: in
     from graspgrid.evaluation import coverage_curves, json_safe, plot_curves, sampler_label
 
     t0, c0 = time.perf_counter(), time.process_time()
+    store = _store(store_uri)  # first: an uploaded gripper in the spec resolves from this store
     job = EvaluationJobSpec.from_dict(spec)
-    store = _store(store_uri)
     attempt = store.mark_attempt(job_id, k)
     parts = sorted((m for m in committed if m["chunk"] != k), key=lambda m: m["chunk"])
     if [m["chunk"] for m in parts] != list(range(job.num_sample_chunks)):

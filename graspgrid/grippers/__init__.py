@@ -5,15 +5,18 @@ A gripper is named in specs by a string that :func:`resolve_gripper` turns into 
 
 * a built-in name (:data:`BUILTIN_FILES`, plus ``franka_panda_boxes`` defined in code);
 * the path of a gripper file (``.yaml`` / ``.yml``), mesh paths relative to it;
-* the content-hash id of a gripper registered in this process (:func:`register_gripper`,
-  e.g. one read from a results store).
+* the content-hash id of a gripper registered in this process (:func:`register_gripper`),
+  or of one uploaded to a results store that this process has open (:func:`add_gripper_store`:
+  every :class:`graspgrid.store.ObjectStore` adds itself, so workers find uploaded grippers by id).
 
 Descriptions are frozen, so loaded ones are cached and shared.
 """
 
 from __future__ import annotations
 
+import re
 import threading
+import weakref
 from functools import lru_cache
 from pathlib import Path
 
@@ -33,13 +36,19 @@ MAX_FILE_BYTES = 4_000_000
 
 _registry: dict[str, GripperDescription] = {}
 _registry_lock = threading.Lock()
+GRIPPER_ID = re.compile(r"^[0-9a-f]{16}$")  # a content hash: the id of an uploaded gripper
+# Stores this process has open (weakly: a store dropped by its owner stops being asked).
+_stores: weakref.WeakSet = weakref.WeakSet()
 
 __all__ = [
     "BUILTIN_FILES",
     "FORMAT",
+    "GRIPPER_ID",
     "GripperFile",
+    "add_gripper_store",
     "builtin_names",
     "gripper_from_text",
+    "gripper_from_upload",
     "load_gripper",
     "register_gripper",
     "resolve_gripper",
@@ -64,6 +73,30 @@ def _parse_yaml(text: str | bytes, where: str) -> object:
 def gripper_from_text(text: str | bytes, *, base_dir: Path | None = None, meshes: dict[str, bytes] | None = None) -> GripperDescription:
     """The description in a gripper file's text; meshes by file name from ``meshes`` or ``base_dir``."""
     return build_description(parse_gripper_file(_parse_yaml(text, "(text)")), base_dir, meshes)
+
+
+def gripper_from_upload(text: bytes, meshes: dict[str, bytes]) -> GripperDescription:
+    """The description of an uploaded gripper file and its mesh files (no filesystem access).
+
+    ``meshes`` maps each file's name to its bytes; a name matches a part's ``mesh:`` path, or that
+    path's last component when only one part's path ends so. SpecError naming the field for a bad
+    file, a mesh that no part names, or an MJCF simulation model (an upload is simulated from its
+    parts; no MJCF file is kept).
+    """
+    f = parse_gripper_file(_parse_yaml(text, "(upload)"))
+    if f.simulation.model != "generated":
+        raise SpecError("gripper file: simulation.model: an uploaded gripper is simulated from its parts ('generated'), not an MJCF file")
+    referenced = sorted({p.mesh for p in f.parts if p.mesh})
+    by_path: dict[str, bytes] = {}
+    for name, data in meshes.items():
+        if name in referenced:
+            by_path[name] = data
+            continue
+        same_base = [r for r in referenced if Path(r).name == Path(name).name]
+        if len(same_base) != 1:
+            raise SpecError(f"meshes: {name!r} is not a mesh that a part names (the file's mesh paths: {referenced})")
+        by_path[same_base[0]] = data
+    return build_description(f, None, by_path)
 
 
 @lru_cache(maxsize=64)
@@ -92,8 +125,26 @@ def register_gripper(desc: GripperDescription) -> str:
     return gid
 
 
+def add_gripper_store(store) -> None:
+    """Let :func:`resolve_gripper` look uploaded grippers up by id in ``store`` (an ObjectStore)."""
+    with _registry_lock:
+        _stores.add(store)
+
+
+def _from_stores(gid: str) -> GripperDescription | None:
+    """The gripper ``gid`` from the first open store that holds it (registered for next time), or None."""
+    with _registry_lock:
+        stores = list(_stores)
+    for store in stores:
+        desc = store.load_gripper(gid)
+        if desc is not None:
+            register_gripper(desc)
+            return desc
+    return None
+
+
 def resolve_gripper(ref: str) -> GripperDescription:
-    """Built-in name, registered content-hash id, or gripper file path -> description."""
+    """Built-in name, registered or stored content-hash id, or gripper file path -> description."""
     from ..gripper import GRIPPERS
 
     if not isinstance(ref, str) or not ref:
@@ -104,10 +155,16 @@ def resolve_gripper(ref: str) -> GripperDescription:
         hit = _registry.get(ref)
     if hit is not None:
         return hit
+    if GRIPPER_ID.match(ref):
+        stored = _from_stores(ref)
+        if stored is not None:
+            return stored
     if ref.endswith((".yaml", ".yml")):
         p = Path(ref).expanduser()
         if not p.is_file():
             raise SpecError(f"gripper file {ref!r} does not exist")
         st = p.resolve().stat()
         return _load_file(str(p.resolve()), st.st_mtime_ns, st.st_size)
-    raise SpecError(f"unknown gripper {ref!r}; known: {builtin_names()} or a gripper file (.yaml)")
+    raise SpecError(
+        f"unknown gripper {ref!r}; known: {builtin_names()}, an uploaded gripper's id (GET /v1/grippers) or a gripper file (.yaml)"
+    )

@@ -2,7 +2,9 @@
 
 A :class:`SimulationSpec` is stored with every result (``ChunkMeta.simulation_spec``),
 and its :meth:`~SimulationSpec.content_hash` names the physics: two results with the
-same hash came from the same model, protocol and decomposition settings.
+same hash came from the same model, protocol and decomposition settings, and the same
+gripper geometry (``gripper_hash``, the gripper description's content hash, so two
+grippers of one name but different parts never share a hash).
 
 Protocol (times in seconds from the start of the episode; the hand frame is the
 ACRONYM one: approach +z, fingers closing along ±x):
@@ -35,11 +37,15 @@ from dataclasses import asdict, dataclass, field, fields
 
 from ..errors import SpecError
 
-SIM_SPEC_VERSION = 2
+SIM_SPEC_VERSION = 3
 # Fields added in version 2, with the values that reproduce version 1's model. A version-1
 # dict (stored with old results) has none of them; it is read with these values and written
 # back without them, so it keeps the content hash it always had.
 V2_FIELDS = {"condim": 3, "torsional_friction": 0.005, "rolling_friction": 0.0001, "multiccd": True}
+# Fields added in version 3: the gripper's geometry hash. Version-1 and -2 dicts have none; they
+# are read and written without it and keep their hashes (which name the gripper, not its geometry).
+V3_FIELDS = ("gripper_hash",)
+VERSIONS = (1, 2, SIM_SPEC_VERSION)
 
 
 @dataclass(frozen=True)
@@ -125,7 +131,12 @@ class SimulationSpec:
         hand's drive (it stands in for the robot arm), so the object barely loads it.
     hand_servo_frequency : natural frequency [Hz] of the hand's position servos
         (critically damped).
-    gripper : name of the gripper description (graspgrid.gripper).
+    gripper : the gripper description: a built-in name or an uploaded gripper's id
+        (:func:`graspgrid.gripper.get_gripper`).
+    gripper_hash : that description's content hash (version 3). Left empty it is filled in
+        from the gripper; given, it must match it (SpecError otherwise: the gripper's geometry
+        is not the one the spec was made for). Copying a spec to another gripper means
+        dropping it.
 
     Protocol (see the module docstring)
     -----------------------------------
@@ -138,7 +149,8 @@ class SimulationSpec:
     max_linear_speed [m/s], max_angular_speed [rad/s] of the object relative to the hand.
 
     version : the spec version (:data:`SIM_SPEC_VERSION` for new specs; 1 for a stored
-        version-1 spec, which has the contact model :data:`V2_FIELDS` and keeps its hash).
+        version-1 spec, which has the contact model :data:`V2_FIELDS` and keeps its hash;
+        2 for a stored version-2 spec, which has no ``gripper_hash`` and keeps its hash).
     """
 
     timestep: float = 0.002
@@ -161,6 +173,7 @@ class SimulationSpec:
     hand_armature_angular: float = 0.5
     hand_servo_frequency: float = 40.0
     gripper: str = "franka_panda"
+    gripper_hash: str = ""
     close_duration: float = 0.3
     linear_shake_amplitude: float = 0.02
     linear_shake_frequency: float = 4.0
@@ -209,16 +222,36 @@ class SimulationSpec:
         _check_range("rolling_friction", self.rolling_friction, 0.0, 0.1)
         if not isinstance(self.multiccd, bool):
             raise SpecError(f"multiccd must be true or false, got {self.multiccd!r}")
-        if self.version not in (1, SIM_SPEC_VERSION):
-            raise SpecError(f"simulation spec version {self.version!r} is not 1 or {SIM_SPEC_VERSION}")
+        if isinstance(self.version, bool) or self.version not in VERSIONS:
+            raise SpecError(f"simulation spec version {self.version!r} is not one of {VERSIONS}")
         if self.version == 1 and any(getattr(self, k) != v for k, v in V2_FIELDS.items()):
             raise SpecError(f"a version-1 simulation spec has the contact model {V2_FIELDS}")
         if self.cone not in ("elliptic", "pyramidal"):
             raise SpecError(f"cone must be 'elliptic' or 'pyramidal', got {self.cone!r}")
         if not isinstance(self.gripper, str):
             raise SpecError(f"gripper must be a name, got {self.gripper!r}")
+        self._check_gripper_hash()
         if self.total_steps > 20000:
             raise SpecError(f"the episode has {self.total_steps} steps; at most 20000 are allowed")
+
+    def _check_gripper_hash(self) -> None:
+        """Version 3: fill in ``gripper_hash`` from the gripper, or check the given one against it."""
+        if not isinstance(self.gripper_hash, str):
+            raise SpecError(f"gripper_hash must be a 16-hex-digit content hash, got {self.gripper_hash!r}")
+        if self.version < 3:
+            if self.gripper_hash:
+                raise SpecError(f"a version-{self.version} simulation spec has no gripper_hash")
+            return
+        from ..gripper import get_gripper
+
+        actual = get_gripper(self.gripper).content_hash()  # SpecError for an unknown gripper
+        if not self.gripper_hash:
+            object.__setattr__(self, "gripper_hash", actual)
+        elif self.gripper_hash != actual:
+            raise SpecError(
+                f"gripper_hash: {self.gripper_hash!r} is not the content hash of gripper {self.gripper!r} ({actual!r}): "
+                "the spec was made for other geometry (drop gripper_hash to use the gripper as it is now)"
+            )
 
     # ------------------------------------------------------------------ derived
 
@@ -268,18 +301,21 @@ class SimulationSpec:
         if self.version == 1:
             for k in V2_FIELDS:
                 d.pop(k)
+        if self.version < 3:
+            for k in V3_FIELDS:
+                d.pop(k)
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> SimulationSpec:
         d = dict(d)
         version = d.get("version", SIM_SPEC_VERSION)
-        if version not in (1, SIM_SPEC_VERSION) or isinstance(version, bool):
-            raise SpecError(f"simulation spec version {version!r} is not 1 or {SIM_SPEC_VERSION}")
+        if isinstance(version, bool) or version not in VERSIONS:
+            raise SpecError(f"simulation spec version {version!r} is not one of {VERSIONS}")
+        newer = sorted(set(d) & ((set(V2_FIELDS) if version == 1 else set()) | (set(V3_FIELDS) if version < 3 else set())))
+        if newer:
+            raise SpecError(f"a version-{version} simulation spec has no fields {newer}")
         if version == 1:
-            newer = sorted(set(d) & set(V2_FIELDS))
-            if newer:
-                raise SpecError(f"a version-1 simulation spec has no fields {newer}")
             d.update(V2_FIELDS)
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
@@ -294,7 +330,7 @@ class SimulationSpec:
             raise SpecError(f"bad simulation spec: {e}") from None
 
     def content_hash(self) -> str:
-        """Stable 16-hex-digit hash of every field."""
+        """Stable 16-hex-digit hash of every field (version 3: the gripper's geometry hash among them)."""
         blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":")).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 

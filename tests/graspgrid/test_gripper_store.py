@@ -1,0 +1,113 @@
+"""Uploaded grippers in the object store: the normalized stored form, idempotent puts, lookup by id from an open store."""
+
+from __future__ import annotations
+
+import gc
+import json
+from dataclasses import replace
+
+import pytest
+
+from graspgrid import grippers
+from graspgrid.errors import ChunkFileError, SpecError
+from graspgrid.grid import GridSpec
+from graspgrid.gripper import franka_panda, franka_panda_boxes, get_gripper
+from graspgrid.grippers import gripper_from_upload
+from graspgrid.grippers.stored import description_from_stored, description_to_stored
+from graspgrid.store import ObjectStore
+from tests.gripper_files import LEFT_BOUNDS, box_stl, boxes_yaml, mesh_part
+
+
+def _forget(gid: str) -> None:
+    """Drop ``gid`` from this process's registry, as a fresh worker process would not have it."""
+    with grippers._registry_lock:
+        grippers._registry.pop(gid, None)
+
+
+@pytest.mark.parametrize("make", [franka_panda, franka_panda_boxes], ids=["convex_parts", "boxes"])
+def test_stored_form_rebuilds_the_same_description(make):
+    desc = make()
+    data = description_to_stored(desc)
+    back = description_from_stored(data, desc.content_hash())
+    assert back == desc and back.content_hash() == desc.content_hash() and back.notes == desc.notes
+    assert description_to_stored(back) == data  # equal descriptions, equal bytes
+    doc = json.loads(data)
+    assert doc["summary"]["num_parts"] == 3 and doc["summary"]["kinematics"] == "prismatic"
+
+
+def test_stored_copy_of_another_gripper_is_refused():
+    data = description_to_stored(franka_panda_boxes())
+    with pytest.raises(ChunkFileError, match="is not that gripper"):
+        description_from_stored(data, "0123456789abcdef")
+    with pytest.raises(ChunkFileError, match="unreadable"):
+        description_from_stored(b'{"format": "something-else"}', "0123456789abcdef")
+
+
+def test_put_is_idempotent_and_listed(tmp_path):
+    store = ObjectStore(tmp_path / "store")
+    desc = gripper_from_upload(boxes_yaml("store_test_a").encode(), {})
+    gid, created = store.put_gripper(desc)
+    assert created and gid == desc.content_hash()
+    path = tmp_path / "store" / "grippers" / f"{gid}.json"
+    first = path.stat().st_mtime_ns
+    assert store.put_gripper(desc) == (gid, False)
+    assert path.stat().st_mtime_ns == first  # not written again
+    assert store.list_gripper_ids() == [gid]
+    assert [p.name for p in (tmp_path / "store" / "grippers").iterdir()] == [f"{gid}.json"]  # one copy, no temporaries
+    assert store.load_gripper(gid) == desc
+    assert store.load_gripper("f" * 16) is None
+
+
+def test_uploaded_gripper_resolves_by_id_from_an_open_store(tmp_path):
+    """A fresh process (no registry entry) that opened the store finds the gripper by id: GridSpec, SimulationSpec."""
+    from graspgrid.simulation.spec import SimulationSpec
+
+    yaml_text = boxes_yaml("store_test_b", left=mesh_part("left_finger", "left_finger", "meshes/left.stl"))
+    desc = gripper_from_upload(yaml_text.encode(), {"left.stl": box_stl(*LEFT_BOUNDS)})  # base name matches the path
+    store = ObjectStore(tmp_path / "store")
+    gid, _ = store.put_gripper(desc)
+    _forget(gid)
+    grid = GridSpec(step=0.04, so3_level=0, chunk_size=512, gripper=gid)
+    assert grid.gripper_description() == desc
+    d = grid.to_dict()
+    assert (d["gripper"], d["gripper_hash"], d["gripper_name"]) == (gid, gid, "store_test_b")
+    assert SimulationSpec(gripper=gid).gripper_hash == gid
+    # built-in grids keep their dict (and hash): no gripper_name
+    assert "gripper_name" not in GridSpec(gripper="franka_panda").to_dict()
+
+    _forget(gid)
+    del store
+    gc.collect()  # a store no one holds is no longer asked
+    with pytest.raises(SpecError, match=f"unknown gripper '{gid}'"):
+        get_gripper(gid)
+
+
+def test_corrupt_store_copy_is_refused(tmp_path):
+    store = ObjectStore(tmp_path / "store")
+    desc = replace(franka_panda_boxes(), name="store_test_c")
+    gid, _ = store.put_gripper(desc)
+    _forget(gid)
+    path = tmp_path / "store" / "grippers" / f"{gid}.json"
+    doc = json.loads(path.read_bytes())
+    doc["description"]["hand_mass"] = 9.0
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ChunkFileError, match="is not that gripper"):
+        get_gripper(gid)
+
+
+@pytest.mark.parametrize(
+    "text,meshes,needle",
+    [
+        (boxes_yaml(extra="colour: red"), {}, "colour: Extra inputs are not permitted"),
+        (
+            boxes_yaml(left=mesh_part("left_finger", "left_finger", "left.stl")),
+            {},
+            "parts.left_finger.mesh: mesh 'left.stl' was not supplied",
+        ),
+        (boxes_yaml(), {"stray.stl": b"solid"}, "meshes: 'stray.stl' is not a mesh that a part names"),
+        (boxes_yaml(extra="simulation: {model: mjcf, mjcf: hand.xml}"), {}, "simulation.model"),
+    ],
+)
+def test_upload_errors_name_the_field(text, meshes, needle):
+    with pytest.raises(SpecError, match=needle):
+        gripper_from_upload(text.encode(), meshes)
