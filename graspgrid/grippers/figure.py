@@ -31,10 +31,10 @@ REGION_COLOUR = "#2ca02c"
 AXIS_COLOURS = {"x": "#d62728", "y": "#2ca02c", "z": "#1f77b4"}
 AXIS_NAMES = {"x": "+x closing", "y": "+y", "z": "+z approach"}
 FEATURE_ANGLE = 0.35  # rad: hull edges drawn in the isometric view are creases sharper than this
-# (horizontal, vertical, depth) hand axes and the side the viewer stands on (depth sign)
+# ((horizontal, vertical) hand axes, depth axis, the viewer's side along it, title); both right-handed views
 VIEWS = {
-    "front": ((0, 2), 1, "front: x–z plane, seen from −y"),
-    "side": ((1, 2), 0, "side: y–z plane, seen from +x"),
+    "front": ((0, 2), 1, -1.0, "front: x–z plane, seen from −y"),
+    "side": ((1, 2), 0, 1.0, "side: y–z plane, seen from +x"),
 }
 
 
@@ -86,8 +86,7 @@ def _extent(desc: GripperDescription) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _draw_view(ax: Axes, desc: GripperDescription, view: str) -> None:
-    (h, v), depth, title = VIEWS[view]
-    sign = -1.0 if view == "front" else 1.0  # the viewer's side along the depth axis
+    (h, v), depth, sign, title = VIEWS[view]
     bodies = parts_by_body(desc)
     # far parts first, so nearer ones are drawn over them
     members = [(p, b) for b, ps in bodies.items() for p in ps]
