@@ -141,8 +141,8 @@ def _judge(parts: list[dict], settings: dict, omega: str) -> list[dict]:
     if len(rorder) == len(order) and rorder:
         tau = _kendall_tau(order, rorder)
         v = "holds" if rorder == order else "partly" if tau >= 0.6 else "fails"
-    else:
-        tau, v = None, "fails"
+    else:  # an empty robust set (no grasp reaches γ) has no ranking
+        tau, v = None, "n/a" if not rorder else "fails"
     out.append(
         {
             "id": "robust_ranking_unchanged",
