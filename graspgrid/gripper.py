@@ -383,7 +383,11 @@ class GripperDescription:
         """Stable 16-hex-digit hash of the geometry and limits (not of ``notes``); computed once per description."""
         cached = self.__dict__.get("_content_hash")
         if cached is None:
-            blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":")).encode()
+            d = self.to_dict()
+            if self.simulation_mjcf:
+                # a linkage hand's MJCF is physics too: two hands that differ only there must not share results
+                d["simulation_mjcf_sha256"] = hashlib.sha256(self.simulation_mjcf.encode()).hexdigest()
+            blob = json.dumps(d, sort_keys=True, separators=(",", ":")).encode()
             cached = hashlib.sha256(blob).hexdigest()[:16]
             object.__setattr__(self, "_content_hash", cached)  # not a field: asdict, eq and hash ignore it
         return cached

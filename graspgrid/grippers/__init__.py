@@ -79,14 +79,12 @@ def gripper_from_upload(text: bytes, meshes: dict[str, bytes]) -> GripperDescrip
     """The description of an uploaded gripper file and its mesh files (no filesystem access).
 
     ``meshes`` maps each file's name to its bytes; a name matches a part's ``mesh:`` path, or that
-    path's last component when only one part's path ends so. SpecError naming the field for a bad
-    file, a mesh that no part names, or an MJCF simulation model (an upload is simulated from its
-    parts; no MJCF file is kept).
+    path's last component when only one part's path ends so; a linkage hand's MJCF
+    (``simulation.mjcf``) is one of those files too, and its text is kept in the description. SpecError
+    naming the field for a bad file, a file that nothing names, or an MJCF that does not load.
     """
     f = parse_gripper_file(_parse_yaml(text, "(upload)"))
-    if f.simulation.model != "generated":
-        raise SpecError("gripper file: simulation.model: an uploaded gripper is simulated from its parts ('generated'), not an MJCF file")
-    referenced = sorted({p.mesh for p in f.parts if p.mesh})
+    referenced = sorted({p.mesh for p in f.parts if p.mesh} | ({f.simulation.mjcf} if f.simulation.mjcf else set()))
     by_path: dict[str, bytes] = {}
     for name, data in meshes.items():
         if name in referenced:
@@ -96,7 +94,13 @@ def gripper_from_upload(text: bytes, meshes: dict[str, bytes]) -> GripperDescrip
         if len(same_base) != 1:
             raise SpecError(f"meshes: {name!r} is not a mesh that a part names (the file's mesh paths: {referenced})")
         by_path[same_base[0]] = data
-    return build_description(f, None, by_path)
+    desc = build_description(f, None, by_path)
+    if desc.simulation_mjcf:
+        from ..simulation.linkage import linkage_hand
+        from ..simulation.spec import SimulationSpec
+
+        linkage_hand(desc, SimulationSpec())  # fail at upload, not in a worker: the MJCF must load and fit the parts
+    return desc
 
 
 @lru_cache(maxsize=64)

@@ -38,6 +38,8 @@ def gripper_summary(desc: GripperDescription) -> dict:
 def description_to_stored(desc: GripperDescription) -> bytes:
     """The stored form of ``desc`` (UTF-8 JSON, keys sorted: equal descriptions give equal bytes)."""
     d = {**desc.to_dict(), "notes": desc.notes}
+    if desc.simulation_mjcf:
+        d["simulation_mjcf"] = desc.simulation_mjcf  # the linkage MJCF's text: workers simulate from it
     doc = {"format": STORED_FORMAT, "id": desc.content_hash(), "name": desc.name, "summary": gripper_summary(desc), "description": d}
     return json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()
 
@@ -84,6 +86,7 @@ def description_from_stored(data: bytes, expected_id: str | None = None) -> Grip
             closing_speed=float(d["closing_speed"]),
             swept_region=None if d["swept_region"] is None else _part(d["swept_region"]),  # type: ignore[arg-type]
             pad_path=tuple(_vec(p) for p in d["pad_path"]),
+            simulation_mjcf=str(d.get("simulation_mjcf", "")),
         )
     except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise ChunkFileError(f"stored gripper {expected_id or ''}: unreadable ({e.__class__.__name__}: {e})") from None

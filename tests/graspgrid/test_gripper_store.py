@@ -105,9 +105,38 @@ def test_corrupt_store_copy_is_refused(tmp_path):
             "parts.left_finger.mesh: mesh 'left.stl' was not supplied",
         ),
         (boxes_yaml(), {"stray.stl": b"solid"}, "meshes: 'stray.stl' is not a mesh that a part names"),
-        (boxes_yaml(extra="simulation: {model: mjcf, mjcf: hand.xml}"), {}, "simulation.model"),
+        (boxes_yaml(extra="simulation: {model: mjcf, mjcf: hand.xml}"), {}, "simulation.model: an MJCF model is for linkage fingers"),
     ],
 )
 def test_upload_errors_name_the_field(text, meshes, needle):
     with pytest.raises(SpecError, match=needle):
         gripper_from_upload(text.encode(), meshes)
+
+
+def _robotiq_upload() -> tuple[bytes, dict[str, bytes]]:
+    d = grippers.DATA_DIR
+    return (d / "robotiq_2f85.yaml").read_bytes(), {"robotiq_2f85_linkage.xml": (d / "robotiq_2f85_linkage.xml").read_bytes()}
+
+
+def test_uploaded_linkage_gripper_keeps_its_mjcf_through_the_store():
+    text, files = _robotiq_upload()
+    desc = gripper_from_upload(text, files)
+    builtin = get_gripper("robotiq_2f85")
+    assert desc.simulation_mjcf == builtin.simulation_mjcf != ""
+    assert desc.content_hash() == builtin.content_hash()
+    back = description_from_stored(description_to_stored(desc), desc.content_hash())
+    assert back.simulation_mjcf == desc.simulation_mjcf  # a worker rebuilding it can simulate the linkage
+
+
+def test_linkage_mjcf_is_part_of_the_content_hash():
+    desc = get_gripper("robotiq_2f85")
+    other = replace(desc, simulation_mjcf=desc.simulation_mjcf.replace("<mujoco", "<!-- edited -->\n<mujoco", 1))
+    assert other.content_hash() != desc.content_hash()
+
+
+def test_uploaded_linkage_without_its_mjcf_or_with_a_broken_one_is_refused():
+    text, files = _robotiq_upload()
+    with pytest.raises(SpecError, match="simulation.mjcf: no MJCF file"):
+        gripper_from_upload(text, {})
+    with pytest.raises(SpecError, match="linkage MJCF does not load"):
+        gripper_from_upload(text, {"robotiq_2f85_linkage.xml": b"<mujoco><worldbody><body name='x'></mujoco>"})
