@@ -11,7 +11,7 @@ Steps (each cached under ``--out``; a rerun continues where a killed one stopped
    samples for approach / antipodal, ``--n-small`` for uniform / Zhou, drawn in batches of
    ``--batch`` (batch k from random stream (seed, k)); coverage is updated incrementally and exactly
    (a covered array per ε and an exact nearest-sample distance per reference grasp, per ω) at
-   checkpoints (40 log-spaced counts plus every 5k up to 100k); the first ``--sim-n`` samples are
+   checkpoints (30 log-spaced counts, every 10k up to 100k, and the two budgets); the first ``--sim-n`` samples are
    simulated for precision. Each part is checkpointed after every batch. Parts run in ``--jobs``
    processes, longest first.
 3. **Outputs** under ``--docs``: ``results.json`` (settings, references, every part's checkpoints and
@@ -25,17 +25,20 @@ Steps (each cached under ``--out``; a rerun continues where a killed one stopped
 a few dozen grasps simulated, 1,500 samples per sampler, one NN update on a proxy R) and prints the
 predicted wall time of the run with the given settings; it writes nothing but ``--out/plan.json``.
 
-Defaults, and why (2 cores, about 2.5 h of background time; ``--plan`` numbers of this machine):
-the references dominate. A 2 cm / L = 2 grid is ~2.1 M poses with ~80–110 k feasible poses to
-simulate (~5 min on 2 cores); 1 cm / L = 2 is 8× that (~16.6–17.3 M poses, ~0.7–0.9 M simulations,
-~40 min per object). So one object (``025_mug``, the fewest feasible poses) is at 1 cm / L = 2 and
-the others at 2 cm / L = 2 (a second 1 cm object would push the run past 2.5 h). Budgets are the
-minimums asked for: 1 M feasible samples for the five approach / antipodal configurations, 300 k for
-uniform and Zhou (100–400 candidates per feasible sample: 300 k cost about what 1 M antipodal do),
-5,000 simulated per part; no Sobol variants (``--sobol`` adds them). ε = 10, 20, 30, 50 mm-deg; the
-headline ε (figures' single-ε panels and the claims) is 30 mm-deg, about a 2 cm / L = 2 cell's
-covering radius under the paper's ω. Robust set: ε = 20 mm-deg, γ = 0.5 (at 10 mm-deg under the
-paper's ω a 2 cm grid grasp's ball holds only itself, so robust_10 would be all of R).
+Defaults, and why (2 cores, about 2.5 h of background time; numbers from ``--plan`` on this machine,
+single-thread CPU while other work loaded it). The references and the 1 M-sample parts dominate.
+A 2 cm / L = 2 grid is ~2.1 M poses (~0.14 M feasible to simulate, 3–9 min on 2 processes); 1 cm /
+L = 2 is 8× that (16.6–17.3 M poses, 21–69 min). The sugar box has the cheapest 1 cm reference and
+the smallest R (so the cheapest coverage updates), so ``--fine-objects 004_sugar_box`` is at 1 cm /
+L = 2 and the mug and banana at 2 cm / L = 2; the mug at 1 cm instead was predicted at 2.83 h, a
+second 1 cm object does not fit. Budgets are the minimums asked for: 1 M feasible samples for the
+five approach / antipodal configurations, 300 k for uniform and Zhou (200–400 candidates per
+feasible sample: ~600–1,000 feasible per CPU-s), 5,000 simulated per part; no Sobol variants
+(``--sobol`` adds them). approach(0,π) is the slowest part (~400–600 feasible per CPU-s, ~30 min per
+object for 1 M). ε = 10, 20, 30, 50 mm-deg; the headline ε (figures' single-ε panels and the claims)
+is 30 mm-deg, about a 2 cm / L = 2 cell's covering radius under the paper's ω. Robust set: ε =
+20 mm-deg, γ = 0.5 (at 10 mm-deg under the paper's ω a 2 cm grid grasp's ball holds only itself, so
+robust_10 would be all of R). PLAN_RESULT
 
 Objects: ``ycb:NAME``, ``builtin:box``, or a bare ``NAME`` meaning ``ycb:NAME``; a missing YCB mesh
 exits with status 2 and says to run ``graspgrid fetch-ycb``. Tiny end-to-end run (about a minute)::
@@ -63,7 +66,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from experiment.settings import OMEGAS, configurations, safe_name, settings_hash  # noqa: E402
+from experiment.settings import OMEGAS, configurations, safe_name, settings_hash
 
 DEFAULT_OBJECTS = "025_mug,004_sugar_box,011_banana"
 CACHE_VERSION = 1
@@ -119,7 +122,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     a = ap.add_argument
     a("--objects", default=DEFAULT_OBJECTS, help=f"comma-separated ycb:NAME / builtin:box / NAME (default {DEFAULT_OBJECTS})")
     a("--step", type=float, default=0.02, help="reference lattice step [m] (default 0.02)")
-    a("--fine-objects", default="025_mug", help="objects (names) whose reference uses --fine-step (default 025_mug; '' for none)")
+    a("--fine-objects", default="004_sugar_box", help="objects (names) whose reference uses --fine-step (default 004_sugar_box; '' for none)")
     a("--fine-step", type=float, default=0.01, help="lattice step [m] of the --fine-objects (default 0.01)")
     a("--level", type=int, default=2, help="reference SO(3) grid level L (default 2)")
     a("--n-large", type=int, default=1_000_000, help="feasible samples per approach / antipodal part (default 1,000,000)")

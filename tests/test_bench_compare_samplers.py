@@ -8,6 +8,7 @@ nearest-sample distance); and that every claim gets a computed verdict.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import subprocess
@@ -68,10 +69,10 @@ def test_cov1_non_decreasing_and_robust_within_bounds(runs):
         for w in a["settings"]["omegas"]:
             for key in p["checkpoints"][0]["cov1"][w]:
                 curve = [r["cov1"][w][key] for r in p["checkpoints"]]
-                assert all(x <= y for x, y in zip(curve, curve[1:])), (p["label"], w, key)
-                assert 0.0 <= curve[0] and curve[-1] <= 1.0
+                assert all(x <= y for x, y in itertools.pairwise(curve)), (p["label"], w, key)
+                assert curve[0] >= 0.0 and curve[-1] <= 1.0
             cov3 = [r["cov3"][w] for r in p["checkpoints"]]
-            assert all(x <= y + 1e-15 for x, y in zip(cov3, cov3[1:]))
+            assert all(x <= y + 1e-15 for x, y in itertools.pairwise(cov3))
 
 
 def test_streamed_state_is_exact(runs):

@@ -51,7 +51,6 @@ def _judge(parts: list[dict], settings: dict, omega: str) -> list[dict]:
     eps_mm = settings["eps"]
     om = settings["omegas"][omega]
     eps = settings["headline_eps"] * om * 1e-3
-    eps_max = max(eps_mm) * om * 1e-3
     labels = [lab for lab in PAPER_CONFIGS if any(p["label"] == lab for p in parts)]
     n_of = {lab: max(p["n"] for p in parts if p["label"] == lab) for lab in labels}
     common = min(n_of.values())

@@ -54,7 +54,7 @@ def plot_metric(results: dict, metric: str, omega: str, eps_list: list[float | N
     import matplotlib.pyplot as plt
 
     parts = results["parts"]
-    labels = [lab for lab in dict.fromkeys(p["label"] for p in parts)]
+    labels = list(dict.fromkeys(p["label"] for p in parts))
     labels.sort(key=lambda x: PAPER_CONFIGS.index(x) if x in PAPER_CONFIGS else len(PAPER_CONFIGS))
     fig, axes = plt.subplots(len(eps_list), 3, figsize=(16, 3.8 * len(eps_list)), squeeze=False)
     for r, eps in enumerate(eps_list):

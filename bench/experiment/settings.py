@@ -40,7 +40,7 @@ def configurations(sobol: bool) -> dict[str, tuple[str, dict, str]]:
     return out
 
 
-def checkpoints(n: int, *, extra=(), log_count: int = 40, zoom_max: int = 100_000, zoom_step: int = 5_000) -> list[int]:
+def checkpoints(n: int, *, extra=(), log_count: int = 30, zoom_max: int = 100_000, zoom_step: int = 10_000) -> list[int]:
     """Sorted distinct sample counts in [1, n]: ``log_count`` log-spaced from 10 to n, every
     ``zoom_step`` up to ``zoom_max`` (the linear zoom panel), the ``extra`` counts (where parts of
     different budgets are compared) and n itself."""

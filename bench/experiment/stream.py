@@ -198,7 +198,7 @@ def run_part(task: dict) -> dict:
         for old in state_dir.glob(f"{stem}.b*.npz"):  # the JSON now names the new state
             if old.name != meta["npz"]:
                 old.unlink(missing_ok=True)
-        ran += 1
+        ran += 1  # noqa: SIM113 - counts batches run by this call, not the loop index
         if task.get("stop_after_batches") and ran >= task["stop_after_batches"] and not meta["done"]:
             os._exit(75)  # test hook: stop like a killed run (no cleanup)
     if sim is not None:
