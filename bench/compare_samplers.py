@@ -38,7 +38,11 @@ feasible sample: ~600–1,000 feasible per CPU-s), 5,000 simulated per part; no 
 object for 1 M). ε = 10, 20, 30, 50 mm-deg; the headline ε (figures' single-ε panels and the claims)
 is 30 mm-deg, about a 2 cm / L = 2 cell's covering radius under the paper's ω. Robust set: ε =
 20 mm-deg, γ = 0.5 (at 10 mm-deg under the paper's ω a 2 cm grid grasp's ball holds only itself, so
-robust_10 would be all of R). PLAN_RESULT
+robust_10 would be all of R).
+``--plan`` for these defaults (72 CPU-s, 3.2 min wall): references 30.9 min + robust sets 0.3 min +
+parts 118.7 min (3.90 CPU-h on 2 processes) + outputs 1 min = 2.52 h, at the budget; the three
+approach(0,π) parts are 1.6 CPU-h of it (``--n-large`` is the lever if the rates measured then
+were loaded by other work).
 
 Objects: ``ycb:NAME``, ``builtin:box``, or a bare ``NAME`` meaning ``ycb:NAME``; a missing YCB mesh
 exits with status 2 and says to run ``graspgrid fetch-ycb``. Tiny end-to-end run (about a minute)::
