@@ -172,6 +172,8 @@ def part_tasks(args, objects: list[dict], omegas: dict, eps: dict) -> list[dict]
             key_d = {
                 "v": CACHE_VERSION,
                 "grid": o["summary"]["grid_hash"],
+                "object": o["summary"]["object_id"],
+                "sim": o["summary"]["sim_spec_hash"],
                 "prepared": o["prepared_meta"]["key"],
                 "label": label,
                 "params": params,

@@ -35,18 +35,26 @@ def grid_spec(step: float, level: int):
     return GridSpec(step=float(step), so3_level=int(level), chunk_size=REFERENCE_CHUNK)
 
 
-def reference_dir(work: Path, name: str, step: float, level: int) -> Path:
-    return work / name / f"reference_{step * 1000:g}mm_L{level}"
+def reference_dir(work: Path, name: str, step: float, level: int, key: str) -> Path:
+    """Where a reference's chunks live; ``key`` hashes the object, grid and simulation spec, so a
+    changed mesh, gripper or physics never reuses another reference's chunks."""
+    return work / name / f"reference_{step * 1000:g}mm_L{level}_{key}"
+
+
+def sim_spec_for(spec):
+    """The default simulation spec of ``spec``'s gripper (the reference's and the precision samples')."""
+    from graspgrid.simulation.spec import SimulationSpec
+
+    return SimulationSpec(gripper=spec.gripper)
 
 
 def _init(ref: str, step: float, level: int) -> None:
     from graspgrid.catalog import resolve_object
     from graspgrid.pipeline import ChunkProcessor
-    from graspgrid.simulation.spec import SimulationSpec
 
     obj = resolve_object(ref)
     spec = grid_spec(step, level)
-    _PROC["p"] = ChunkProcessor(obj, spec, sim_spec=SimulationSpec(gripper=spec.gripper))
+    _PROC["p"] = ChunkProcessor(obj, spec, sim_spec=sim_spec_for(spec))
 
 
 def _process(k: int, out: str) -> dict:
@@ -70,9 +78,10 @@ def ensure_reference(ref: str, work: Path, name: str, step: float, level: int, j
     from graspgrid.catalog import resolve_object
     from graspgrid.grid import GridPlan
 
-    d = reference_dir(work, name, step, level)
     obj = resolve_object(ref)
     spec = grid_spec(step, level)
+    sim_hash = sim_spec_for(spec).content_hash()
+    d = reference_dir(work, name, step, level, settings_hash({"object": obj.object_id, "grid": spec.content_hash(), "sim": sim_hash})[:12])
     plan = GridPlan.build(obj.bounds, spec)
     done_dir = d / "done"
     done_dir.mkdir(parents=True, exist_ok=True)
@@ -99,6 +108,7 @@ def ensure_reference(ref: str, work: Path, name: str, step: float, level: int, j
         "step": step,
         "level": level,
         "grid_hash": spec.content_hash(),
+        "sim_spec_hash": sim_hash,
         "dataset": str(d / "chunks"),
         "poses": total("poses"),
         "feasible": sum(p["counts"]["feasible"] for p in parts),
@@ -119,7 +129,7 @@ def prepare_reference(summary: dict, omegas: dict[str, float], robust_eps_mm: fl
     from graspgrid.robustness import GridRobustness
 
     d = Path(summary["dataset"]).parent
-    key = settings_hash({"grid": summary["grid_hash"], "omegas": omegas, "robust_eps_mm": robust_eps_mm, "gamma": gamma})
+    key = settings_hash({"grid": summary["grid_hash"], "sim": summary["sim_spec_hash"], "object": summary["object_id"], "omegas": omegas, "robust_eps_mm": robust_eps_mm, "gamma": gamma})
     meta = read_json(d / "prepared.json")
     if meta is not None and meta.get("key") == key and (d / "prepared.npz").is_file():
         return d / "prepared.npz", meta
