@@ -126,7 +126,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     a = ap.add_argument
     a("--objects", default=DEFAULT_OBJECTS, help=f"comma-separated ycb:NAME / builtin:box / NAME (default {DEFAULT_OBJECTS})")
     a("--step", type=float, default=0.02, help="reference lattice step [m] (default 0.02)")
-    a("--fine-objects", default="004_sugar_box", help="objects (names) whose reference uses --fine-step (default 004_sugar_box; '' for none)")
+    a(
+        "--fine-objects",
+        default="004_sugar_box",
+        help="objects (names) whose reference uses --fine-step (default 004_sugar_box; '' for none)",
+    )
     a("--fine-step", type=float, default=0.01, help="lattice step [m] of the --fine-objects (default 0.01)")
     a("--level", type=int, default=2, help="reference SO(3) grid level L (default 2)")
     a("--n-large", type=int, default=1_000_000, help="feasible samples per approach / antipodal part (default 1,000,000)")

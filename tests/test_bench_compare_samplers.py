@@ -92,7 +92,9 @@ def test_streamed_state_is_exact(runs):
     meta = read_json(parts_dir / "approach_pi_2_0_.json")
     state = np.load(parts_dir / meta["npz"])
     obj, filt = _object("builtin:box")
-    spec = EvaluationSpec(sampler="approach", params={"alpha": math.pi / 2, "beta": 0.0}, n=1500, chunk_samples=600, seed=0).with_canonical_params(obj)
+    spec = EvaluationSpec(
+        sampler="approach", params={"alpha": math.pi / 2, "beta": 0.0}, n=1500, chunk_samples=600, seed=0
+    ).with_canonical_params(obj)
     chunks = [draw_sample_chunk(obj, spec, k, feasibility=filt) for k in range(spec.num_sample_chunks)]
     T = np.concatenate([c.positions for c in chunks])
     Q = np.concatenate([c.quats for c in chunks])
@@ -106,7 +108,14 @@ def test_streamed_state_is_exact(runs):
 def test_claims_computed(runs):
     tmp, a, _ = runs
     ids = [c["id"] for c in a["claims"]]
-    assert ids == ["uniform_full", "approach_00_worst", "approach_pi2_second", "antipodal_saturates", "antipodal_pi6_best_100k", "robust_ranking_unchanged"]
+    assert ids == [
+        "uniform_full",
+        "approach_00_worst",
+        "approach_pi2_second",
+        "antipodal_saturates",
+        "antipodal_pi6_best_100k",
+        "robust_ranking_unchanged",
+    ]
     for c in a["claims"]:
         assert c["verdict"] in ("holds", "partly", "fails", "n/a")
         assert set(c["by_omega"]) == {"paper", "graspgrid-v1"}

@@ -161,7 +161,9 @@ def judge_claims(results: dict) -> list[dict]:
     primary = next(iter(by))
     claims = []
     for i, c in enumerate(by[primary]):
-        claims.append({**c, "omega": primary, "by_omega": {w: {"verdict": by[w][i]["verdict"], "numbers": by[w][i]["numbers"]} for w in by}})
+        claims.append(
+            {**c, "omega": primary, "by_omega": {w: {"verdict": by[w][i]["verdict"], "numbers": by[w][i]["numbers"]} for w in by}}
+        )
     return claims
 
 
@@ -188,7 +190,9 @@ def write_claims(results: dict, claims: list[dict], path) -> None:
         "| --- | --- | --- |",
     ]
     for c in claims:
-        lines.append(f"| {c['claim']} | **{c['by_omega']['paper']['verdict']}** | {c['by_omega'].get('graspgrid-v1', {}).get('verdict', '–')} |")
+        lines.append(
+            f"| {c['claim']} | **{c['by_omega']['paper']['verdict']}** | {c['by_omega'].get('graspgrid-v1', {}).get('verdict', '–')} |"
+        )
     for c in claims:
         lines += ["", f"## {c['claim']}", "", f"Rule: {c['rule']}.", ""]
         for w, d in c["by_omega"].items():

@@ -161,7 +161,9 @@ def run_plan(args, objects: list[dict], omegas: dict, eps: dict) -> dict:
     part_cpu = [q["cpu_s"] for p in predicted for q in p["parts"].values()]
     parts_wall = schedule(part_cpu, args.jobs)
     total = ref_wall + prep + parts_wall + FIGURES_S
-    print(f"\n{'object':16s} {'grid':>9s} {'poses':>12s} {'feasible':>10s} {'|R|':>9s} {'filter/s':>9s} {'sim/s':>7s} {'ref wall':>9s}  (1 cm | 2 cm)")
+    print(
+        f"\n{'object':16s} {'grid':>9s} {'poses':>12s} {'feasible':>10s} {'|R|':>9s} {'filter/s':>9s} {'sim/s':>7s} {'ref wall':>9s}  (1 cm | 2 cm)"
+    )
     for m, p in zip(measured, predicted):
         a = p["reference_wall_s_alternatives"]
         print(
@@ -198,5 +200,12 @@ def run_plan(args, objects: list[dict], omegas: dict, eps: dict) -> dict:
         "plan_cpu_s": round(time.process_time() - c0, 1),
     }
     write_json_atomic(args.out / "plan.json", out)
-    print(json.dumps({k: out[k] for k in ("bench", "predicted_wall_s", "budget_s", "fits", "references_wall_s", "parts_wall_s", "plan_wall_s", "plan_cpu_s")}))
+    print(
+        json.dumps(
+            {
+                k: out[k]
+                for k in ("bench", "predicted_wall_s", "budget_s", "fits", "references_wall_s", "parts_wall_s", "plan_wall_s", "plan_cpu_s")
+            }
+        )
+    )
     return out

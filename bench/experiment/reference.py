@@ -129,7 +129,16 @@ def prepare_reference(summary: dict, omegas: dict[str, float], robust_eps_mm: fl
     from graspgrid.robustness import GridRobustness
 
     d = Path(summary["dataset"]).parent
-    key = settings_hash({"grid": summary["grid_hash"], "sim": summary["sim_spec_hash"], "object": summary["object_id"], "omegas": omegas, "robust_eps_mm": robust_eps_mm, "gamma": gamma})
+    key = settings_hash(
+        {
+            "grid": summary["grid_hash"],
+            "sim": summary["sim_spec_hash"],
+            "object": summary["object_id"],
+            "omegas": omegas,
+            "robust_eps_mm": robust_eps_mm,
+            "gamma": gamma,
+        }
+    )
     meta = read_json(d / "prepared.json")
     if meta is not None and meta.get("key") == key and (d / "prepared.npz").is_file():
         return d / "prepared.npz", meta

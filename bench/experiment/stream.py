@@ -140,7 +140,15 @@ def run_part(task: dict) -> dict:
     if meta is not None and meta.get("key") == task["key"] and (state_dir / meta["npz"]).is_file():
         arrays = np.load(state_dir / meta["npz"])
     else:
-        meta = {"key": task["key"], "label": task["label"], "object": task["name"], "n": task["n"], "batches": [], "rows": [], "done": False}
+        meta = {
+            "key": task["key"],
+            "label": task["label"],
+            "object": task["name"],
+            "n": task["n"],
+            "batches": [],
+            "rows": [],
+            "done": False,
+        }
     state = CoverageState(Rt, Rq, omegas, eps, robust, arrays)
     obj, filt = _object(task["ref"])
     spec = EvaluationSpec(

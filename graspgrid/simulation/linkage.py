@@ -97,7 +97,9 @@ def _part_geom(part: Part, name: str, pos: np.ndarray, R: np.ndarray, assets: li
     if isinstance(part, ConvexPart):
         v, f = part.mesh_arrays()
         local = (np.asarray(v, float) - pos) @ R  # R^T (v - pos), row-wise
-        assets.append(f'<mesh name="{name}_mesh" vertex="{_f(*local.ravel())}" face="{" ".join(str(int(x)) for x in np.asarray(f).ravel())}"/>')
+        assets.append(
+            f'<mesh name="{name}_mesh" vertex="{_f(*local.ravel())}" face="{" ".join(str(int(x)) for x in np.asarray(f).ravel())}"/>'
+        )
         return f'<geom name="{name}" type="mesh" mesh="{name}_mesh" class="{cls}"/>'
     return _box_on_body(part, name, pos, R, cls)
 
@@ -174,7 +176,7 @@ def linkage_hand(gripper: GripperDescription, spec: SimulationSpec) -> LinkageHa
         raise SpecError(f"gripper {gripper.name!r}: the linkage MJCF does not load: {e}") from None
     comp = root.find("compiler")
     if comp is None or comp.get("angle") != "radian":
-        raise SpecError(f"gripper {gripper.name!r}: the linkage MJCF must set <compiler angle=\"radian\"/>")
+        raise SpecError(f'gripper {gripper.name!r}: the linkage MJCF must set <compiler angle="radian"/>')
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)  # qpos0: every joint at 0, the open pose
     kind, drive, drive_joints, span = _drive(root, m)
@@ -208,14 +210,14 @@ def linkage_hand(gripper: GripperDescription, spec: SimulationSpec) -> LinkageHa
     joint_els = {el.get("name"): el for el in root.iter("joint")}
     for j, coef in drive_joints:
         joint_els[j].set("damping", repr(abs(coef) * torque / qdot))
-    motors = "\n    ".join(
-        f'<motor name="drive_motor{i}" {kind}="{drive}" gear="{torque / 2!r}" ctrlrange="0 1"/>' for i in range(2)
-    )
+    motors = "\n    ".join(f'<motor name="drive_motor{i}" {kind}="{drive}" gear="{torque / 2!r}" ctrlrange="0 1"/>' for i in range(2))
     fj = [j for j, _ in drive_joints]
     finger_joints = (fj[0], fj[1] if len(fj) > 1 else fj[0])
 
     mass, inertia_x = _mass_and_inertia(m, d, gripper.tcp_z)
-    defaults = FINGER_CLASSES + "".join(ET.tostring(c, encoding="unicode") for sec in root.findall("default") for c in sec if c.tag == "default")
+    defaults = FINGER_CLASSES + "".join(
+        ET.tostring(c, encoding="unicode") for sec in root.findall("default") for c in sec if c.tag == "default"
+    )
     world = root.find("worldbody")
     bodies = "".join(ET.tostring(b, encoding="unicode") for b in ([] if world is None else world.findall("body")))
     sections = "".join(ET.tostring(s, encoding="unicode") for tag in ("contact", "tendon", "equality") for s in root.findall(tag))

@@ -135,8 +135,8 @@ def test_linkage_mjcf_is_part_of_the_content_hash():
 
 
 def test_uploaded_linkage_without_its_mjcf_or_with_a_broken_one_is_refused():
-    text, files = _robotiq_upload()
-    with pytest.raises(SpecError, match="simulation.mjcf: no MJCF file"):
+    text, _ = _robotiq_upload()
+    with pytest.raises(SpecError, match=r"simulation\.mjcf: no MJCF file"):
         gripper_from_upload(text, {})
     with pytest.raises(SpecError, match="linkage MJCF does not load"):
         gripper_from_upload(text, {"robotiq_2f85_linkage.xml": b"<mujoco><worldbody><body name='x'></mujoco>"})
