@@ -215,3 +215,21 @@ def test_job_with_uploaded_gripper_matches_the_builtin(api, controller, object_i
         time.sleep(0.3)
     assert e["state"] == "succeeded", e
     assert e["spec"]["evaluation"]["gripper_hash"] == uploaded["id"] and e["samples"]["drawn"] == 20
+
+
+def test_uploaded_linkage_gripper_simulates_on_the_workers(api, object_id):
+    """A linkage hand uploaded with its MJCF (the 2F-85 under another name) simulates exactly as the built-in."""
+    from graspgrid import grippers
+
+    text = (grippers.DATA_DIR / "robotiq_2f85.yaml").read_text().replace('name: "robotiq_2f85"', 'name: "uploaded_2f85"')
+    mjcf = (grippers.DATA_DIR / "robotiq_2f85_linkage.xml").read_bytes()
+    r = api.post("/v1/grippers", files=[("file", ("hand.yaml", text.encode())), ("meshes", ("robotiq_2f85_linkage.xml", mjcf))])
+    assert r.status_code == 201, r.text
+    gid = r.json()["id"]
+    body = {"object_id": object_id, "chunk_size": 512}
+    mine = submit_and_finish(api, {**body, "grid": {**GRID, "gripper": gid}})
+    builtin = submit_and_finish(api, {**body, "grid": {**GRID, "gripper": "robotiq_2f85"}})
+    assert mine["state"] == builtin["state"] == "succeeded"
+    for key in ("total", "feasible", "simulated", "succeeded"):
+        assert mine["poses"][key] == builtin["poses"][key], key
+    assert mine["poses"]["simulated"] == mine["poses"]["feasible"] > 0
