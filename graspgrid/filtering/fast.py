@@ -49,8 +49,12 @@ look-ups, for every lattice position at once (:mod:`graspgrid.filtering.sat`).
   centre is on the side of U's centre: all of them intersect (collision) or none does.
   Collision does not depend on the order in which parts are tested: all hit tests (each
   followed by the group test of the boxes left) come first, then the parts' clear tests.
-* otherwise (the band, ~1-1.5 % of poses per box on YCB objects): FCL, as the reference
-  (the run's rotation is set once and only translations change: the same transforms).
+* otherwise (the band, ~1-1.5 % of poses per box, ~3-6 % per convex part on YCB objects): for a
+  convex part, exact per-triangle certificates against its face planes
+  (:class:`~graspgrid.filtering.polytope.ConvexBandCertifier`: a triangle point ``DELTA`` deep in
+  the part is a hit; every triangle ``DELTA`` off it is clear) decide ~95 % of it; what is left,
+  and the band of box parts, gets FCL as the reference does (the run's rotation is set once and
+  only translations change: the same transforms).
 
 Defaults: a = h = 1.5 mm (a = diagonal / 160 where the bounding-box diagonal exceeds 0.24 m). Poses are grouped
 into runs of one orientation (grid chunks are orientation-major); runs shorter than
@@ -70,10 +74,11 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
-from ..gripper import Box, GripperDescription, Part
+from ..gripper import Box, ConvexPart, GripperDescription, Part
 from ..objects import GraspObject
 from ..transforms import quat_to_matrix
 from .exact import FeasibilityFilter, Outcome
+from .polytope import ConvexBandCertifier
 from .sat import SummedAreaTable as _SummedAreaTable
 
 DELTA = 2e-5  # m, margin kept from every grazing contact (>> FCL's ~1e-6 m tolerance)
@@ -94,6 +99,7 @@ class FilterStats:
     reference_poses: int = 0  # poses of small orientation groups sent wholly to the reference
     box_tests: int = 0  # (pose, box) pairs examined in bulk
     union_clear: int = 0  # poses decided by the clear test of the bounding box of the boxes left to test
+    triangle_certified: int = 0  # (pose, convex part) pairs of the band decided by the triangle certificates
     band: dict[str, int] = field(default_factory=dict)  # per box name: (pose, box) pairs sent to the reference
 
     def band_total(self) -> int:
@@ -134,6 +140,11 @@ class FastFeasibilityFilter:
         self._samples = np.ascontiguousarray(v, np.float64)
         self._samples_t = np.ascontiguousarray(self._samples.T)
         self._labels = _LabelGrid(mesh, self._samples, self.h, self.ref)
+        convex = [p for p in gripper.collision_parts if isinstance(p, ConvexPart)]
+        self._triangles = ConvexBandCertifier(mesh) if convex else None
+        for part in convex:
+            part.inner_boxes(), part.cover_boxes()  # their LPs now, not at the first orientation
+            self._triangles.prepare(part)  # type: ignore[union-attr]
         self._region = gripper.closing_region
         self._parts = gripper.collision_parts
         # _rest_union[k]: bounding box of parts k.. and the region (None where not worth a test);
@@ -293,9 +304,24 @@ class FastFeasibilityFilter:
         centre's containment is read from the label grid: the box then keeps clear of the
         surface, so its centre lies at least half the box's smallest edge from it.
         """
-        self.stats.band[box.name] = self.stats.band.get(box.name, 0) + len(P)
         Rs = np.ascontiguousarray(np.broadcast_to(R, (len(P), 3, 3)))
         centers = P + (Rs @ np.asarray(box.center))
+        if isinstance(box, ConvexPart) and self._triangles is not None:
+            # Convex parts: exact per-triangle certificates first (FCL on a convex part is costly).
+            hit, clear = self._triangles.certify(box, R, P)
+            result = hit.copy()
+            cl = np.flatnonzero(clear)  # every triangle farther than DELTA: containment of the centre decides
+            result[cl] = self._labels.contains(centers[cl])
+            rest = np.flatnonzero(~(hit | clear))
+            self.stats.triangle_certified += len(P) - len(rest)
+            if len(rest):
+                result[rest] = self._fcl(box, co, P[rest], Rs[rest], centers[rest])
+            return result
+        return self._fcl(box, co, P, Rs, centers)
+
+    def _fcl(self, box: Part, co: fcl.CollisionObject, P: np.ndarray, Rs: np.ndarray, centers: np.ndarray) -> np.ndarray:
+        """The reference's intersects(box) by its own FCL call, at poses P (m,3) of one rotation (Rs (m,3,3), centres (m,3))."""
+        self.stats.band[box.name] = self.stats.band.get(box.name, 0) + len(P)
         ref = self.ref
         obj_co, request = ref.scene.object_co, ref.scene.request
         # One rotation for the whole run: setting it once and then only the translation leaves
