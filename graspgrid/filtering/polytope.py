@@ -35,14 +35,14 @@ import numpy as np
 import trimesh
 from numba import njit
 
-from ..gripper import ConvexPart
+from ..gripper import Part
 
 DELTA = 2e-5  # m, margin from grazing contact (the fast filter's)
 PATCH_EDGE = 0.005  # m, object-frame cubes that group triangles by centroid
 SUPER_EDGE = 0.02  # m, cubes of patches (a multiple of PATCH_EDGE)
 FIELD_STEP = 0.002  # m, node spacing of the hand-frame grid of s(x)
 FIELD_MARGIN = 0.025  # m, the grid spans the part's bounding box grown by this
-FIELD_PLANES = 96  # the grid's s is that of at most this many of the part's face planes
+FIELD_PLANES = 64  # the grid's s is that of at most this many of the part's face planes
 
 
 class _PartField:
@@ -52,7 +52,7 @@ class _PartField:
     beyond it is at least that far from the part.
     """
 
-    def __init__(self, part: ConvexPart, step: float = FIELD_STEP):
+    def __init__(self, part: Part, step: float = FIELD_STEP):
         A, b = part.halfspaces()
         self.A, self.b = np.ascontiguousarray(A), np.ascontiguousarray(b)
         self.vertices = np.ascontiguousarray(part.mesh_arrays()[0])  # (V,3) hand frame
@@ -84,7 +84,7 @@ def _spread(normals: np.ndarray, k: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=64)
-def part_field(part: ConvexPart) -> _PartField:
+def part_field(part: Part) -> _PartField:
     """The (cached) hand-frame grid of s for a convex part."""
     return _PartField(part)
 
@@ -134,12 +134,12 @@ class ConvexBandCertifier:
         tri_count = np.add.reduceat(self.patch_count, self.super_start)
         self.super_centre, self.super_radius = _balls(tri, tri_start, tri_count)
 
-    def prepare(self, part: ConvexPart) -> None:
+    def prepare(self, part: Part) -> None:
         """Build (and cache) the part's grid, and compile (or load) the kernel, now rather than at its first band."""
         part_field(part)
         self.certify(part, np.eye(3), np.zeros((1, 3)))
 
-    def certify(self, part: ConvexPart, R: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def certify(self, part: Part, R: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(hit, clear), each (n,) bool, for the part at poses P (n,3) [m] of one rotation R (3,3)."""
         if len(P) == 0:
             return np.zeros(0, bool), np.zeros(0, bool)

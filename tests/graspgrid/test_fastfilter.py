@@ -90,8 +90,8 @@ def test_grid_orientations_agree_exactly(make, n_orient, gripper):
     assert counts["collision"] > 0 and counts["empty"] > 0, counts
 
 
-# the band (poses a certificate cannot decide) is wider for convex parts, certified through boxes
-BAND_LIMIT = {"franka_panda": 0.2, "franka_panda_boxes": 0.15}
+# the band (poses sent to FCL): convex parts are certified through boxes, then per triangle
+BAND_LIMIT = {"franka_panda": 0.1, "franka_panda_boxes": 0.15}
 
 
 @pytest.mark.parametrize("gripper", sorted(BAND_LIMIT))
