@@ -76,7 +76,8 @@ ui-deps:
 screenshots: $(STAMP) ui-deps
 	GRASPGRID_SCREENSHOTS=docs/screenshots $(PY) -m pytest -q tests/service/test_ui_browser.py
 
-# Every sampler on the YCB mug, sugar box and banana against a 2 cm / L = 2 reference (docs/sampler_comparison.md).
+# The paper's sampler comparison at its budget on the YCB mug, sugar box (1 cm reference) and banana (2 cm); resumable,
+# hours on 2 cores (docs/sampler_comparison.md; `.venv/bin/python bench/compare_samplers.py --plan` predicts the time).
 experiment: $(STAMP)
 	$(PY) bench/compare_samplers.py
 

@@ -19,7 +19,8 @@ Steps (each cached under ``--out``; a rerun continues where a killed one stopped
    robust cov1, mean ± std over objects, vs samples and vs the sampler's CPU-seconds, log x, and a
    linear 0–100k zoom; ω = paper in the figures, both readings in results.json and claims.md) and
    ``claims.md`` (:mod:`experiment.claims`: each of the paper's statements with a verdict computed
-   from the results).
+   from the results, at the headline ε and at every ε) and ``table.md`` (:mod:`experiment.tables`:
+   the references and every part's final values).
 
 ``--plan`` (:mod:`experiment.plan`) measures the rates on small pieces (a few grid chunks filtered,
 a few dozen grasps simulated, 1,500 samples per sampler, one NN update on a proxy R) and prints the
@@ -263,6 +264,7 @@ def main(argv=None) -> None:
     from experiment.claims import judge_claims, write_claims
     from experiment.figures import plot_all
     from experiment.reference import ensure_reference, prepare_reference
+    from experiment.tables import write_tables
 
     timings = {"references": {}, "prepare": {}}
     for o in objects:
@@ -324,6 +326,7 @@ def main(argv=None) -> None:
     out["timings"] = timings
     out["machine"] = {"cpus": os.cpu_count(), "loadavg_at_end": [round(x, 2) for x in os.getloadavg()]}
     (args.docs / "results.json").write_text(json.dumps(out, indent=1) + "\n")
+    write_tables(out, args.docs / "table.md")
     for c in claims:
         print(f"[claim] {c['verdict']:>7s}: {c['claim']}", flush=True)
     print(json.dumps({"bench": "compare_samplers", "docs": str(args.docs), "work": str(args.out), "figures": figures, **timings}))

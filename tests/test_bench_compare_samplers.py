@@ -119,10 +119,21 @@ def test_claims_computed(runs):
     for c in a["claims"]:
         assert c["verdict"] in ("holds", "partly", "fails", "n/a")
         assert set(c["by_omega"]) == {"paper", "graspgrid-v1"}
+        assert set(c["by_eps"]) == {"20", "30", "50"}
+        assert all(set(v) == {"paper", "graspgrid-v1"} for v in c["by_eps"].values())
+        # the headline column of the per-ε matrix is the headline verdict itself
+        assert c["by_eps"]["30"]["paper"] == c["verdict"]
     ranking = a["claims"][1]["numbers"]["ranking"]
     values = [v for _, v in ranking]
     assert values == sorted(values, reverse=True) and len(ranking) == 7
     text = (tmp / "a" / "docs" / "claims.md").read_text()
     assert all(c["claim"] in text for c in a["claims"])
+    table = (tmp / "a" / "docs" / "table.md").read_text().splitlines()
+    rows = [line for line in table if line.startswith("| builtin_box | `")]
+    assert len(rows) == len(a["parts"]) == 7
+    for p in a["parts"]:  # each part's row carries its own final cov1 at the headline ε
+        row = next(line for line in rows if f"`{p['label']}`" in line)
+        c1 = p["checkpoints"][-1]["cov1"]["paper"]
+        assert f"{100 * c1[min(c1, key=lambda k: abs(float(k) - a['settings']['eps_rad']['paper'][1]))]:.1f}" in row
     for name in ("cov1.png", "cov3.png", "robust_cov1.png", "cov1_graspgrid-v1.png"):
         assert (tmp / "a" / "docs" / name).stat().st_size > 10_000

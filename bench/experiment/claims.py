@@ -47,10 +47,11 @@ def _kendall_tau(a: list[str], b: list[str]) -> float:
     return s / max(1, n * (n - 1) // 2)
 
 
-def _judge(parts: list[dict], settings: dict, omega: str) -> list[dict]:
+def _judge(parts: list[dict], settings: dict, omega: str, at_eps_mm: float | None = None) -> list[dict]:
+    """The six verdicts under ``omega`` at ``at_eps_mm`` (default: the headline ε) [mm-deg]."""
     eps_mm = settings["eps"]
     om = settings["omegas"][omega]
-    eps = settings["headline_eps"] * om * 1e-3
+    eps = (settings["headline_eps"] if at_eps_mm is None else at_eps_mm) * om * 1e-3
     labels = [lab for lab in PAPER_CONFIGS if any(p["label"] == lab for p in parts)]
     n_of = {lab: max(p["n"] for p in parts if p["label"] == lab) for lab in labels}
     common = min(n_of.values())
@@ -155,14 +156,24 @@ def _judge(parts: list[dict], settings: dict, omega: str) -> list[dict]:
 
 
 def judge_claims(results: dict) -> list[dict]:
-    """The claims under ω = paper, each with the graspgrid-v1 verdict and numbers beside it."""
+    """The claims under ω = paper, each with the graspgrid-v1 verdict and numbers beside it.
+
+    ``by_eps`` repeats every verdict at each ε of the run (per ω): a claim about ranks can hold at
+    one radius and fail at another, and at a radius where every sampler saturates the ranks are noise.
+    """
     parts, settings = results["parts"], results["settings"]
     by = {w: _judge(parts, settings, w) for w in settings["omegas"]}
+    at = {f"{e:g}": {w: _judge(parts, settings, w, e) for w in settings["omegas"]} for e in settings["eps"]}
     primary = next(iter(by))
     claims = []
     for i, c in enumerate(by[primary]):
         claims.append(
-            {**c, "omega": primary, "by_omega": {w: {"verdict": by[w][i]["verdict"], "numbers": by[w][i]["numbers"]} for w in by}}
+            {
+                **c,
+                "omega": primary,
+                "by_omega": {w: {"verdict": by[w][i]["verdict"], "numbers": by[w][i]["numbers"]} for w in by},
+                "by_eps": {e: {w: at[e][w][i]["verdict"] for w in at[e]} for e in at},
+            }
         )
     return claims
 
@@ -193,6 +204,18 @@ def write_claims(results: dict, claims: list[dict], path) -> None:
         lines.append(
             f"| {c['claim']} | **{c['by_omega']['paper']['verdict']}** | {c['by_omega'].get('graspgrid-v1', {}).get('verdict', '–')} |"
         )
+    eps_keys = list(claims[0].get("by_eps", {})) if claims else []
+    if eps_keys:
+        lines += [
+            "",
+            "The same rules at every ε of the run (verdict under ω = paper / graspgrid-v1):",
+            "",
+            "| claim | " + " | ".join(f"ε = {e} mm-deg" for e in eps_keys) + " |",
+            "| --- |" + " --- |" * len(eps_keys),
+        ]
+        for c in claims:
+            cells = [" / ".join(c["by_eps"][e].values()) for e in eps_keys]
+            lines.append(f"| {c['claim']} | " + " | ".join(cells) + " |")
     for c in claims:
         lines += ["", f"## {c['claim']}", "", f"Rule: {c['rule']}.", ""]
         for w, d in c["by_omega"].items():
