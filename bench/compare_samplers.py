@@ -36,8 +36,12 @@ second 1 cm object does not fit. Budgets are the minimums asked for: 1 M feasibl
 five approach / antipodal configurations, 300 k for uniform and Zhou (200–400 candidates per
 feasible sample: ~600–1,000 feasible per CPU-s), 5,000 simulated per part; no Sobol variants
 (``--sobol`` adds them). approach(0,π) is the slowest part (~400–600 feasible per CPU-s, ~30 min per
-object for 1 M). ε = 10, 20, 30, 50 mm-deg; the headline ε (figures' single-ε panels and the claims)
-is 30 mm-deg, about a 2 cm / L = 2 cell's covering radius under the paper's ω. Robust set: ε =
+object for 1 M). ε = 10, 20, 30, 50 mm-deg; the headline ε (the claims' verdicts) is 20 mm-deg: one
+lattice step of the 2 cm references and one L = 2 rotation step (neighbours 14.7° apart) under the
+paper's ω. The first full run showed why not 30 (the plan's choice, a 2 cm / L = 2 cell's covering
+radius): at 1 M samples every configuration but approach(0,0) covers ≥ 97 % of R at 30 and 50, so the
+ranks there are noise; at 10 every curve is still limited by sample density. claims.md judges every
+ε anyway. Robust set: ε =
 20 mm-deg, γ = 0.5 (at 10 mm-deg under the paper's ω a 2 cm grid grasp's ball holds only itself, so
 robust_10 would be all of R).
 ``--plan`` for these defaults (72 CPU-s, 3.2 min wall): references 30.9 min + robust sets 0.3 min +
@@ -140,7 +144,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     a("--sim-n", type=int, default=5000, help="first samples of each part simulated for precision (default 5,000)")
     a("--seed", type=int, default=0)
     a("--eps", type=float, nargs="+", default=[10.0, 20.0, 30.0, 50.0], help="cov1 radii [mm-deg] (default 10 20 30 50)")
-    a("--headline-eps", type=float, default=30.0, help="the ε [mm-deg] of the claims and single-ε panels (default 30)")
+    a("--headline-eps", type=float, default=20.0, help="the ε [mm-deg] of the claims' headline verdicts (default 20)")
     a("--robust-eps", type=float, default=20.0, help="ε of robust_{ε,γ}(R) [mm-deg] (default 20)")
     a("--gamma", type=float, default=0.5, help="γ of robust_{ε,γ}(R) (default 0.5)")
     a("--sobol", action="store_true", help="add the Sobol variants of uniform and antipodal(pi/6,0)")
