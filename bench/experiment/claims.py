@@ -63,13 +63,13 @@ def _judge(parts: list[dict], settings: dict, omega: str, at_eps_mm: float | Non
 
     # 1. uniform reaches full cov1
     u = {f"{e:g}": metric_at(parts, "uniform", n_of.get("uniform", 0), "cov1", omega, e * om * 1e-3) for e in eps_mm}
-    top = u[f"{max(eps_mm):g}"]
+    top = metric_at(parts, "uniform", n_of.get("uniform", 0), "cov1", omega, eps)
     v = "fails" if top is None else "holds" if top >= 0.95 else "partly" if top >= 0.8 else "fails"
     out.append(
         {
             "id": "uniform_full",
             "claim": "uniform reaches full cov1",
-            "rule": "uniform's final cov1 at the largest ε: ≥ 95 % holds, ≥ 80 % partly",
+            "rule": "uniform's final cov1 at the ε judged: ≥ 95 % holds, ≥ 80 % partly",
             "verdict": v,
             "numbers": {"n": n_of.get("uniform"), "cov1_by_eps_mm": u},
         }
@@ -120,7 +120,10 @@ def _judge(parts: list[dict], settings: dict, omega: str, at_eps_mm: float | Non
         }
     )
     # 5. antipodal(pi/6,0) best within the first 100k samples
-    zoom = sorted({r["n"] for p in parts if p["label"] == "uniform" for r in p["checkpoints"] if 5000 <= r["n"] <= zoom_n})
+    # only counts every configuration was checkpointed at: the log-spaced counts differ with the
+    # budget, and a ranking missing the 1 M parts would crown uniform or Zhou by default
+    shared = set.intersection(*({r["n"] for r in p["checkpoints"]} for p in parts if p["label"] in labels))
+    zoom = sorted(n for n in shared if 5000 <= n <= zoom_n)
     best = [(n, (_ranking(parts, labels, n, "cov1", omega, eps) or [("", 0)])[0][0]) for n in zoom]
     share = float(np.mean([b == "antipodal(pi/6,0)" for _, b in best])) if best else 0.0
     at = _ranking(parts, labels, zoom_n, "cov1", omega, eps)
@@ -183,8 +186,8 @@ def _fmt(x) -> str:
         return f"{100 * x:.1f} %" if 0 <= x <= 1 else f"{x:.3g}"
     if isinstance(x, (list, tuple)) and x and isinstance(x[0], (list, tuple)):
         return ", ".join(f"{a} {_fmt(b)}" for a, b in x)
-    if isinstance(x, dict):
-        return "; ".join(f"{k}: {_fmt(v)}" for k, v in x.items())
+    if isinstance(x, dict):  # Kendall's τ is a correlation in [-1, 1], not a share
+        return "; ".join(f"{k}: {f'{v:.2f}' if k == 'kendall_tau' and v is not None else _fmt(v)}" for k, v in x.items())
     return str(x)
 
 
