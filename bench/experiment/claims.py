@@ -122,7 +122,8 @@ def _judge(parts: list[dict], settings: dict, omega: str, at_eps_mm: float | Non
     # 5. antipodal(pi/6,0) best within the first 100k samples
     # only counts every configuration was checkpointed at: the log-spaced counts differ with the
     # budget, and a ranking missing the 1 M parts would crown uniform or Zhou by default
-    shared = set.intersection(*({r["n"] for r in p["checkpoints"]} for p in parts if p["label"] in labels))
+    counts = [{r["n"] for r in p["checkpoints"]} for p in parts if p["label"] in labels]
+    shared = set.intersection(*counts) if counts else set()
     zoom = sorted(n for n in shared if 5000 <= n <= zoom_n)
     best = [(n, (_ranking(parts, labels, n, "cov1", omega, eps) or [("", 0)])[0][0]) for n in zoom]
     share = float(np.mean([b == "antipodal(pi/6,0)" for _, b in best])) if best else 0.0
