@@ -14,7 +14,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 
 from experiment.claims import PAPER_CONFIGS, judge_claims, write_claims
 
-OM = {"paper": 8.726646259971648, "graspgrid-v1": 17.453292519943297}
+from graspgrid.metrics import OMEGA_READINGS as OM
+
 EPS_MM = [10.0, 20.0]
 LARGE = [10_000 * k for k in range(1, 11)] + [300_000, 1_000_000]
 SMALL_ONLY = [6_010, 8_576]  # log-spaced counts of a 300 k part that a 1 M part does not have

@@ -47,11 +47,11 @@ def _kendall_tau(a: list[str], b: list[str]) -> float:
     return s / max(1, n * (n - 1) // 2)
 
 
-def _judge(parts: list[dict], settings: dict, omega: str, at_eps_mm: float | None = None) -> list[dict]:
-    """The six verdicts under ``omega`` at ``at_eps_mm`` (default: the headline ε) [mm-deg]."""
+def _judge(parts: list[dict], settings: dict, omega: str, at_eps_mm: float) -> list[dict]:
+    """The six verdicts under ``omega`` at ``at_eps_mm`` [mm-deg], one of the run's ε."""
     eps_mm = settings["eps"]
     om = settings["omegas"][omega]
-    eps = (settings["headline_eps"] if at_eps_mm is None else at_eps_mm) * om * 1e-3
+    eps = at_eps_mm * om * 1e-3
     labels = [lab for lab in PAPER_CONFIGS if any(p["label"] == lab for p in parts)]
     n_of = {lab: max(p["n"] for p in parts if p["label"] == lab) for lab in labels}
     common = min(n_of.values())
@@ -63,7 +63,7 @@ def _judge(parts: list[dict], settings: dict, omega: str, at_eps_mm: float | Non
 
     # 1. uniform reaches full cov1
     u = {f"{e:g}": metric_at(parts, "uniform", n_of.get("uniform", 0), "cov1", omega, e * om * 1e-3) for e in eps_mm}
-    top = metric_at(parts, "uniform", n_of.get("uniform", 0), "cov1", omega, eps)
+    top = u[f"{at_eps_mm:g}"]
     v = "fails" if top is None else "holds" if top >= 0.95 else "partly" if top >= 0.8 else "fails"
     out.append(
         {
@@ -166,8 +166,8 @@ def judge_claims(results: dict) -> list[dict]:
     one radius and fail at another, and at a radius where every sampler saturates the ranks are noise.
     """
     parts, settings = results["parts"], results["settings"]
-    by = {w: _judge(parts, settings, w) for w in settings["omegas"]}
     at = {f"{e:g}": {w: _judge(parts, settings, w, e) for w in settings["omegas"]} for e in settings["eps"]}
+    by = at[f"{settings['headline_eps']:g}"]  # the headline ε is one of the run's (parse_args checks it)
     primary = next(iter(by))
     claims = []
     for i, c in enumerate(by[primary]):
