@@ -6,7 +6,7 @@ is available, else filter-only) twice in the same run:
 * in-process: one ChunkProcessor in this process over every chunk (object load,
   collision model and MuJoCo model build included), writing chunk files locally;
 * cluster: through the real scheduler (ledger, dispatch loop, Ray tasks, results store)
-  on a local two-node Ray cluster on loopback (127.0.0.2 + 127.0.0.3, one CPU each),
+  on a local two-node Ray cluster on loopback (both nodes on 127.0.0.1, one CPU each),
   from submission until the job's manifest is written; cluster start-up excluded.
 
 Prints a human summary, then as its last line one JSON object: ``cluster`` and
@@ -74,14 +74,16 @@ def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
     from scheduler.dispatch import Scheduler
     from scheduler.jobs import register_object, submit_job
     from scheduler.ledger import Ledger
+    from scheduler.raycluster import LOOPBACK, loopback_only
     from scheduler.store import ResultsStore
 
     os.environ.setdefault("RAY_memory_monitor_refresh_ms", "0")
+    loopback_only()  # every Ray port on 127.0.0.1
     cluster = Cluster(
-        initialize_head=True, enable_token_auth=False, head_node_args=dict(num_cpus=1, node_ip_address="127.0.0.2", include_dashboard=False)
+        initialize_head=True, enable_token_auth=False, head_node_args=dict(num_cpus=1, node_ip_address=LOOPBACK, include_dashboard=False)
     )
     try:
-        cluster.add_node(num_cpus=1, node_ip_address="127.0.0.3")
+        cluster.add_node(num_cpus=1, node_ip_address=LOOPBACK)
         cluster.wait_for_nodes()
         ray.init(address=cluster.address, log_to_driver=False)
         ledger = Ledger(str(root / "ledger.sqlite"))

@@ -43,7 +43,7 @@ import numpy as np
 
 from .errors import ChunkRangeError, SpecError
 from .gripper import GripperDescription, get_gripper
-from .so3 import CONVENTIONS, LEGACY, MAX_LEVEL, YERSHOVA, so3_grid
+from .so3 import CONVENTIONS, LEGACY, MAX_LEVEL, YERSHOVA, so3_grid, so3_grid_size
 from .transforms import quat_to_matrix
 
 GRID_SCHEMA_VERSION = 1
@@ -53,6 +53,8 @@ MIN_CHUNK, MAX_CHUNK = 1, 1 << 24
 DEFAULT_STEP = 0.005
 DEFAULT_LEVEL = 3
 DEFAULT_CHUNK_SIZE = 1 << 17  # 131,072 poses: a few seconds of filtering
+PLAN_BLOCK = 1 << 16  # orientations per block of the bound computation: bounds its temporaries to ~25 MB
+PLAN_BYTES_PER_ORIENTATION = 7 * 8 + 4 * 8  # lo, hi, offsets (int64) + the orientation's quaternion (float64)
 
 
 @dataclass(frozen=True)
@@ -163,11 +165,17 @@ class GridPlan:
 
     @classmethod
     def build(cls, object_bounds: np.ndarray, spec: GridSpec) -> GridPlan:
+        """The plan (memory: :data:`PLAN_BYTES_PER_ORIENTATION` per orientation; check
+        :func:`pose_count_bounds` first when the size is limited)."""
         bounds = np.asarray(object_bounds, dtype=np.float64).reshape(2, 3)
         quats = spec.orientations()
-        lo_w, hi_w = position_bounds(bounds, quats, spec.gripper_description())
-        lo = np.ceil(lo_w / spec.step).astype(np.int64)
-        hi = np.floor(hi_w / spec.step).astype(np.int64)
+        gripper = spec.gripper_description()
+        lo = np.empty((len(quats), 3), dtype=np.int64)
+        hi = np.empty((len(quats), 3), dtype=np.int64)
+        for s in range(0, len(quats), PLAN_BLOCK):  # row-wise arithmetic: the same bits as one block
+            lo_w, hi_w = position_bounds(bounds, quats[s : s + PLAN_BLOCK], gripper)
+            lo[s : s + PLAN_BLOCK] = np.ceil(lo_w / spec.step)
+            hi[s : s + PLAN_BLOCK] = np.floor(hi_w / spec.step)
         counts = np.prod(np.maximum(hi - lo + 1, 0), axis=1)
         offsets = np.zeros(len(quats) + 1, dtype=np.int64)
         np.cumsum(counts, out=offsets[1:])
@@ -242,6 +250,29 @@ class GridPlan:
         ids = np.arange(start, stop, dtype=np.int64)
         o, pos, q = self.poses(ids)
         return Chunk(index=int(k), ids=ids, orientation=o, positions=pos, quats=q)
+
+
+def pose_count_bounds(object_bounds: np.ndarray, spec: GridSpec) -> tuple[int, int]:
+    """(lower, upper) bounds on ``GridPlan.build(object_bounds, spec).total``, from arithmetic alone.
+
+    No orientation is generated, so this answers in microseconds whatever the level: limits are
+    checked with it before a plan is built. Per orientation R and axis i the admissible positions
+    form an interval of length ``(b - a)_i + e_i + 2 BOUND_MARGIN``, where ``e_i = sum_j |R_ij| s_j``
+    is the extent of the rotated closing region (edge lengths s). As row i of R is a unit vector,
+    ``min_j s_j <= e_i <= |s|``; an interval of length L holds at least ``floor(L / step)`` and at
+    most ``floor(L / step) + 1`` lattice points. Multiplied over the axes and by the orientations'
+    count (72 * 8^L) that brackets the total.
+    """
+    a, b = np.asarray(object_bounds, dtype=np.float64).reshape(2, 3)
+    size = np.asarray(spec.gripper_description().closing_region.size, dtype=np.float64)
+    n = so3_grid_size(spec.so3_level)
+    lower = upper = n
+    for extent in b - a:
+        shortest = (float(extent) + float(size.min())) / spec.step
+        longest = (float(extent) + float(np.linalg.norm(size)) + 2 * BOUND_MARGIN) / spec.step
+        lower *= max(math.floor(shortest * (1 - 1e-9)), 0)  # a hair low: float rounding never lifts it above the truth
+        upper *= math.floor(longest * (1 + 1e-9)) + 1
+    return lower, upper
 
 
 def position_bounds(object_bounds: np.ndarray, quats: np.ndarray, gripper: GripperDescription) -> tuple[np.ndarray, np.ndarray]:

@@ -5,8 +5,11 @@ A job spec (stored as JSON in the ledger) is::
     {"object_id": str, "grid": GridSpec.to_dict() (step [m], so3_level, chunk_size, gripper),
      "simulation": dict | None, "include_rejected": bool}
 
-Planning builds the object's :class:`graspgrid.grid.GridPlan` only to count poses
-and chunks (``total`` and ``num_chunks``); chunk k is the id range
+Planning counts poses and chunks (``total`` and ``num_chunks``). Limits come first: the
+arithmetic bounds of :func:`graspgrid.grid.pose_count_bounds` refuse a grid whose *lower*
+bound is over the pose limit before any orientation is generated, so an absurd request
+costs microseconds; only a grid that may fit is built as a :class:`graspgrid.grid.GridPlan`
+to count it exactly. Chunk k is the id range
 ``[k * chunk_size, min((k + 1) * chunk_size, total))`` and each worker decodes its
 own poses, so nothing per chunk is materialised here.
 """
@@ -17,7 +20,7 @@ import hashlib
 import json
 
 from graspgrid.errors import SpecError
-from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.grid import GridPlan, GridSpec, pose_count_bounds
 from graspgrid.objects import GraspObject
 from graspgrid.simulation.spec import build_sim_spec
 from scheduler.store import ResultsStore
@@ -39,9 +42,36 @@ class IdempotencyConflictError(SpecError):
 class JobTooLargeError(SpecError):
     """The job's grid has more poses than the limit it was submitted under."""
 
-    def __init__(self, poses: int, limit: int):
-        super().__init__(f"the grid has {poses:,} poses, more than this service's limit of {limit:,}")
+    def __init__(self, poses: int, limit: int, *, at_least: bool = False):
+        at = "at least " if at_least else ""
+        super().__init__(f"the grid has {at}{poses:,} poses, more than this service's limit of {limit:,}")
         self.poses, self.limit = poses, limit
+
+
+class ConfirmationRequiredError(SpecError):
+    """The job's grid is over the size that needs an explicit ``confirm``."""
+
+    def __init__(self, poses: int, threshold: int):
+        super().__init__(
+            f"the grid has {poses:,} poses, more than {threshold:,} (GRASPGRID_CONFIRM_POSES): a job this large runs "
+            'for hours; resubmit with "confirm": true to start it, or use a coarser step or a lower so3_level '
+            "(POST /v1/plans tells a grid's size without starting anything)"
+        )
+        self.poses, self.threshold = poses, threshold
+
+
+def grid_size(bounds, grid: GridSpec, max_poses: int = MAX_JOB_POSES) -> tuple[int, int]:
+    """(poses, chunks) of ``grid`` on an object with AABB ``bounds`` (2,3) [m]; JobTooLargeError over ``max_poses``.
+
+    A grid whose arithmetic lower bound is over the limit is refused before any plan array exists.
+    """
+    lower, _ = pose_count_bounds(bounds, grid)
+    if lower > max_poses:
+        raise JobTooLargeError(lower, max_poses, at_least=True)
+    plan = GridPlan.build(bounds, grid)
+    if plan.total > max_poses:
+        raise JobTooLargeError(plan.total, max_poses)
+    return plan.total, plan.num_chunks
 
 
 def register_object(ledger: Ledger, store: ResultsStore, obj: GraspObject) -> dict:
@@ -64,10 +94,13 @@ def submit_job(
     idempotency_key: str | None = None,
     max_poses: int = MAX_JOB_POSES,
     max_active: int | None = None,
+    confirm_poses: int | None = None,
+    confirmed: bool = False,
 ) -> tuple[JobRow, bool]:
     """Plan and enqueue a job; returns (job row, created).
 
-    Raises SpecError subclasses on bad input (:class:`JobTooLargeError` over ``max_poses``) and
+    Raises SpecError subclasses on bad input (:class:`JobTooLargeError` over ``max_poses``;
+    :class:`ConfirmationRequiredError` over ``confirm_poses`` unless ``confirmed``) and
     :class:`~scheduler.ledger.ActiveJobLimitError` while ``max_active`` jobs are queued or running.
     """
     meta = ledger.get_object(object_id)
@@ -80,15 +113,15 @@ def submit_job(
         # fast path without planning; create_job re-checks inside its transaction
         for j in ledger.list_jobs_by_key(idempotency_key):
             return _same_request(j, request_hash), False
-    plan = GridPlan.build(meta["bounds"], grid)
-    if plan.total > max_poses:
-        raise JobTooLargeError(plan.total, max_poses)
+    total, num_chunks = grid_size(meta["bounds"], grid, max_poses)
+    if confirm_poses is not None and total > confirm_poses and not confirmed:
+        raise ConfirmationRequiredError(total, confirm_poses)
     job, created = ledger.create_job(
         object_id=object_id,
         spec=spec,
         grid_hash=grid.content_hash(),
-        num_chunks=plan.num_chunks,
-        total_poses=plan.total,
+        num_chunks=num_chunks,
+        total_poses=total,
         idempotency_key=idempotency_key,
         request_hash=request_hash,
         max_active=max_active,

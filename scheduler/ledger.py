@@ -309,8 +309,9 @@ class Ledger:
             db.execute("UPDATE jobs SET manifest_at=? WHERE job_id=?", (time.time(), job_id))
 
     def request_cancel(self, job_id: str) -> JobRow | None:
+        """Cancel a queued or running job (its row after); a finished job is left exactly as it is."""
         with self._tx() as db:
-            db.execute("UPDATE jobs SET cancel_requested=1 WHERE job_id=?", (job_id,))
+            db.execute(f"UPDATE jobs SET cancel_requested=1 WHERE job_id=? AND state IN {ACTIVE}", (job_id,))
             db.execute(f"UPDATE jobs SET state='cancelled', finished_at=? WHERE job_id=? AND state IN {ACTIVE}", (time.time(), job_id))
         return self.get_job(job_id)
 

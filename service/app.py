@@ -1,6 +1,10 @@
 """The FastAPI application: ``create_app(settings)``; ``serve(settings)`` runs it with uvicorn.
 
-Routes (OpenAPI at ``/openapi.json``, docs at ``/docs``): ``GET /healthz`` (liveness),
+Every request first passes :class:`~service.middleware.RequestGate` (token checked from the
+headers before the body is read; body size and time bounded; one JSON rule: finite numbers,
+bounded nesting). Routes (OpenAPI at ``/openapi.json``, needing the token unless
+``GRASPGRID_PUBLIC_DOCS``; the API page at ``/docs``, vendored Swagger UI that fetches the
+schema with the dashboard's token): ``GET /healthz`` (liveness),
 ``GET /readyz`` (ledger, store, Ray and dispatch loop ready), and under ``/v1`` (bearer
 token required) objects, grippers, jobs and sampler evaluations (:mod:`service.routes_objects`,
 :mod:`service.routes_grippers`, :mod:`service.routes_jobs`, :mod:`service.routes_evaluations`).
@@ -15,23 +19,34 @@ or running, or every CPU slot (``GRASPGRID_MAX_CPU_REQUESTS``) busy for ``GRASPG
 
 from __future__ import annotations
 
+import json
 import logging
 from contextlib import asynccontextmanager
 
 import ray
 from fastapi import FastAPI, Request
-from fastapi.openapi.docs import get_swagger_ui_html
-from fastapi.responses import JSONResponse
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse
 
 from graspgrid.errors import DeterministicError, RetryableError
 from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError
-from scheduler.jobs import IdempotencyConflictError, JobTooLargeError, UnknownObjectError
+from scheduler.jobs import ConfirmationRequiredError, IdempotencyConflictError, JobTooLargeError, UnknownObjectError
 from scheduler.ledger import ActiveJobLimitError
 
-from . import routes_evaluations, routes_export, routes_grippers, routes_jobs, routes_objects, routes_selection, routes_ui
+from . import (
+    routes_evaluations,
+    routes_export,
+    routes_grippers,
+    routes_jobs,
+    routes_objects,
+    routes_plans,
+    routes_selection,
+    routes_ui,
+)
 from .deps import Authorized, ControllerDep
-from .middleware import BodySizeLimit
+from .middleware import RequestGate
 from .models import Health
+from .routes_ui import SECURITY_HEADERS, UI_DIR
 from .runtime import Controller
 from .settings import Settings
 
@@ -56,27 +71,39 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
         description="Upload a mesh, submit a grid job, poll it, read its Parquet results. Lengths in metres, "
         "angles in radians, quaternions (w, x, y, z). Every /v1 route needs `Authorization: Bearer <token>`.",
         lifespan=lifespan,
-        **({} if settings.public_docs else {"openapi_url": None, "docs_url": None, "redoc_url": None}),
+        openapi_url="/openapi.json" if settings.public_docs else None,
+        docs_url=None,  # our own page below: vendored Swagger UI, no CDN
+        redoc_url=None,
     )
     app.state.controller = controller
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    token = settings.token.get_secret_value() if settings.token is not None else None
+    public = ("/healthz", "/readyz", "/ui", "/docs") + (("/openapi.json",) if settings.public_docs else ())
+    app.add_middleware(
+        RequestGate,
+        token=token,
+        max_bytes=settings.max_body_bytes,
+        body_timeout_s=settings.body_timeout_s,
+        protected=lambda path: not path.startswith(public),
+    )
     app.include_router(routes_objects.router)
     app.include_router(routes_grippers.router)
     app.include_router(routes_jobs.router)
+    app.include_router(routes_plans.router)
     app.include_router(routes_evaluations.router)
     app.include_router(routes_export.router)
     app.include_router(routes_selection.router)
     routes_ui.install(app)  # the dashboard at /ui and its viewer data routes
 
-    if not settings.public_docs:  # the schema and docs need the token too
+    if not settings.public_docs:  # the schema needs the token too
 
         @app.get("/openapi.json", include_in_schema=False, dependencies=[Authorized])
         def openapi_json():
             return JSONResponse(app.openapi())
 
-        @app.get("/docs", include_in_schema=False, dependencies=[Authorized])
-        def docs():
-            return get_swagger_ui_html(openapi_url="/openapi.json", title="graspgrid controller")
+    @app.get("/docs", include_in_schema=False)
+    def docs():
+        """The API page: a static shell (vendored Swagger UI) that fetches /openapi.json with the tab's token."""
+        return FileResponse(UI_DIR / "api-docs.html", media_type="text/html", headers=SECURITY_HEADERS)
 
     @app.get("/healthz", response_model=Health, tags=["health"])
     def healthz() -> Health:
@@ -98,6 +125,10 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
         body = Health(status="ready" if ok else "not ready", checks=checks)
         return JSONResponse(body.model_dump(), status_code=200 if ok else 503)
 
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError):
+        return JSONResponse({"detail": [_error_entry(e) for e in exc.errors()]}, status_code=422)
+
     @app.exception_handler(UnknownObjectError)
     @app.exception_handler(UnknownJobError)
     async def _unknown(request: Request, exc: Exception):
@@ -110,6 +141,10 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     @app.exception_handler(IdempotencyConflictError)
     async def _conflict(request: Request, exc: IdempotencyConflictError):
         return JSONResponse({"detail": str(exc)}, status_code=409)
+
+    @app.exception_handler(ConfirmationRequiredError)
+    async def _confirm(request: Request, exc: ConfirmationRequiredError):
+        return JSONResponse({"detail": f"{type(exc).__name__}: {exc}", "poses": exc.poses, "confirm_poses": exc.threshold}, status_code=422)
 
     @app.exception_handler(JobTooLargeError)
     async def _too_large(request: Request, exc: JobTooLargeError):
@@ -141,6 +176,22 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
         return JSONResponse({"detail": f"{type(exc).__name__}: {exc}"}, status_code=503, headers={"Retry-After": "5"})
 
     return app
+
+
+def _error_entry(e: dict) -> dict:
+    """One validation error as JSON: where, what, and the offending input only if it is small and serialisable.
+
+    The default handler echoes the input whatever it is; a NaN or an infinity in it made the
+    error response itself fail (500), and a huge input made it huge.
+    """
+    out = {"type": e.get("type"), "loc": list(e.get("loc", ())), "msg": str(e.get("msg", ""))}
+    try:
+        text = json.dumps(e.get("input"), allow_nan=False)
+        if len(text) <= 256:
+            out["input"] = e.get("input")
+    except (TypeError, ValueError):
+        pass
+    return out
 
 
 def serve(settings: Settings | None = None) -> None:

@@ -12,7 +12,7 @@ from graspgrid.metrics import MAX_OMEGA, OMEGA_PAPER
 from graspgrid.params import MAX_TEXT
 from graspgrid.samplers import PARAM_NAMES, sampler_params
 from graspgrid.simulation.spec import SimulationSpec
-from graspgrid.so3 import MAX_LEVEL
+from graspgrid.so3 import so3_grid_size
 
 OBJECT_ID = r"^[0-9a-f]{16}$"
 GRIPPER_REF = r"^[A-Za-z0-9_-]{1,64}$"  # a built-in's name or an uploaded gripper's id: never a path
@@ -22,7 +22,9 @@ MeshFormat = Literal["obj", "stl", "ply", "glb", "off"]
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # Every number finite: NaN and ±Infinity are refused with the field named (the request gate
+    # refuses them in JSON bodies already; this holds for models built any other way too).
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
 class ObjectInfo(Strict):
@@ -33,9 +35,28 @@ class ObjectInfo(Strict):
     repaired: bool = Field(description="the surface had to be rebuilt into a closed solid")
 
 
+# The largest SO(3) level a REST job may ask for. A plan holds 88 bytes per orientation in the controller
+# and in every worker: L = 4 (294,912 orientations, 3.75°, half the paper's 7.5°) is 26 MB; L = 5 would be
+# 208 MB and L = 7 13 GB, while the pose limit cannot bound them (at a 0.1 m step a small object has ~1
+# pose per orientation). The CLI, on the user's own machine, allows up to graspgrid.so3.MAX_LEVEL.
+MAX_JOB_LEVEL = 4
+REST_STEP, REST_LEVEL = 0.02, 1  # an omitted grid is `graspgrid run`'s coarse one, never the paper's 10^9 poses
+
+
 class GridRequest(Strict):
-    step: float = Field(0.005, ge=MIN_STEP, le=MAX_STEP, description="lattice spacing [m]")
-    so3_level: int = Field(3, ge=0, le=MAX_LEVEL, description="Hopf SO(3) grid level L: 72 * 8^L orientations")
+    step: float = Field(
+        REST_STEP,
+        ge=MIN_STEP,
+        le=MAX_STEP,
+        description="lattice spacing [m]; default 0.02 (`graspgrid run`'s coarse grid; the paper's is 0.005)",
+    )
+    so3_level: int = Field(
+        REST_LEVEL,
+        ge=0,
+        le=MAX_JOB_LEVEL,
+        description=f"Hopf SO(3) grid level L: 72 * 8^L orientations (at most L = {MAX_JOB_LEVEL}: "
+        f"{so3_grid_size(MAX_JOB_LEVEL):,}); default 1 (the paper's is 3)",
+    )
     gripper: str = Field(
         "franka_panda",
         pattern=GRIPPER_REF,
@@ -62,6 +83,11 @@ class JobRequest(Strict):
         "`graspgrid run --no-simulate` (then leave `simulation` out or null)",
     )
     include_rejected: bool = Field(False, description="also write collision/empty poses (default: feasible only)")
+    confirm: bool = Field(
+        False,
+        description="start the job even though its grid has more poses than GRASPGRID_CONFIRM_POSES (default 5e7; "
+        "the paper's 5 mm / L = 3 grid of a YCB object is ~10^9): POST /v1/plans tells the size first",
+    )
 
     @field_validator("simulation")
     @classmethod
@@ -77,6 +103,17 @@ class JobRequest(Strict):
                 raise ValueError("simulate is false but a simulation spec was given: drop one of them")
             self.simulation = None
         return self
+
+
+class PlanInfo(Strict):
+    object_id: str
+    grid_hash: str = Field(description="content hash of the grid spec (16 hex digits), as the job would have")
+    poses: int = Field(description="poses in the grid (exact)")
+    chunks: int = Field(description="chunks the job would be split into")
+    chunk_size: int
+    confirm_required: bool = Field(description='the job needs "confirm": true (poses > confirm_poses)')
+    confirm_poses: int = Field(description="GRASPGRID_CONFIRM_POSES")
+    max_job_poses: int = Field(description="GRASPGRID_MAX_JOB_POSES: larger grids are refused")
 
 
 class GripperInfo(Strict):

@@ -14,6 +14,7 @@ from scheduler.ledger_rows import ChunkSummary
 
 from .deps import Authorized, CpuSlotsDep, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
 from .models import EvaluationList, EvaluationRequest, EvaluationStatus, JobState
+from .routes_jobs import refuse_if_finished
 
 router = APIRouter(prefix="/v1/evaluations", tags=["evaluations"], dependencies=[Authorized])
 EvalId = Annotated[str, Path(max_length=64, description="evaluation id (32 hex digits)")]
@@ -167,9 +168,14 @@ def get_evaluation(evaluation_id: EvalId, ledger: LedgerDep) -> EvaluationStatus
     return evaluation_status(ledger, _evaluation_or_404(ledger, evaluation_id))
 
 
-@router.post("/{evaluation_id}/cancel", response_model=EvaluationStatus, responses=NOT_FOUND)
+@router.post(
+    "/{evaluation_id}/cancel",
+    response_model=EvaluationStatus,
+    responses={**NOT_FOUND, 409: {"description": "the evaluation has already finished"}},
+)
 def cancel_evaluation(evaluation_id: EvalId, ledger: LedgerDep, scheduler: SchedulerDep) -> EvaluationStatus:
-    _evaluation_or_404(ledger, evaluation_id)
+    """Stop the evaluation's sample chunks. A finished one is left exactly as it is: 409."""
+    refuse_if_finished(_evaluation_or_404(ledger, evaluation_id))
     job = ledger.request_cancel(evaluation_id)
     scheduler.wake()
     return evaluation_status(ledger, job)

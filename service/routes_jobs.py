@@ -18,7 +18,7 @@ from scheduler.jobs import submit_job
 from scheduler.ledger import TERMINAL, Ledger
 from scheduler.ledger_rows import ChunkSummary, JobRow
 
-from .deps import Authorized, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
+from .deps import Authorized, CpuSlotsDep, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
 from .models import JobList, JobRequest, JobState, JobStatus, Manifest
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Authorized])
@@ -82,6 +82,12 @@ def job_simulation(req: JobRequest, grid: GridSpec) -> dict | None:
     return spec.to_dict()
 
 
+def refuse_if_finished(job: JobRow) -> None:
+    """409 for a cancel of a job (or evaluation) that has already finished: nothing changes."""
+    if job.state in TERMINAL:
+        raise HTTPException(409, f"{job.job_id} has already {'been ' if job.state == 'cancelled' else ''}{job.state}: nothing to cancel")
+
+
 def _job_or_404(ledger: Ledger, job_id: str) -> JobRow:
     job = ledger.get_job(job_id)
     if job is None:
@@ -99,33 +105,44 @@ def _job_or_404(ledger: Ledger, job_id: str) -> JobRow:
         200: {"description": "an earlier submission with this Idempotency-Key"},
         404: {"description": "unknown object"},
         409: {"description": "Idempotency-Key reused"},
-        422: {"description": "spec out of bounds, or a grid over GRASPGRID_MAX_JOB_POSES (reason given)"},
-        429: {"description": "GRASPGRID_MAX_ACTIVE_JOBS jobs already queued or running (see Retry-After)"},
+        422: {
+            "description": "spec out of bounds, a grid over GRASPGRID_MAX_JOB_POSES, or one over GRASPGRID_CONFIRM_POSES "
+            'without "confirm": true (reason given)'
+        },
+        429: {"description": "GRASPGRID_MAX_ACTIVE_JOBS jobs already queued or running, or every CPU slot busy (see Retry-After)"},
     },
 )
-def create_job(
+async def create_job(
     req: JobRequest,
     response: Response,
     ledger: LedgerDep,
     scheduler: SchedulerDep,
     settings: SettingsDep,
+    cpu: CpuSlotsDep,
     idempotency_key: IdempotencyKey = None,
 ) -> JobStatus:
     """Plan a job (object, grid spec, chunk size, simulation) into chunks and queue it.
 
-    Without a `simulation` field the feasible poses are simulated with the default SimulationSpec, as
-    `graspgrid run` does; `"simulate": false` (or `"simulation": null`) filters only.
+    Without `grid` the grid is `graspgrid run`'s coarse one (2 cm / L = 1). A grid of more than
+    GRASPGRID_CONFIRM_POSES poses (default 5e7) needs `"confirm": true`; POST /v1/plans gives the size
+    without starting anything. Without a `simulation` field the feasible poses are simulated with the
+    default SimulationSpec, as `graspgrid run` does; `"simulate": false` (or `"simulation": null`) filters
+    only. Planning runs on a worker thread under the CPU slots (GRASPGRID_MAX_CPU_REQUESTS).
     """
     grid = GridSpec(step=req.grid.step, so3_level=req.grid.so3_level, chunk_size=req.chunk_size, gripper=req.grid.gripper)
-    job, created = submit_job(
+    simulation = job_simulation(req, grid)
+    job, created = await cpu.run(
+        submit_job,
         ledger,
         req.object_id,
         grid,
-        job_simulation(req, grid),
+        simulation,
         include_rejected=req.include_rejected,
         idempotency_key=idempotency_key,
         max_poses=settings.max_job_poses,
         max_active=settings.max_active_jobs,
+        confirm_poses=settings.confirm_poses,
+        confirmed=req.confirm,
     )
     if created:
         scheduler.wake()
@@ -194,10 +211,10 @@ class _FinishedStatuses:
 _finished = _FinishedStatuses()
 
 
-@router.post("/{job_id}/cancel", response_model=JobStatus, responses=NOT_FOUND)
+@router.post("/{job_id}/cancel", response_model=JobStatus, responses={**NOT_FOUND, 409: {"description": "the job has already finished"}})
 def cancel_job(job_id: JobId, ledger: LedgerDep, scheduler: SchedulerDep) -> JobStatus:
-    """Stop dispatching the job's chunks and cancel those in flight (a finished job is left as it is)."""
-    _job_or_404(ledger, job_id)
+    """Stop dispatching the job's chunks and cancel those in flight. A finished job is left exactly as it is: 409."""
+    refuse_if_finished(_job_or_404(ledger, job_id))
     job = ledger.request_cancel(job_id)
     scheduler.wake()
     return job_status(ledger, job)

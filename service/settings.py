@@ -25,11 +25,18 @@ class Settings(BaseSettings):
         description="join this Ray cluster; unset: start an embedded local Ray",
     )
     local_workers: int = Field(2, ge=1, le=256, description="CPUs (= concurrent chunk tasks) of the embedded Ray")
-    node_ip: str = Field("127.0.0.2", description="node IP of the embedded Ray (a loopback address)")
+    node_ip: str = Field(
+        "127.0.0.1",
+        description="node IP of the embedded Ray: 127.0.0.1 keeps every Ray port on loopback; another address is used as given "
+        "(Ray then listens on every interface: fence it)",
+    )
     max_in_flight: int = Field(0, ge=0, le=100_000, description="chunk tasks in flight at most (0: 2 x cluster CPUs)")
     max_retries: int = Field(4, ge=0, le=100, description="Ray retries per chunk task (worker death, RetryableError)")
     max_submissions: int = Field(3, ge=1, le=100, description="controller resubmissions of a chunk after Ray gave up")
     max_body_bytes: int = Field(64 * MiB, ge=1024, le=4096 * MiB, description="largest request body [bytes]; larger: 413")
+    body_timeout_s: float = Field(
+        30.0, gt=0, le=3600, description="longest time a request body may take to arrive [s]; slower or stalled: 408"
+    )
     max_gripper_bytes: int = Field(
         16 * MiB, ge=1024, le=1024 * MiB, description="largest gripper upload, the file and its meshes together [bytes]; larger: 413"
     )
@@ -37,6 +44,12 @@ class Settings(BaseSettings):
     # room for a 5 mm / L = 4 grid of a mid-sized object; a 5 mm / L = 5 grid (~3e10 on a 10 cm box)
     # is refused until the operator raises it.
     max_job_poses: int = Field(20_000_000_000, ge=1, le=10**12, description="largest grid a job may have [poses]; larger: 422")
+    confirm_poses: int = Field(
+        50_000_000,
+        ge=1,
+        le=10**12,
+        description='a job whose grid has more poses needs "confirm": true (POST /v1/plans tells the size first); without it: 422',
+    )
     max_active_jobs: int = Field(16, ge=1, le=100_000, description="jobs + evaluations queued or running at once; more: 429")
     max_cpu_requests: int = Field(
         2,

@@ -1,9 +1,9 @@
 """Test helpers: one real two-node Ray cluster on loopback per test session, a moto S3 server,
 a controller (uvicorn) subprocess, tiny grids.
 
-The cluster is ``ray.cluster_utils.Cluster``: a head node on 127.0.0.2 and a second node
-on 127.0.0.3 (Ray rewrites 127.0.0.1 to the outward address, other loopback addresses
-it leaves alone), one CPU each. It is torn down by ``Cluster.shutdown()``, which stops
+The cluster is ``ray.cluster_utils.Cluster``: a head node and a second node, one CPU each,
+both on 127.0.0.1 with Ray's single-machine mode on (:func:`scheduler.raycluster.loopback_only`),
+so every Ray port listens on loopback only. It is torn down by ``Cluster.shutdown()``, which stops
 exactly the processes it started (by their handles/PIDs) — never ``ray stop`` or
 anything matching by name. Every process this module starts it also stops by PID.
 """
@@ -38,12 +38,15 @@ def get_cluster():
         # The machine is shared: keep Ray's memory monitor from killing test workers when
         # *other* processes use the memory (the chaos tests count every attempt).
         os.environ.setdefault("RAY_memory_monitor_refresh_ms", "0")
+        from scheduler.raycluster import LOOPBACK, loopback_only
+
+        loopback_only()
         c = Cluster(
             initialize_head=True,
-            head_node_args=dict(num_cpus=1, node_ip_address="127.0.0.2", include_dashboard=False),
+            head_node_args=dict(num_cpus=1, node_ip_address=LOOPBACK, include_dashboard=False),
             enable_token_auth=False,
         )
-        c.add_node(num_cpus=1, node_ip_address="127.0.0.3")
+        c.add_node(num_cpus=1, node_ip_address=LOOPBACK)
         c.wait_for_nodes()
         ray.init(address=c.address, namespace="graspgrid-tests", log_to_driver=False)
         _cluster = c

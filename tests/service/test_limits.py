@@ -98,10 +98,10 @@ def test_health_and_reads_answer_while_a_slow_upload_is_processed(api, limited, 
 
 
 def test_grid_over_the_default_pose_limit_is_422_naming_the_setting(api, box_id):
-    r = api.post("/v1/jobs", json=_filter_job(box_id, grid={"step": 0.005, "so3_level": 5}, chunk_size=1 << 17))
+    r = api.post("/v1/jobs", json=_filter_job(box_id, grid={"step": 0.001, "so3_level": 4}, chunk_size=1 << 17))
     assert r.status_code == 422, r.text
     detail = r.json()["detail"]
-    assert "GRASPGRID_MAX_JOB_POSES" in detail and "20,000,000,000" in detail
+    assert "GRASPGRID_MAX_JOB_POSES" in detail and "20,000,000,000" in detail and "at least" in detail
 
 
 def test_active_job_limit_is_429_naming_the_setting(api, box_id):

@@ -26,7 +26,7 @@ def _routes(api):
 
 
 def test_every_route_but_health_needs_the_token(api, controller):
-    routes = list(_routes(api)) + [("GET", "/openapi.json"), ("GET", "/docs")]
+    routes = list(_routes(api)) + [("GET", "/openapi.json")]
     assert len(routes) >= 10
     with controller.client(token=None) as anon, controller.client(token=TOKEN[:-1] + "X") as wrong:
         for method, path in routes:
@@ -36,7 +36,7 @@ def test_every_route_but_health_needs_the_token(api, controller):
                 assert r.headers.get("www-authenticate") == "Bearer"
         r = anon.get("/v1/jobs", headers={"Authorization": f"Basic {TOKEN}"})
         assert r.status_code == 401
-        for path in ("/healthz", "/readyz"):
+        for path in ("/healthz", "/readyz", "/docs"):  # /docs: a static page; the schema it loads needs the token
             assert anon.get(path).status_code == 200
 
 

@@ -121,6 +121,14 @@ def test_dashboard_end_to_end(controller, page, tmp_path):
     page.select_option("#level", "0")
     page.fill("#chunk", "2048")
     assert page.is_checked("#simulate")
+    # The first click uploads and shows the job's size (POST /v1/plans); nothing is submitted yet.
+    page.click("#submit-form button[type=submit]")
+    page.wait_for_function("document.querySelector('#plan-size').textContent.includes('poses')", timeout=30_000)
+    from graspgrid.grid import GridPlan, GridSpec
+
+    expected = GridPlan.build(trimesh.creation.box(extents=(0.05, 0.05, 0.10)).bounds, GridSpec(step=0.02, so3_level=0, chunk_size=2048))
+    assert f"{expected.total:,} poses in {expected.num_chunks:,} chunks" in page.inner_text("#plan-size")
+    assert page.is_hidden("#confirm-row") and page.inner_text("#submit-button") == "Submit the job"
     page.click("#submit-form button[type=submit]")
     page.wait_for_selector("tr.new, #submit-status.alert", timeout=30_000)
     assert page.locator("tr.new").count() == 1, page.inner_text("#submit-status")

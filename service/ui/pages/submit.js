@@ -1,4 +1,5 @@
-// Submit: upload a mesh (POST /v1/objects), then a grid job on it (POST /v1/jobs).
+// Submit: upload a mesh (POST /v1/objects), show the job's size (POST /v1/plans: poses, chunks, whether it
+// needs confirming), then submit the grid job (POST /v1/jobs). Nothing starts before the size was shown.
 import { api, ApiError, h } from "../lib.js";
 
 const FORMATS = ["stl", "obj", "ply", "glb", "off"];
@@ -17,10 +18,31 @@ export function submitPage(root) {
   const level = h("select", { id: "level" }, [0, 1, 2, 3, 4].map((l) =>
     h("option", { value: l, selected: l === 1 }, `L = ${l}: ${(72 * 8 ** l).toLocaleString("en")} orientations`)));
   const chunk = h("input", { id: "chunk", type: "number", min: 1, max: 16777216, step: 1, value: 4096, required: true });
-  const gripper = h("select", { id: "gripper" }, h("option", { value: "franka_panda" }, "Franka Panda"));
+  const gripper = h("select", { id: "gripper" }, h("option", { value: "franka_panda" }, "franka_panda"));
   const sim = h("input", { id: "simulate", type: "checkbox", checked: true });
-  const button = h("button", { type: "submit" }, "Upload and submit");
+  const button = h("button", { type: "submit", id: "submit-button" }, "Upload and show the size");
+  const size = h("div", { class: "status", id: "plan-size", "data-testid": "plan-size" });
+  const confirm = h("input", { id: "confirm", type: "checkbox" });
+  const confirmRow = h("div", { class: "full", id: "confirm-row", hidden: true },
+    h("label", { for: "confirm" }, confirm, " ", h("span", { id: "confirm-text" }, "")));
   const status = h("div", { class: "status", role: "status", id: "submit-status" });
+  let obj = null; // the uploaded object of the current file and mesh options
+  let plan = null; // the size of the job the form describes now
+
+  api("/v1/grippers?limit=500").then((list) => {
+    gripper.replaceChildren(...list.grippers.map((g) => h("option", { value: g.id, selected: g.id === "franka_panda" },
+      g.source === "builtin" ? g.id : `${g.name} (${g.id})`)));
+  }).catch(() => {});
+
+  const jobBody = () => ({
+    object_id: obj.object_id, chunk_size: Number(chunk.value),
+    grid: { step: Number(step.value), so3_level: Number(level.value), gripper: gripper.value },
+    simulation: sim.checked ? {} : null });
+  const forgetPlan = () => { plan = null; size.textContent = ""; confirmRow.hidden = true; confirm.checked = false;
+    button.textContent = obj ? "Show the size" : "Upload and show the size"; };
+  const forgetObject = () => { obj = null; forgetPlan(); };
+  [file, format, scale, name].forEach((el) => el.addEventListener("change", forgetObject));
+  [step, level, chunk, gripper, sim].forEach((el) => el.addEventListener("change", forgetPlan));
   const form = h("form", { class: "stack card", id: "submit-form" },
     ...field("mesh", "Mesh file", file, "OBJ, STL, PLY, GLB or OFF; metres unless scaled"),
     ...field("format", "Format", format), ...field("scale", "Scale", scale, "multiply coordinates by this to get metres"),
@@ -28,6 +50,7 @@ export function submitPage(root) {
     ...field("level", "SO(3) level", level), ...field("chunk", "Chunk size [poses]", chunk),
     ...field("gripper", "Gripper", gripper),
     h("label", { for: "simulate" }, "Simulation"), h("span", {}, sim, " ", h("span", { class: "hint" }, "simulate feasible grasps in MuJoCo")),
+    h("div", { class: "full" }, size), confirmRow,
     h("div", { class: "full" }, button), h("div", { class: "full" }, status));
 
   form.addEventListener("submit", async (e) => {
@@ -40,18 +63,35 @@ export function submitPage(root) {
     button.disabled = true;
     status.className = "status";
     try {
-      status.textContent = "Uploading the mesh…";
-      const q = new URLSearchParams({ format: fmtName });
-      if (scale.value) q.set("scale", scale.value);
-      const objName = name.value || f.name.replace(/\.[^.]+$/, "").replace(/[^A-Za-z0-9_.-]/g, "_").slice(0, 64);
-      if (objName) q.set("name", objName);
-      const obj = await api(`/v1/objects?${q}`, { method: "POST", body: await f.arrayBuffer(),
-        headers: { "Content-Type": "application/octet-stream" } });
-      status.textContent = `Object ${obj.object_id} stored; submitting the job…`;
-      const job = await api("/v1/jobs", { method: "POST", body: {
-        object_id: obj.object_id, chunk_size: Number(chunk.value),
-        grid: { step: Number(step.value), so3_level: Number(level.value), gripper: gripper.value },
-        simulation: sim.checked ? {} : null } });
+      if (!obj) {
+        status.textContent = "Uploading the mesh…";
+        const q = new URLSearchParams({ format: fmtName });
+        if (scale.value) q.set("scale", scale.value);
+        const objName = name.value || f.name.replace(/\.[^.]+$/, "").replace(/[^A-Za-z0-9_.-]/g, "_").slice(0, 64);
+        if (objName) q.set("name", objName);
+        obj = await api(`/v1/objects?${q}`, { method: "POST", body: await f.arrayBuffer(),
+          headers: { "Content-Type": "application/octet-stream" } });
+      }
+      if (!plan) {
+        status.textContent = `Object ${obj.object_id} stored; counting the grid…`;
+        plan = await api("/v1/plans", { method: "POST", body: jobBody() });
+        size.textContent = `This job: ${plan.poses.toLocaleString("en")} poses in ${plan.chunks.toLocaleString("en")} chunks.`;
+        if (plan.confirm_required) {
+          document.getElementById("confirm-text").textContent =
+            `Start it anyway: more than ${plan.confirm_poses.toLocaleString("en")} poses can take hours.`;
+          confirmRow.hidden = false;
+        }
+        status.textContent = "Check the size, then submit.";
+        button.textContent = "Submit the job";
+        return;
+      }
+      if (plan.confirm_required && !confirm.checked) {
+        status.className = "alert";
+        status.textContent = "This grid is large: tick the confirmation, or pick a coarser step or a lower level.";
+        return;
+      }
+      status.textContent = "Submitting the job…";
+      const job = await api("/v1/jobs", { method: "POST", body: { ...jobBody(), confirm: confirm.checked } });
       location.hash = `#/jobs?new=${job.job_id}`;
     } catch (err) {
       status.className = "alert";
