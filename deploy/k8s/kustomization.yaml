@@ -7,3 +7,4 @@ resources:
   - storage.yaml
   - raycluster.yaml
   - controller.yaml
+  - networkpolicy.yaml

@@ -7,7 +7,9 @@ names the drive's transmission, written in the hand frame with every joint at 0 
 collision geometry is not taken from the MJCF: each convex part of the description (the very
 parts the collision filter uses) becomes a mesh (or box) geom on the MJCF body of the part's
 name, its hand-frame vertices expressed in that body's frame at the open pose. So the filter
-and the simulation see the same solids, and the linkage decides how they move.
+and the simulation see the same solids, and the linkage decides how they move. Before MuJoCo
+reads it, the MJCF must pass :mod:`graspgrid.simulation.mjcf_allowlist` (an MJCF is data: no
+includes, no files, no geometry), uploaded, stored and built-in alike.
 
 Drive (force-controlled closing)
 --------------------------------
@@ -43,6 +45,7 @@ import numpy as np
 from ..errors import SpecError
 from ..gripper import Box, ConvexPart, GripperDescription, LinkageSimulationUnsupported, Part
 from ..transforms import matrix_to_quat
+from .mjcf_allowlist import check_linkage_mjcf
 from .spec import SimulationSpec
 
 
@@ -169,6 +172,7 @@ def linkage_hand(gripper: GripperDescription, spec: SimulationSpec) -> LinkageHa
             f"gripper {gripper.name!r}: linkage fingers need a linkage MJCF to simulate "
             "(gripper file: simulation: {model: mjcf, mjcf: FILE})"
         )
+    check_linkage_mjcf(gripper.simulation_mjcf)  # before MuJoCo reads it: no includes, no files, no geometry
     try:
         root = ET.fromstring(gripper.simulation_mjcf)
         m = mujoco.MjModel.from_xml_string(gripper.simulation_mjcf)

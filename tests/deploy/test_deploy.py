@@ -119,6 +119,11 @@ def test_dockerfiles_match_compose_and_k8s():
     assert wg["replicas"] >= 2 and wg["template"]["spec"]["containers"][0]["image"] == svcs["ray-worker-1"]["image"]
     claims = {v["persistentVolumeClaim"]["claimName"] for v in pod["spec"]["volumes"]}
     assert claims <= {name for kind, name in docs if kind == "PersistentVolumeClaim"}
+    # the Ray pods accept connections only from each other and from the controller's pods
+    pol = docs[("NetworkPolicy", "graspgrid-ray")]["spec"]
+    assert pol["podSelector"]["matchLabels"] == {"ray.io/cluster": rc["metadata"]["name"]} and pol["policyTypes"] == ["Ingress"]
+    sources = [f["podSelector"]["matchLabels"] for rule in pol["ingress"] for f in rule["from"]]
+    assert sources == [{"ray.io/cluster": rc["metadata"]["name"]}, pod["metadata"]["labels"]]
     kust = yaml.safe_load((K8S / "kustomization.yaml").read_text())
     assert set(kust["resources"]) == {p.name for p in K8S.glob("*.yaml")} - {"kustomization.yaml"}
 

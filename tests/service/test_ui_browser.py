@@ -97,6 +97,9 @@ def test_dashboard_end_to_end(controller, page, tmp_path):
     shots = screenshot_dir(tmp_path)
     ui = controller.url + "/ui/"
 
+    page.goto(controller.url + "/docs")  # no token in this tab yet: the API page says where to sign in
+    page.wait_for_selector("#signin:not([hidden])")
+    assert page.locator(".opblock").count() == 0
     page.goto(ui)
     page.wait_for_selector("#login-form")
     assert page.url.endswith("#/login")
@@ -112,6 +115,14 @@ def test_dashboard_end_to_end(controller, page, tmp_path):
     assert page.evaluate("sessionStorage.getItem('graspgrid.token')") == TOKEN
     assert TOKEN not in page.url and page.context.cookies() == []
 
+    # The API page opens in the signed-in tab: vendored Swagger UI loads the schema with the tab's token.
+    page.goto(controller.url + "/docs")
+    page.wait_for_selector(".opblock-summary-path", timeout=30_000)
+    paths = page.locator(".opblock-summary-path").all_inner_texts()
+    assert "/v1/jobs" in [p.replace("\u200b", "") for p in paths], paths[:20]
+    page.goto(ui)
+    page.wait_for_selector("#jobs table")
+
     box = tmp_path / "box.ply"
     box.write_bytes(trimesh.exchange.ply.export_ply(trimesh.creation.box(extents=(0.05, 0.05, 0.10)), encoding="binary"))
     page.click("nav >> text=Submit")
@@ -123,7 +134,7 @@ def test_dashboard_end_to_end(controller, page, tmp_path):
     assert page.is_checked("#simulate")
     # The first click uploads and shows the job's size (POST /v1/plans); nothing is submitted yet.
     page.click("#submit-form button[type=submit]")
-    page.wait_for_function("document.querySelector('#plan-size').textContent.includes('poses')", timeout=30_000)
+    page.wait_for_selector("#plan-size:has-text('poses'), #submit-status.alert", timeout=30_000)
     from graspgrid.grid import GridPlan, GridSpec
 
     expected = GridPlan.build(trimesh.creation.box(extents=(0.05, 0.05, 0.10)).bounds, GridSpec(step=0.02, so3_level=0, chunk_size=2048))
