@@ -29,6 +29,7 @@ from .errors import (
     NonClosedMeshError,
     UnreadableMeshError,
 )
+from .mesh_limits import check_gltf
 
 SUPPORTED_FORMATS = ("obj", "stl", "ply", "glb", "gltf", "off")
 MAX_EXTENT_M = 1.0  # larger than this without an explicit scale: probably millimetres
@@ -125,7 +126,8 @@ def load_object(
 
     Raises
     ------
-    UnreadableMeshError, EmptyMeshError, DegenerateMeshError, NonClosedMeshError, AbsurdSizeError
+    UnreadableMeshError, EmptyMeshError, DegenerateMeshError, NonClosedMeshError, AbsurdSizeError;
+    MeshError for a GLB/glTF whose scene graph expands past :mod:`graspgrid.mesh_limits`' limits
     """
     data, file_type, default_name = _read_source(source, file_type)
     if not density > 0 or not np.isfinite(density):
@@ -181,13 +183,18 @@ def _read_source(source: str | os.PathLike | bytes, file_type: str | None) -> tu
 
 
 def _parse(data: bytes, file_type: str) -> trimesh.Trimesh:
+    if file_type in ("glb", "gltf"):
+        check_gltf(data, file_type)  # bound what the scene graph expands to before trimesh builds it
     try:
         loaded: trimesh.parent.Geometry | None = trimesh.load(io.BytesIO(data), file_type=file_type, process=False, skip_materials=True)
     except Exception as e:  # trimesh raises many types for garbage input
         raise UnreadableMeshError(f"not a readable {file_type.upper()} mesh: {type(e).__name__}: {e}") from e
     if isinstance(loaded, trimesh.Scene):
-        geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
-        loaded = trimesh.util.concatenate(geoms) if geoms else None
+        try:
+            geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+            loaded = trimesh.util.concatenate(geoms) if geoms else None
+        except Exception as e:  # a scene graph trimesh cannot flatten (e.g. "Iteration limit exceeded")
+            raise UnreadableMeshError(f"the {file_type.upper()} scene cannot be flattened into one mesh: {type(e).__name__}: {e}") from e
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0 or len(loaded.vertices) == 0:
         raise EmptyMeshError(f"the {file_type.upper()} file holds no triangles")
     v = np.asarray(loaded.vertices, dtype=np.float64)

@@ -33,6 +33,15 @@ BUILTIN_FILES = {
     "umi_gripper": "umi_gripper.yaml",
 }
 MAX_FILE_BYTES = 4_000_000
+# YAML nesting (mappings and sequences) a gripper file may use: the format needs 5 (the file, parts,
+# parts[i], parts[i].box, parts[i].box.lo); deeper input is refused before PyYAML's recursive composer sees it.
+MAX_YAML_DEPTH = 32
+# YAML events (values, keys, collections) a gripper file may hold: the built-ins have 800-14,000; 100,000 is
+# ~30,000 inline vertices. Building Python objects costs ~10-45 µs per event, so an unbounded flat file of a few
+# MB (a million numbers) held a worker thread for a minute; larger meshes belong in mesh files.
+MAX_YAML_EVENTS = 100_000
+# The scanner's parser: libyaml's when available (fast), else PyYAML's own.
+_SCAN_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 _registry: dict[str, GripperDescription] = {}
 _registry_lock = threading.Lock()
@@ -64,10 +73,45 @@ def builtin_names() -> list[str]:
 def _parse_yaml(text: str | bytes, where: str) -> object:
     if len(text) > MAX_FILE_BYTES:
         raise SpecError(f"gripper file {where}: larger than {MAX_FILE_BYTES} bytes")
+    loader = _SCAN_LOADER  # libyaml's SafeLoader when available: the same objects, ~5x faster
     try:
-        return yaml.safe_load(text)
+        try:
+            _check_yaml_events(text, where, loader)
+        except yaml.YAMLError:
+            if loader is yaml.SafeLoader:
+                raise
+            loader = yaml.SafeLoader  # libyaml is stricter in places: let PyYAML's own parser decide
+            _check_yaml_events(text, where, loader)
+        return yaml.load(text, Loader=loader)
     except yaml.YAMLError as e:
         raise SpecError(f"gripper file {where}: not valid YAML ({e.__class__.__name__})") from None
+    except RecursionError:  # defensive: the depth scan should have refused this
+        raise SpecError(f"gripper file {where}: YAML nested too deeply") from None
+    except (ValueError, OverflowError) as e:  # e.g. an integer of more than 4300 digits
+        raise SpecError(f"gripper file {where}: a YAML value cannot be read ({e.__class__.__name__}: {str(e)[:80]})") from None
+
+
+def _check_yaml_events(text: str | bytes, where: str, loader: type) -> None:
+    """Refuse, from the parser's event stream (before any Python object is built), nesting deeper than
+    :data:`MAX_YAML_DEPTH` and any anchor or alias: no gripper file needs them, and aliases expand
+    (the "billion laughs" file is a few hundred bytes)."""
+    depth = 0
+    for n, event in enumerate(yaml.parse(text, Loader=loader)):
+        if n >= MAX_YAML_EVENTS:
+            raise SpecError(
+                f"gripper file {where}: more than {MAX_YAML_EVENTS:,} YAML values: give large meshes as mesh files "
+                "(a part's `mesh:`), not as inline vertices"
+            )
+        if isinstance(event, yaml.AliasEvent):
+            raise SpecError(f"gripper file {where}: YAML aliases (*{event.anchor}) are not allowed")
+        if getattr(event, "anchor", None) is not None:
+            raise SpecError(f"gripper file {where}: YAML anchors (&{event.anchor}) are not allowed")
+        if isinstance(event, yaml.CollectionStartEvent):
+            depth += 1
+            if depth > MAX_YAML_DEPTH:
+                raise SpecError(f"gripper file {where}: YAML nesting deeper than {MAX_YAML_DEPTH} levels")
+        elif isinstance(event, yaml.CollectionEndEvent):
+            depth -= 1
 
 
 def gripper_from_text(text: str | bytes, *, base_dir: Path | None = None, meshes: dict[str, bytes] | None = None) -> GripperDescription:

@@ -30,6 +30,12 @@ A gripper file describes one parallel-jaw gripper in its *open* pose::
 Unknown keys are errors. Every check that fails raises :class:`~graspgrid.errors.SpecError`
 naming the field: fingers that overlap when open, a zero or negative opening, a mesh part
 that is not closed or not convex, pads outside their finger, pads that are not mirror images.
+
+Every number must be finite and physically plausible (a file that passes here is simulated
+later, on workers, where a NaN or a 1e400 N force fails every job instead of the upload):
+``scale`` in (0, 1000]; every coordinate (parts, pads, tcp, frame origin, pad path, mesh
+vertices) under 1 m from zero once scaled, and ``max_opening`` and ``travel`` in (0, 1) m;
+``grasp_force`` in (0, 10,000] N; ``closing_speed`` in (0, 10] m/s; masses in (0, 100] kg.
 """
 
 from __future__ import annotations
@@ -38,10 +44,12 @@ from pathlib import Path
 from typing import Annotated, Literal, cast
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, model_validator
+from pydantic_core import PydanticCustomError
 
-from ..errors import SpecError
+from ..errors import MeshError, SpecError
 from ..gripper import Box, ConvexPart, GripperDescription, Part
+from ..mesh_limits import check_gltf
 
 FORMAT = "graspgrid-gripper/1"
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -49,10 +57,19 @@ NAME_PATTERN = r"^[A-Za-z0-9_-]{1,64}$"
 CONVEX_TOLERANCE = 1e-3  # a mesh part's volume must be within 0.1 % of its hull's
 PAD_TOLERANCE = 1e-3  # m: a pad must lie within 1 mm of its finger's bounding box
 MAX_VERTICES = 4096  # per part (inline or mesh)
+# Physical bounds: a parallel-jaw gripper well beyond any real one still fits inside them.
+MAX_LENGTH_M = 1.0  # |coordinate| and lengths after `scale` [m], exclusive
+MAX_SCALE = 1000.0  # file units -> metres (1000 for kilometres: nothing larger makes sense)
+MAX_GRASP_FORCE_N = 10_000.0
+MAX_CLOSING_SPEED_M_S = 10.0
+MAX_MASS_KG = 100.0
+MAX_AXIS_COMPONENT = 1e6  # frame.approach / frame.closing are directions (normalized): only bounded
+Axis = Annotated[list[Annotated[float, Field(ge=-MAX_AXIS_COMPONENT, le=MAX_AXIS_COMPONENT)]], Field(min_length=3, max_length=3)]
+_BOUNDS_ERROR = "gripper_bounds"  # a PydanticCustomError type whose ctx names the field
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class BoxSpec(_Strict):
@@ -70,8 +87,8 @@ class PartSpec(_Strict):
 
 class FrameSpec(_Strict):
     origin: Vec3 = [0.0, 0.0, 0.0]
-    approach: Vec3 = [0.0, 0.0, 1.0]
-    closing: Vec3 = [1.0, 0.0, 0.0]
+    approach: Axis = [0.0, 0.0, 1.0]
+    closing: Axis = [1.0, 0.0, 0.0]
 
 
 class PadSpec(_Strict):
@@ -97,8 +114,8 @@ class LinkageSpec(_Strict):
 
 
 class MassesSpec(_Strict):
-    hand: PositiveFloat
-    finger: PositiveFloat
+    hand: float = Field(gt=0, le=MAX_MASS_KG)
+    finger: float = Field(gt=0, le=MAX_MASS_KG)
 
 
 class SimulationModelSpec(_Strict):
@@ -111,17 +128,57 @@ class GripperFile(_Strict):
     name: str = Field(pattern=NAME_PATTERN)
     description: str = ""
     source: str = ""
-    scale: PositiveFloat = 1.0
+    scale: float = Field(1.0, gt=0, le=MAX_SCALE)
     frame: FrameSpec = FrameSpec()
     tcp: Vec3
     parts: list[PartSpec] = Field(min_length=2, max_length=64)
     pads: PadsSpec
     kinematics: Annotated[PrismaticSpec | LinkageSpec, Field(discriminator="type")]
-    max_opening: float
-    grasp_force: PositiveFloat
-    closing_speed: PositiveFloat | None = None
+    max_opening: PositiveFloat
+    grasp_force: float = Field(gt=0, le=MAX_GRASP_FORCE_N)
+    closing_speed: float | None = Field(None, gt=0, le=MAX_CLOSING_SPEED_M_S)
     masses: MassesSpec
     simulation: SimulationModelSpec = SimulationModelSpec()
+
+    @model_validator(mode="after")
+    def _lengths_under_a_metre(self) -> GripperFile:
+        """Every coordinate and length, in metres after ``scale``, under :data:`MAX_LENGTH_M`."""
+        for where, values in self._lengths():
+            a = np.abs(np.asarray(values, dtype=np.float64))
+            if a.size == 0 or float(a.max()) * self.scale < MAX_LENGTH_M:
+                continue
+            k = np.unravel_index(int(np.argmax(a)), a.shape)
+            field = ".".join([where, *(str(int(i)) for i in k)])
+            value = float(a[k])
+            raise PydanticCustomError(
+                _BOUNDS_ERROR,
+                "{reason}",
+                {
+                    "field": field,
+                    "reason": f"{value:.6g} file units × scale {self.scale:.6g} is {value * self.scale:.4g} m, "
+                    f"not under the limit of {MAX_LENGTH_M:g} m",
+                },
+            )
+        return self
+
+    def _lengths(self):
+        """(field, coordinates or length in file units) for every length in the file."""
+        yield "frame.origin", self.frame.origin
+        yield "tcp", self.tcp
+        for i, p in enumerate(self.parts):
+            if p.box is not None:
+                yield f"parts.{i}.box.lo", p.box.lo
+                yield f"parts.{i}.box.hi", p.box.hi
+            if p.vertices is not None:
+                yield f"parts.{i}.vertices", p.vertices
+        for side in ("left", "right"):
+            yield f"pads.{side}.lo", getattr(self.pads, side).lo
+            yield f"pads.{side}.hi", getattr(self.pads, side).hi
+        if isinstance(self.kinematics, PrismaticSpec):
+            yield "kinematics.travel", self.kinematics.travel
+        else:
+            yield "kinematics.pad_path", self.kinematics.pad_path
+        yield "max_opening", self.max_opening
 
 
 def parse_gripper_file(data: object) -> GripperFile:
@@ -130,7 +187,9 @@ def parse_gripper_file(data: object) -> GripperFile:
         return GripperFile.model_validate(data)
     except ValidationError as e:
         first = e.errors()[0]
-        where = ".".join(str(x) for x in first["loc"]) or "(file)"
+        # a bounds error names its field itself (the model validator's location is the whole file)
+        field = first.get("ctx", {}).get("field") if first["type"] == _BOUNDS_ERROR else None
+        where = field or ".".join(str(x) for x in first["loc"]) or "(file)"
         raise SpecError(f"gripper file: {where}: {first['msg']}") from None
 
 
@@ -175,12 +234,25 @@ def _mesh_part(spec: PartSpec, base_dir: Path | None, meshes: dict[str, bytes] |
         if not path.is_file():
             raise SpecError(f"gripper file: {where}: no mesh file {str(path)!r}")
         data, ext = path.read_bytes(), path.suffix.lstrip(".").lower()
+    if ext in ("glb", "gltf"):
+        try:
+            check_gltf(data, ext)  # bound the scene graph's expansion before trimesh builds it
+        except MeshError as e:
+            raise SpecError(f"gripper file: {where}: {e}") from None
     try:
         m = cast(trimesh.Trimesh, trimesh.load(io.BytesIO(data), file_type=ext, force="mesh", process=True))
     except Exception as e:  # trimesh raises many types for bad files
         raise SpecError(f"gripper file: {where}: unreadable mesh ({e.__class__.__name__}: {e})") from None
     if len(m.faces) == 0 or len(m.vertices) > 4 * MAX_VERTICES:
         raise SpecError(f"gripper file: {where}: a part mesh needs 1..{4 * MAX_VERTICES} vertices")
+    v = np.asarray(m.vertices, dtype=np.float64)
+    if not np.all(np.isfinite(v)):
+        raise SpecError(f"gripper file: {where}: the part mesh has non-finite (NaN/inf) vertex coordinates")
+    if float(np.abs(v).max()) * frame.scale >= MAX_LENGTH_M:
+        raise SpecError(
+            f"gripper file: {where}: a vertex {float(np.abs(v).max()) * frame.scale:.4g} m from zero (after scale), "
+            f"not under the limit of {MAX_LENGTH_M:g} m"
+        )
     if not m.is_watertight:
         raise SpecError(f"gripper file: {where}: the part mesh is not closed (watertight)")
     hull_volume = float(m.convex_hull.volume)
