@@ -61,7 +61,7 @@ def _csv(text: str) -> list[str]:
 def run_job(obj: str, gripper: str, args, out: Path, simulate: bool) -> tuple[subprocess.CompletedProcess, float]:
     """``graspgrid run`` of one object and gripper into store ``out``; (the finished process, wall seconds)."""
     cmd = [sys.executable, "-m", "cli.main", "run", "--object", f"ycb:{obj}", "--step", str(args.step), "--level", str(args.level)]
-    cmd += ["--gripper", gripper, "--workers", str(args.workers), "--out", str(out)]
+    cmd += ["--gripper", gripper, "--workers", str(args.workers), "--store", str(out)]
     if not simulate:
         cmd.append("--no-simulate")
     t0 = time.perf_counter()

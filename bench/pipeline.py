@@ -94,19 +94,19 @@ def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
         register_object(ledger, store, obj)
         job, _ = submit_job(ledger, obj.object_id, spec, sim)
         sched.wake()
-        j = sched.wait_job(job["job_id"], timeout=1800, poll_s=0.02)
+        j = sched.wait_job(job.job_id, timeout=1800, poll_s=0.02)
         wall = time.perf_counter() - t0
         sched.stop()
-        assert j["state"] == "succeeded", j
-        ms = ledger.committed(job["job_id"])
+        assert j.state == "succeeded", j
+        ms = ledger.committed(job.job_id)
         task_s = sum(m["seconds"] for m in ms)
         return {
             "store_share": sum(m["store_seconds"] for m in ms) / task_s,
             "task_seconds": task_s,
             "seconds": wall,
-            "poses": j["poses_done"],
-            "feasible": j["feasible"],
-            "simulated": j["simulated"],
+            "poses": j.poses_done,
+            "feasible": j.feasible,
+            "simulated": j.simulated,
             "workers": int(ray.cluster_resources().get("CPU", 0)),
         }
     finally:

@@ -9,6 +9,14 @@ the ε in rad; ``cov2`` / ``cov3`` are the paper's (exp of minus the largest / t
 nearest-sample distance of R), ``cell_coverage`` / ``assignment_coverage`` this
 project's grid-cell and nearest-assignment coverages; with ``--robust-eps`` the same
 coverages against robust_{ε,γ}(R).
+
+The reference R is ``--reference PATH`` — a results directory or chunk file, or a file
+``graspgrid export`` wrote (ACRONYM ``.h5``, GraspGen ``.json``, ``.npz``; it records its grid)
+— or ``--job ID [--store DIR] [--ledger PATH]``, a finished grid job of a results store.
+``--samples`` is a ``.npy`` (N,4,4), a Parquet pose table or an export file
+(:mod:`cli.grasp_files`). Without ``--eps`` the radii come from the reference as in
+``graspgrid evaluate``: 1× and 2× its resolution ω·step + (60°/2^L)/2
+(:func:`graspgrid.evaluation.default_eps`); ``eps_source`` says so.
 """
 
 from __future__ import annotations
@@ -20,9 +28,10 @@ from pathlib import Path
 from graspgrid.errors import SpecError
 from graspgrid.evaluation import json_safe
 
-from .common import print_json
+from .common import add_job_arg, add_ledger_arg, add_store_arg, print_json
+from .progress import QUIET_NOOP_HELP, add_quiet_arg
 
-DEFAULT_EPS = ("5mm", "10mm", "20mm")
+EPS_FROM_REFERENCE = "1x and 2x the reference's resolution, omega*step + (60°/2^L)/2"
 OMEGA_HELP = (
     "ρ's weight ω: 'paper' (default; π/360 rad/mm, 1 mm == a 1° rotation), 'graspgrid-v1' (π/180 rad/mm, "
     "1 mm == 1° of arccos|<q,q'>|) or a number [rad/m]"
@@ -47,11 +56,64 @@ def add_metric_args(p, *, eps_default: str) -> None:
 
 def register(sub) -> None:
     p = sub.add_parser("coverage", help="coverage and precision of a sample set against a reference dataset")
-    p.add_argument("--reference", type=Path, required=True, help="reference dataset: results directory or chunk file")
-    p.add_argument("--samples", type=Path, required=True, help="samples: .npy (N,4,4) or .parquet pose table")
-    add_metric_args(p, eps_default=" ".join(DEFAULT_EPS))
+    ref = p.add_mutually_exclusive_group(required=True)
+    ref.add_argument(
+        "--reference",
+        type=Path,
+        metavar="PATH",
+        help="reference: a results directory or chunk file, or an export file (.h5 ACRONYM, .json GraspGen, .npz)",
+    )
+    add_job_arg(ref, "reference: a finished grid job in --store", required=False)
+    add_store_arg(p, help="results store of --job (default ./results)")
+    add_ledger_arg(p, help="ledger of --job, only to tell an unfinished job (default <store>/ledger.sqlite)")
+    p.add_argument(
+        "--samples", type=Path, required=True, help="samples: .npy (N,4,4), .parquet pose table, or an export file (.h5, .json, .npz)"
+    )
+    add_metric_args(p, eps_default=EPS_FROM_REFERENCE)
     p.add_argument("--workers", type=int, default=-1, help="KD-tree query threads (-1: all cores)")
+    add_quiet_arg(p, help=QUIET_NOOP_HELP)
     p.set_defaults(func=run)
+
+
+def load_reference_of(args):
+    """The reference set of ``--reference PATH`` or ``--job ID`` (see the module docstring)."""
+    from graspgrid.reference import load_reference
+
+    from .grasp_files import export_reference, is_export_file, read_export
+
+    if args.job is not None:
+        from graspgrid.reference import reference_from_chunks
+        from graspgrid.selection import manifest_chunks
+        from scheduler.store import ResultsStore
+
+        from .cmd_export import job_manifest
+
+        store = ResultsStore(args.store)
+        m = job_manifest(store, args.job, ledger=args.ledger)
+        return reference_from_chunks(manifest_chunks(m, lambda relpath: store.read_chunk_bytes(args.job, relpath)), f"job {args.job}")
+    if is_export_file(args.reference):
+        return export_reference(read_export(args.reference))
+    return load_reference(args.reference)
+
+
+def load_samples(path: Path):
+    """(positions (N,3), quats (N,4), success (N,) bool or None) of a pose file or an export file."""
+    from graspgrid.poses_io import load_pose_set
+
+    from .grasp_files import is_export_file, read_export
+
+    if is_export_file(path):
+        ex = read_export(path)
+        return (*ex.poses(), ex.success())
+    return load_pose_set(path)
+
+
+def reference_eps(ref, omega: float) -> tuple[list[float], str]:
+    """The default cov1 radii of a reference and how they were derived: :func:`graspgrid.evaluation.default_eps`."""
+    from graspgrid.evaluation import default_eps
+
+    eps, source = default_eps(ref.spec.step, ref.spec.so3_level, omega)
+    return list(eps), source
 
 
 def parse_eps(text: str, omega: float | None = None) -> float:
@@ -78,22 +140,24 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from graspgrid.metrics import GridCells, PoseIndex, cov1, cov2_from_distances, cov3_from_distances, coverage_report, omega_value
-    from graspgrid.poses_io import load_pose_set
-    from graspgrid.reference import load_reference
 
     omega = omega_value(args.omega)
-    eps = [parse_eps(e, omega) for e in (args.eps or DEFAULT_EPS)]
+    eps = [parse_eps(e, omega) for e in args.eps] if args.eps else None  # None: from the reference
     t0 = time.perf_counter()
-    ref = load_reference(args.reference)
-    st, sq, success = load_pose_set(args.samples)
+    ref = load_reference_of(args)
+    st, sq, success = load_samples(args.samples)
+    eps_source = "given"
+    if eps is None:
+        eps, eps_source = reference_eps(ref, omega)
     grid = GridCells(ref.spec.step, ref.spec.orientations())
     out = coverage_report(ref.positions, ref.quats, st, sq, eps, omega=omega, grid=grid, sample_success=success, workers=args.workers)
     out.update(
         {
-            "reference": str(args.reference),
+            "reference": str(args.reference) if args.job is None else f"job {args.job}",
             "reference_labels": ref.labels,
             "object_id": ref.object_id,
             "eps": eps,
+            "eps_source": eps_source,
             "samples_file": str(args.samples),
         }
     )

@@ -1,14 +1,19 @@
 """``graspgrid evaluate``: score a sampler against a finished reference job, as an evaluation job on Ray.
 
-The reference is a grid job in the same results directory (``graspgrid run --out DIR``
-writes ``DIR/ledger.sqlite``; its job id is in the summary). The evaluation runs through
-the same scheduler and workers (:mod:`scheduler.evaluations`, :mod:`workers.eval_task`)
+``graspgrid evaluate --job REF --store DIR [--ledger PATH] --sampler S --n N ...``: the reference
+``--job`` is a succeeded grid job of results store ``--store`` recorded in ``--ledger``
+(default ``<store>/ledger.sqlite``, where ``graspgrid run --store DIR`` and, on a local
+store, ``graspgrid serve`` put it; its job id is in their summaries). The evaluation runs
+through the same scheduler and workers (:mod:`scheduler.evaluations`, :mod:`workers.eval_task`)
 on an embedded two-worker Ray or ``--ray-address``, and writes under
-``DIR/jobs/<evaluation id>/``: ``dataset/`` (the samples, Parquet, chunk schema) and
+``<store>/jobs/<evaluation id>/``: ``dataset/`` (the samples, Parquet, chunk schema) and
 ``evaluation/curves.json``, ``coverage.png`` (Fig. 4 style), ``missed.parquet``.
 ``--omega`` (``paper`` by default, ``graspgrid-v1``, or rad/m) is ρ's weight, part of the
-evaluation spec; ``<x>mm`` ε values are converted under it (:mod:`cli.cmd_coverage`).
-``POST /v1/evaluations`` is the same over REST.
+evaluation spec; ``<x>mm`` ε values are converted under it (:mod:`cli.cmd_coverage`);
+without ``--eps`` the radii are 1× and 2× the reference's resolution
+(:func:`graspgrid.evaluation.default_eps`, as ``graspgrid coverage``). ``POST /v1/evaluations``
+is the same over REST. Deprecated spellings: ``--reference-job`` (``--job``), ``--out``
+(``--store``).
 """
 
 from __future__ import annotations
@@ -22,25 +27,30 @@ from graspgrid.evaluation import sampler_label
 from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
 from graspgrid.metrics import omega_value, to_mm_deg
 
-from .cmd_coverage import add_metric_args, parse_eps
-from .cmd_run import DEFAULT_OUT
+from .cmd_coverage import EPS_FROM_REFERENCE, add_metric_args, parse_eps
 from .cmd_sample import add_sampler_args, parse_params
-from .common import print_json
+from .common import DEFAULT_GRIPPER, add_job_arg, add_ledger_arg, add_store_arg, ledger_path, print_json
 from .progress import add_quiet_arg, stderr_console
 
 
 def register(sub) -> None:
     p = sub.add_parser("evaluate", help="evaluate a sampler against a finished reference job (coverage curves)")
-    p.add_argument("--reference-job", required=True, metavar="JOB", help="id of a succeeded grid job in --out's ledger")
+    add_job_arg(p, "the reference: id of a succeeded grid job in --store (and --ledger)", deprecated=("--reference-job",))
     add_sampler_args(p)
     p.add_argument("--n", type=int, required=True, help="budget: feasible samples to draw")
     p.add_argument("--chunk-samples", type=int, default=1000, help="feasible samples per chunk / Ray task (default 1000)")
     p.add_argument("--seed", type=int, default=0, help="random seed; chunk k draws from stream (seed, k)")
-    add_metric_args(p, eps_default="1x and 2x the reference's resolution, omega*step + (60°/2^L)/2")
+    add_metric_args(p, eps_default=EPS_FROM_REFERENCE)
     p.add_argument("--missed", type=int, default=20, help="list this many farthest reference grasps (default 20)")
     p.add_argument("--no-simulate", action="store_true", help="do not simulate the samples (no precision)")
-    p.add_argument("--gripper", default="franka_panda", help="gripper of the samples: the reference's (default franka_panda)")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT, help="results directory holding the reference job")
+    p.add_argument(
+        "--gripper",
+        default=DEFAULT_GRIPPER,
+        metavar="NAME|FILE",
+        help=f"gripper of the samples: the reference's (default {DEFAULT_GRIPPER})",
+    )
+    add_store_arg(p, help="results store holding the reference job (default ./results)", deprecated=("--out",))
+    add_ledger_arg(p)
     p.add_argument("--workers", type=int, default=2, help="Ray workers of the embedded local Ray (default 2)")
     p.add_argument("--ray-address", default=None, help="run on this Ray cluster instead of an embedded one")
     add_quiet_arg(p)
@@ -73,33 +83,41 @@ def run(args: argparse.Namespace) -> int:
         gripper=args.gripper,
         omega=omega,
     )
-    ledger_path = Path(args.out) / "ledger.sqlite"
-    if not ledger_path.is_file():
-        raise SpecError(f"{args.out} holds no ledger.sqlite: run the reference job there first (graspgrid run --out)")
+    path = ledger_path(args)
+    if not path.is_file():
+        if args.ledger:
+            raise SpecError(f"no ledger at {path}: name the ledger that holds the reference job")
+        raise SpecError(
+            f"no ledger.sqlite in {args.store}: run the reference job with this store first "
+            f"(graspgrid run --store {args.store}) or name its ledger with --ledger"
+        )
     console = stderr_console(args.quiet)
-    ledger, store = Ledger(str(ledger_path), owner=True), ResultsStore(args.out)  # one dispatcher per ledger
-    job, _ = submit_evaluation(ledger, store, args.reference_job, spec)
-    ev = EvaluationJobSpec.from_dict(job["spec"]).evaluation  # canonical params, simulate and eps resolved
-    label = sampler_label(ev.sampler, dict(ev.params), dict(ev.param_labels))
-    j, _info, wall = run_scheduled(
-        ledger,
-        store,
-        job["job_id"],
-        console,
-        ray_address=args.ray_address,
-        workers=args.workers,
-        label="evaluate",
-        quiet=args.quiet,
-        headline=lambda info: (
-            f"[bold]graspgrid evaluate[/]: {label} × {ev.n:,} samples in "
-            f"{ev.num_sample_chunks} chunks vs reference {args.reference_job} on Ray ({info['mode']}, "
-            f"{info['cpus']} CPUs), evaluation {job['job_id']}"
-        ),
-    )
+    ledger, store = Ledger(str(path), owner=True), ResultsStore(args.store)  # one dispatcher per ledger
+    try:
+        job, _ = submit_evaluation(ledger, store, args.job, spec)
+        ev = EvaluationJobSpec.from_dict(job.spec).evaluation  # canonical params, simulate and eps resolved
+        label = sampler_label(ev.sampler, dict(ev.params), dict(ev.param_labels))
+        j, _info, wall = run_scheduled(
+            ledger,
+            store,
+            job.job_id,
+            console,
+            ray_address=args.ray_address,
+            workers=args.workers,
+            label="evaluate",
+            quiet=args.quiet,
+            headline=lambda info: (
+                f"[bold]graspgrid evaluate[/]: {label} × {ev.n:,} samples in "
+                f"{ev.num_sample_chunks} chunks vs reference {args.job} on Ray ({info['mode']}, "
+                f"{info['cpus']} CPUs), evaluation {job.job_id}"
+            ),
+        )
+    finally:
+        ledger.close()  # releases the owner lock
     out = {
-        "evaluation_id": j["job_id"],
-        "state": j["state"],
-        "reference_job_id": args.reference_job,
+        "evaluation_id": j.job_id,
+        "state": j.state,
+        "reference_job_id": args.job,
         "sampler": ev.sampler,
         "params": dict(ev.params),
         "n": ev.n,
@@ -110,11 +128,11 @@ def run(args: argparse.Namespace) -> int:
         "eps_source": ev.eps_source or "given",
         "spec_hash": ev.content_hash(),
         "seconds": round(wall, 3),
-        "error": j["error"],
+        "error": j.error,
     }
-    if j["state"] == "succeeded":
-        curves = json.loads(store.read_eval_file(j["job_id"], "curves.json"))
-        base = Path(store.job_dir(j["job_id"]))
+    if j.state == "succeeded":
+        curves = json.loads(store.read_eval_file(j.job_id, "curves.json"))
+        base = Path(store.job_dir(j.job_id))
         out.update(
             {
                 "cov1": {e: v[-1] for e, v in curves["coverage"].items()},
@@ -133,10 +151,10 @@ def run(args: argparse.Namespace) -> int:
             }
         )
         console.print(
-            f"{j['state']} in {wall:.1f} s: cov1 {out['cov1']}, precision {out['precision']}\n"
+            f"{j.state} in {wall:.1f} s: cov1 {out['cov1']}, precision {out['precision']}\n"
             f"ε {', '.join(f'{e:.3g}' for e in out['eps_mm_deg'])} mm-deg ({out['eps_source']})\ncurves: {out['curves']}\nplot: {out['plot']}"
         )
     else:
-        console.print(f"[red]{j['state']}[/] in {wall:.1f} s: {j['error']}")
+        console.print(f"[red]{j.state}[/] in {wall:.1f} s: {j.error}")
     print_json(out)
-    return 0 if j["state"] == "succeeded" else 1
+    return 0 if j.state == "succeeded" else 1

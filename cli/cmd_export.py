@@ -1,13 +1,16 @@
 """``graspgrid export``: a finished job's grasps as an ACRONYM h5, a GraspGen JSON or an npz file.
 
-``graspgrid export JOB --format acronym|graspgen|npz --out PATH [--store DIR]`` reads the
-job's manifest (``jobs/<JOB>/manifest.json``, written when the job finishes) and its
+``graspgrid export --job JOB --format acronym|graspgen|npz --out PATH [--store DIR] [--ledger PATH]``
+reads the job's manifest (``jobs/<JOB>/manifest.json``, written when the job finishes) and its
 committed chunk files from the results store, and writes the file atomically (refusing
 an existing one unless ``--force``). Selection: ``--successes-only`` (held through
 shaking), ``--include-unsimulated`` (also feasible poses with no simulation, labels -1),
 ``--max N --seed S`` (a deterministic subsample). Progress over the chunk files on stderr
-(:mod:`cli.progress`: a bar on a terminal, else a line per ~5 %; ``--quiet``: none); a JSON
-summary on stdout. Formats: :mod:`graspgrid.export`.
+(:mod:`cli.progress`: a bar on a terminal, else a line per ~5 %; ``-q/--quiet``: none); a JSON
+summary on stdout. The ledger (default ``<store>/ledger.sqlite``) is read only to tell an
+unfinished job from an unknown one. Formats: :mod:`graspgrid.export`; ``graspgrid coverage``
+reads every one of them back. ``export JOB`` (the job id as a positional) is the deprecated
+spelling of ``--job JOB``.
 """
 
 from __future__ import annotations
@@ -19,7 +22,8 @@ from pathlib import Path
 from graspgrid.errors import SpecError
 from graspgrid.export import FORMATS, QUALITY_SOURCE, ExportOptions
 
-from .common import print_json
+from .common import add_job_arg, add_ledger_arg, add_legacy_positional, add_store_arg, default_ledger, print_json
+from .progress import add_quiet_arg
 
 
 class UnknownJobError(SpecError):
@@ -28,10 +32,12 @@ class UnknownJobError(SpecError):
 
 def register(sub) -> None:
     p = sub.add_parser("export", help="export a job's grasps (ACRONYM h5, GraspGen JSON, npz)")
-    p.add_argument("job", metavar="JOB", help="job id (32 hex digits)")
+    add_job_arg(p, "id of a finished grid job (32 hex digits)")
+    add_legacy_positional(p, "job", "export JOB", "--job JOB")
     p.add_argument("--format", required=True, choices=sorted(FORMATS), help="output format")
     p.add_argument("--out", type=Path, required=True, help="output file")
-    p.add_argument("--store", default="results", help="results store: directory or pyarrow.fs URI (default ./results)")
+    add_store_arg(p)
+    add_ledger_arg(p, help="ledger, read to tell an unfinished job (default <store>/ledger.sqlite)")
     p.add_argument("--successes-only", action="store_true", help="only grasps held through shaking")
     p.add_argument("--include-unsimulated", action="store_true", help="also feasible poses that were not simulated (label -1, motions NaN)")
     p.add_argument("--max", type=int, default=None, metavar="N", help="at most N grasps, drawn at random (see --seed)")
@@ -45,12 +51,14 @@ def register(sub) -> None:
         help="ACRONYM: do not also link the labels as grasps/qualities/flex (what ACRONYM tools read)",
     )
     p.add_argument("--force", action="store_true", help="replace an existing output file")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_quiet_arg(p, help="no progress lines (warnings and errors still print)")
     p.set_defaults(func=run)
 
 
-def job_manifest(store, job_id: str) -> dict:
-    """The finished job's manifest; UnknownJobError / SpecError (not finished, not a grid job) otherwise."""
+def job_manifest(store, job_id: str, ledger: str | None = None) -> dict:
+    """The finished job's manifest; UnknownJobError / SpecError (not finished, not a grid job) otherwise.
+
+    ``ledger``: the ledger to ask about a job with no manifest yet (default the store's, ``<store>/ledger.sqlite``)."""
     from graspgrid.errors import ChunkFileError
     from graspgrid.store import check_id
 
@@ -61,7 +69,7 @@ def job_manifest(store, job_id: str) -> dict:
     try:
         m = store.read_manifest(job_id)
     except FileNotFoundError:
-        state = _ledger_state(store, job_id)
+        state = _ledger_state(store, job_id, ledger)
         if state is None and store.list_chunk_files(job_id):
             state = "running"
         if state is not None:
@@ -72,19 +80,19 @@ def job_manifest(store, job_id: str) -> dict:
     return m
 
 
-def _ledger_state(store, job_id: str) -> str | None:
-    """The job's state in the store's own ledger (``<store>/ledger.sqlite``, local stores), or None."""
-    path = Path(store.root) / "ledger.sqlite"
-    if not (store.is_local and path.is_file()):
+def _ledger_state(store, job_id: str, ledger: str | None = None) -> str | None:
+    """The job's state in ``ledger`` (default the store's own, ``<store>/ledger.sqlite``, local stores), or None."""
+    path = Path(ledger) if ledger else (default_ledger(store.root) if store.is_local else None)
+    if path is None or not path.is_file():
         return None
     from scheduler.ledger import Ledger
 
-    ledger = Ledger(str(path))
+    db = Ledger(str(path))
     try:
-        job = ledger.get_job(job_id)
+        job = db.get_job(job_id)
     finally:
-        ledger.close()
-    return None if job is None else job["state"]
+        db.close()
+    return None if job is None else job.state
 
 
 def options_from_args(args) -> ExportOptions:
@@ -105,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
 
     options = options_from_args(args)
     store = ResultsStore(args.store)
-    m = job_manifest(store, args.job)
+    m = job_manifest(store, args.job, ledger=args.ledger)
     spec = m["spec"]
     if spec.get("simulation") is None and args.successes_only:
         raise SpecError(f"job {args.job} was not simulated, so it has no successes to export (drop --successes-only)")

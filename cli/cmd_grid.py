@@ -11,7 +11,8 @@ import numpy as np
 from graspgrid.grid import GridPlan
 from graspgrid.so3 import CONVENTIONS, YERSHOVA, nominal_resolution, so3_grid
 
-from .common import add_grid_args, add_object_args, object_from_args, print_json, spec_from_args
+from .common import add_grid_args, add_no_effect_option, add_object_args, object_from_args, print_json, spec_from_args
+from .progress import QUIET_NOOP_HELP, add_quiet_arg
 
 
 def register(sub) -> None:
@@ -24,11 +25,14 @@ def register(sub) -> None:
         default=YERSHOVA,
         help="component order: yershova (default: row o is the paper's orientation o) or legacy",
     )
+    add_quiet_arg(p, help=QUIET_NOOP_HELP)
     p.set_defaults(func=run_so3)
 
     p = sub.add_parser("grid-size", help="print the size of an object's grasp grid (poses, chunks)")
-    add_object_args(p)
+    add_object_args(p, density=False)  # the grid depends on the geometry only
+    add_no_effect_option(p, "--density", "grid-size", type=float, metavar="KG_M3")
     add_grid_args(p)
+    add_quiet_arg(p, help=QUIET_NOOP_HELP)
     p.set_defaults(func=run_grid_size)
 
 

@@ -17,7 +17,8 @@ from graspgrid.errors import SpecError
 from graspgrid.gripper import GripperDescription, get_gripper
 from graspgrid.grippers import builtin_names, gripper_from_text, load_gripper
 
-from .common import print_json
+from .common import DEFAULT_GRIPPER, print_json
+from .progress import QUIET_NOOP_HELP, add_quiet_arg
 
 
 def register(sub) -> None:
@@ -25,16 +26,19 @@ def register(sub) -> None:
     gsub = p.add_subparsers(dest="gripper_command", required=True, metavar="ACTION")
 
     q = gsub.add_parser("list", help="the built-in grippers (one JSON line)")
+    add_quiet_arg(q, help=QUIET_NOOP_HELP)
     q.set_defaults(func=run_list)
 
     q = gsub.add_parser("show", help="write a PNG of a gripper: parts per body, pads, TCP, closing region, frame axes")
     q.add_argument("gripper", metavar="NAME|FILE", help=f"a built-in ({', '.join(builtin_names())}) or a gripper file (.yaml)")
     q.add_argument("--out", type=Path, required=True, help="output PNG")
     q.add_argument("--dpi", type=int, default=110, help="resolution (default 110: a 1760 x 792 pixel image)")
+    add_quiet_arg(q, help=QUIET_NOOP_HELP)
     q.set_defaults(func=run_show)
 
     q = gsub.add_parser("check", help="validate a gripper file and print its summary (exit 2 naming the bad field)")
     q.add_argument("file", type=Path, metavar="FILE", help="gripper file (YAML; a built-in name is accepted too)")
+    add_quiet_arg(q, help=QUIET_NOOP_HELP)
     q.set_defaults(func=run_check)
 
 
@@ -49,7 +53,7 @@ def run_list(args: argparse.Namespace) -> int:
                 "max_opening": round(g.max_opening, 6),
                 "parts": len(g.collision_parts),
                 "hash": g.content_hash(),
-                "default": name == "franka_panda",
+                "default": name == DEFAULT_GRIPPER,
             }
         )
     print_json({"grippers": rows})

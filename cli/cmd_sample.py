@@ -7,7 +7,7 @@ from pathlib import Path
 
 from graspgrid.errors import SpecError
 
-from .common import add_object_args, object_from_args, print_json
+from .common import DEFAULT_GRIPPER, add_object_args, object_from_args, print_json
 from .progress import CommandProgress, add_quiet_arg
 
 
@@ -18,7 +18,12 @@ def register(sub) -> None:
     p.add_argument("--n", type=int, required=True, help="number of feasible samples to write")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--max-attempts", type=int, default=None, help="give up after this many candidates")
-    p.add_argument("--gripper", default="franka_panda", help="gripper description to sample for (default franka_panda)")
+    p.add_argument(
+        "--gripper",
+        default=DEFAULT_GRIPPER,
+        metavar="NAME|FILE",
+        help=f"gripper to sample for: a built-in or a gripper file (default {DEFAULT_GRIPPER})",
+    )
     p.add_argument("--out", type=Path, required=True, help=".npy ((N,4,4) poses) or .parquet (chunk schema)")
     add_quiet_arg(p)
     p.set_defaults(func=run)

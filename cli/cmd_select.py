@@ -1,7 +1,7 @@
 """``graspgrid select``: a few diverse, robust grasps of a finished job for a real robot (the paper's Sec. 5).
 
 ``graspgrid select --job JOB --robust-eps E [--gamma G] [--n 100] [--k 5] [--support stable-pose|none]
-[--omega paper] [--store DIR] --out DIR`` reads the job's manifest and successful grasps from the results
+[--omega paper] [--store DIR] [--ledger PATH] --out DIR`` reads the job's manifest and successful grasps from the results
 store, takes robust_{ε,γ}(R), spreads ``n`` of them by farthest-point sampling under ρ, removes those whose
 open gripper reaches below the table when the object rests in its most probable stable pose, and chooses
 ``k`` diverse survivors (:mod:`graspgrid.selection`). Writes ``selection.parquet`` (chunk-schema rows +
@@ -19,12 +19,13 @@ from pathlib import Path
 from graspgrid.errors import SpecError
 
 from .cmd_coverage import OMEGA_HELP, parse_eps
-from .common import print_json
+from .common import add_job_arg, add_ledger_arg, add_store_arg, print_json
+from .progress import add_quiet_arg
 
 
 def register(sub) -> None:
     p = sub.add_parser("select", help="choose k diverse robust grasps of a job for a real robot (ACRONYM h5, PNG)")
-    p.add_argument("--job", required=True, metavar="JOB", help="id of a finished, simulated grid job")
+    add_job_arg(p, "id of a finished, simulated grid job")
     p.add_argument("--robust-eps", required=True, metavar="E", help="robustness radius ε: rad, or '<x>mm' / '<x>deg'")
     p.add_argument("--gamma", type=float, default=0.5, help="robust set threshold γ (default 0.5)")
     p.add_argument("--n", type=int, default=100, help="robust grasps spread by farthest-point sampling (default 100)")
@@ -35,8 +36,10 @@ def register(sub) -> None:
         help="stable-pose (default: the object rests on z = 0 in its most probable stable pose; grasps reaching below are removed) or none",
     )
     p.add_argument("--omega", default="paper", help=OMEGA_HELP)
-    p.add_argument("--store", default="results", help="results store: directory or pyarrow.fs URI (default ./results)")
+    add_store_arg(p)
+    add_ledger_arg(p, help="ledger, read to tell an unfinished job (default <store>/ledger.sqlite)")
     p.add_argument("--out", type=Path, required=True, help="output directory")
+    add_quiet_arg(p, help="accepted by every command; select shows no progress (warnings and errors still print): a no-op")
     p.set_defaults(func=run)
 
 
@@ -54,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
         robust_eps=parse_eps(args.robust_eps, omega), gamma=args.gamma, n=args.n, k=args.k, support=args.support, omega=omega
     )  # bad input fails before any reading
     store = ResultsStore(args.store)
-    m = job_manifest(store, args.job)
+    m = job_manifest(store, args.job, ledger=args.ledger)
     job_spec = m["spec"]
     if job_spec.get("simulation") is None:
         raise SpecError(f"job {args.job} was not simulated: grasp selection needs its simulation labels")

@@ -25,8 +25,8 @@ from pathlib import Path
 from graspgrid import viewer
 from graspgrid.errors import ChunkFileError, SpecError
 
-from .cmd_run import DEFAULT_OUT
-from .common import add_object_args, object_from_args, print_json
+from .common import add_no_effect_option, add_object_args, add_store_arg, object_from_args, print_json
+from .progress import QUIET_NOOP_HELP, add_quiet_arg
 
 _OBJECT_IN_PATH = re.compile(r"object_id=([0-9A-Za-z]+)")
 
@@ -38,8 +38,9 @@ def register(sub) -> None:
     src.add_argument("--evaluation", metavar="ID", help="an evaluation's missed reference grasps in --store")
     src.add_argument("--chunk", type=Path, metavar="FILE", help="one chunk file (.parquet)")
     src.add_argument("--poses", type=Path, metavar="FILE", help="poses: .npy (N,4,4) or a .parquet pose table")
-    p.add_argument("--store", default=str(DEFAULT_OUT), help="results store: directory or URI (default ./results)")
-    add_object_args(p, required=False)
+    add_store_arg(p)
+    add_object_args(p, required=False, density=False)  # only the mesh is drawn
+    add_no_effect_option(p, "--density", "view", type=float, metavar="KG_M3")
     p.add_argument(
         "--max",
         type=int,
@@ -51,6 +52,7 @@ def register(sub) -> None:
     out = p.add_mutually_exclusive_group()
     out.add_argument("--out", type=Path, default=Path("graspgrid-view.html"), help="HTML file to write (default graspgrid-view.html)")
     out.add_argument("--glb", type=Path, metavar="OUT.glb", help="write a GLB scene instead of HTML")
+    add_quiet_arg(p, help=QUIET_NOOP_HELP)
     p.set_defaults(func=run)
 
 

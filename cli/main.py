@@ -25,6 +25,7 @@ from . import (
     cmd_simulate,
     cmd_view,
 )
+from .common import DEFAULT_GRIPPER, Parser
 
 COMMANDS = [
     cmd_grid,
@@ -43,9 +44,12 @@ COMMANDS = [
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="graspgrid",
-        description="Dense SE(3) grasp grids for the Franka Panda hand: enumerate, filter, simulate, evaluate.",
+        description=f"Dense SE(3) grasp grids of parallel-jaw grippers (default {DEFAULT_GRIPPER}; any built-in or a "
+        "gripper file with --gripper): enumerate, filter, simulate, evaluate, export.",
+        epilog="Every subcommand takes -q/--quiet; --job ID names a job, --store DIR|URI the results store "
+        "(default ./results), --ledger PATH the job ledger (default <store>/ledger.sqlite).",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in COMMANDS:

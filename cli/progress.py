@@ -6,7 +6,8 @@ One :class:`CommandProgress` per command (``graspgrid run``, ``evaluate``, ``sim
 * stderr a terminal: a rich progress bar with done/total, rate [units/s] and ETA;
 * stderr not a terminal (a log file, CI): one plain line per ~5 % of the total, and the
   last one, e.g. ``filter: 12/40 chunks (30 %), 3.1 chunks/s, ETA 9 s``;
-* ``--quiet`` (:func:`add_quiet_arg`): nothing; stdout keeps only the command's JSON summary.
+* ``-q/--quiet`` (:func:`add_quiet_arg`, accepted by every subcommand): nothing; stdout keeps only the
+  command's JSON summary.
 
 The rate and ETA count from the start of the command (``initial``: units a resumed job had
 done already, so they do not make it look faster).
@@ -26,9 +27,15 @@ from rich.text import Text
 PLAIN_STEP = 0.05  # share of the total between two plain progress lines
 
 
-def add_quiet_arg(p) -> None:
-    """``--quiet`` / ``-q``: no progress and no messages on stderr; only the JSON summary on stdout."""
-    p.add_argument("--quiet", "-q", action="store_true", help="no progress or messages on stderr (only the JSON summary)")
+QUIET_HELP = "no progress or messages on stderr (only the JSON summary); warnings and errors still print"
+QUIET_NOOP_HELP = "accepted by every command; this one writes no progress or messages to stderr, so it changes nothing"
+
+
+def add_quiet_arg(p, help: str = QUIET_HELP) -> None:
+    """``-q`` / ``--quiet``, accepted by every subcommand: no progress and no messages on stderr, only the
+    JSON summary on stdout (warnings and errors still print). Where a command has nothing to silence it
+    is a no-op (``help=QUIET_NOOP_HELP``)."""
+    p.add_argument("-q", "--quiet", action="store_true", help=help)
 
 
 def stderr_console(quiet: bool = False) -> Console:

@@ -42,7 +42,7 @@ from typing import cast
 from .errors import ChunkRangeError, SpecError
 from .evaluation import default_eps
 from .grid import GridSpec
-from .gripper import GripperDescription, get_gripper
+from .gripper import DEFAULT_GRIPPER, GripperDescription, get_gripper
 from .metrics import OMEGA, OMEGA_GRASPGRID_V1, omega_value
 from .simulation.spec import SimulationSpec, build_sim_spec
 
@@ -136,7 +136,7 @@ class EvaluationSpec:
     missed_k: int = 20
     checkpoints: int = 12
     simulate: bool | None = None
-    gripper: str = "franka_panda"
+    gripper: str = DEFAULT_GRIPPER
     omega: float = OMEGA
     eps_source: str | None = field(default=None, compare=False)  # display fields: not compared, not hashed
     param_labels: Mapping = field(default_factory=dict, compare=False)

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ChunkRangeError, SpecError
-from .gripper import GripperDescription, get_gripper
+from .gripper import DEFAULT_GRIPPER, GripperDescription, get_gripper
 from .so3 import CONVENTIONS, LEGACY, MAX_LEVEL, YERSHOVA, so3_grid, so3_grid_size
 from .transforms import quat_to_matrix
 
@@ -74,7 +74,7 @@ class GridSpec:
     step: float = DEFAULT_STEP
     so3_level: int = DEFAULT_LEVEL
     chunk_size: int = DEFAULT_CHUNK_SIZE
-    gripper: str = "franka_panda"
+    gripper: str = DEFAULT_GRIPPER
     so3_convention: str = YERSHOVA
 
     def __post_init__(self) -> None:

@@ -49,6 +49,8 @@ import numpy as np
 
 from .errors import SpecError
 
+DEFAULT_GRIPPER = "franka_panda"  # the gripper a spec names when it names none (the paper's)
+
 
 @dataclass(frozen=True)
 class Box:

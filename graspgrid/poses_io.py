@@ -142,12 +142,6 @@ def sample_table(
     return table.replace_schema_metadata(kv)
 
 
-def sample_meta(table: pa.Table) -> dict:
-    """The ``graspgrid.sampler`` metadata of a sample table ({} if none)."""
-    raw = (table.schema.metadata or {}).get(b"graspgrid.sampler")
-    return json.loads(raw) if raw else {}
-
-
 def write_samples(path: str | os.PathLike, positions: np.ndarray, quats: np.ndarray, meta: dict | None = None) -> Path:
     """Write feasible samples to ``.npy`` ((N,4,4)) or ``.parquet`` (chunk schema), atomically."""
     from .transforms import poses_to_matrices

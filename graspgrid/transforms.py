@@ -101,9 +101,3 @@ def matrices_to_poses(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if err > 1e-6:
         raise ValueError(f"pose rotations are not orthonormal (max |R R^T - I| = {err:.2e})")
     return T[:, :3, 3].copy(), matrix_to_quat(R)
-
-
-def rotation_angle_between(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """Geodesic angle [rad] between rotations given as quaternions (w,x,y,z), in [0, pi]."""
-    d = np.abs((np.asarray(q1) * np.asarray(q2)).sum(axis=-1))
-    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))

@@ -40,6 +40,7 @@ from graspgrid.evaluation_spec import EvaluationJobSpec
 from scheduler.store import ResultsStore
 
 from .ledger import Ledger
+from .ledger_rows import JobRow
 
 log = logging.getLogger("graspgrid.scheduler")
 
@@ -103,15 +104,15 @@ class Scheduler:
     def in_flight(self) -> int:
         return len(self._inflight)
 
-    def wait_job(self, job_id: str, timeout: float | None = None, poll_s: float = 0.1) -> dict:
+    def wait_job(self, job_id: str, timeout: float | None = None, poll_s: float = 0.1) -> JobRow:
         """Block until the job is finished (succeeded / failed / cancelled); returns its ledger row."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             job = self.ledger.get_job(job_id)
-            if job["state"] in ("succeeded", "failed", "cancelled") and job["manifest_at"] is not None:
+            if job.state in ("succeeded", "failed", "cancelled") and job.manifest_at is not None:
                 return job
             if deadline is not None and time.monotonic() > deadline:
-                raise TimeoutError(f"job {job_id} still {job['state']} after {timeout} s")
+                raise TimeoutError(f"job {job_id} still {job.state} after {timeout} s")
             time.sleep(poll_s)
 
     # ------------------------------------------------------------------ loop
@@ -189,7 +190,7 @@ class Scheduler:
 
     def _cancelled(self, job_id: str) -> bool:
         job = self.ledger.get_job(job_id)
-        return job is None or job["cancel_requested"]
+        return job is None or job.cancel_requested
 
     def _cancel_requested(self) -> None:
         jobs = {j for j, _ in self._inflight.values()}
@@ -219,17 +220,17 @@ def manifest(ledger: Ledger, store: ResultsStore, job_id: str, *, limit: int | N
     ]
     return {
         "job_id": job_id,
-        "state": job["state"],
-        "object_id": job["object_id"],
-        "grid_hash": job["grid_hash"],
-        "spec": job["spec"],
+        "state": job.state,
+        "object_id": job.object_id,
+        "grid_hash": job.grid_hash,
+        "spec": job.spec,
         "store": store.display_uri,
         "dataset": "dataset",
-        "num_chunks": job["num_chunks"],
-        "chunks_committed": job["chunks_done"],
-        "chunks_failed": job["chunks_failed"],
-        "total_poses": job["total_poses"],
-        "rows": job["rows"],
+        "num_chunks": job.num_chunks,
+        "chunks_committed": job.chunks_done,
+        "chunks_failed": job.chunks_failed,
+        "total_poses": job.total_poses,
+        "rows": job.rows,
         "chunks": chunks,
     }
 

@@ -130,6 +130,6 @@ def submit_job(
 
 
 def _same_request(job: JobRow, request_hash: str) -> JobRow:
-    if job["request_hash"] != request_hash:
+    if job.request_hash != request_hash:
         raise IdempotencyConflictError("this Idempotency-Key was already used for a different job request")
     return job

@@ -35,7 +35,7 @@ lock. On start the owner calls :meth:`recover`, which turns chunks left ``runnin
 dead controller back into ``pending``.
 
 Rows come back as the frozen dataclasses of :mod:`scheduler.ledger_rows` (:class:`JobRow`,
-:class:`ChunkRow`, ...), readable by attribute or by column name.
+:class:`ChunkRow`, ...), read by attribute.
 """
 
 from __future__ import annotations

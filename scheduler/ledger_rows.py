@@ -1,33 +1,20 @@
-"""Typed rows the ledger hands out: frozen dataclasses, readable by attribute or by key.
+"""Typed rows the ledger hands out: frozen dataclasses, read by attribute (``row.state``, ``row.kind``).
 
-Each row is also a read-only :class:`~collections.abc.Mapping` (``row["state"]``,
-``row.get("kind")``, ``dict(row)``), so code written against the ledger's column names
-keeps working while new code uses attributes. Units as in :mod:`scheduler.ledger`:
-times are unix seconds, counts are poses, chunks or rows.
+They are not Mappings: :meth:`_Row.as_dict` gives a plain dict where one is needed (JSON output).
+Units as in :mod:`scheduler.ledger`: times are unix seconds, counts are poses, chunks or rows.
 """
 
 from __future__ import annotations
 
 import json
 import sqlite3
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
 
-class _Row(Mapping):
-    """Mapping access to a dataclass's fields (read only)."""
-
-    def __getitem__(self, key: str) -> Any:
-        if key not in self._names():
-            raise KeyError(key)
-        return getattr(self, key)
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._names())
-
-    def __len__(self) -> int:
-        return len(self._names())
+class _Row:
+    """What every row shares: its field names, a dict copy, and construction from a SQL row's columns."""
 
     @classmethod
     def _names(cls) -> tuple[str, ...]:

@@ -8,6 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field, StringConstraints, Validation
 
 from graspgrid.errors import SpecError
 from graspgrid.grid import MAX_CHUNK, MAX_STEP, MIN_CHUNK, MIN_STEP
+from graspgrid.gripper import DEFAULT_GRIPPER
 from graspgrid.metrics import MAX_OMEGA, OMEGA_PAPER
 from graspgrid.params import MAX_TEXT
 from graspgrid.samplers import PARAM_NAMES, sampler_params
@@ -58,7 +59,7 @@ class GridRequest(Strict):
         f"{so3_grid_size(MAX_JOB_LEVEL):,}); default 1 (the paper's is 3)",
     )
     gripper: str = Field(
-        "franka_panda",
+        DEFAULT_GRIPPER,
         pattern=GRIPPER_REF,
         description="gripper: a built-in's name or an uploaded gripper's id (GET /v1/grippers); the job's simulation uses it too",
     )
@@ -117,6 +118,7 @@ class PlanInfo(Strict):
 
 
 class GripperInfo(Strict):
+    default: bool = Field(False, description="the gripper a job or evaluation uses when it names none")
     id: str = Field(description="what a job's grid.gripper names: a built-in's name, or an uploaded gripper's content hash")
     name: str = Field(description="the gripper file's name")
     source: Literal["builtin", "uploaded"]
@@ -257,7 +259,7 @@ class EvaluationRequest(Strict):
     checkpoints: int = Field(12, ge=1, le=100, description="log-spaced checkpoints of the coverage curves")
     simulate: bool | None = Field(None, description="simulate the samples (default: when the reference was simulated)")
     gripper: str = Field(
-        "franka_panda",
+        DEFAULT_GRIPPER,
         pattern=r"^[A-Za-z0-9_-]{1,64}$",
         description="the samples' gripper: a built-in's name or an uploaded gripper's id (no paths); must be the reference grid's gripper",
     )

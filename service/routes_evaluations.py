@@ -9,8 +9,8 @@ from fastapi.concurrency import run_in_threadpool
 
 from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
 from scheduler.evaluations import submit_evaluation
-from scheduler.ledger import ActiveJobLimitError, Ledger
-from scheduler.ledger_rows import ChunkSummary
+from scheduler.ledger import Ledger
+from scheduler.ledger_rows import ChunkSummary, JobRow
 
 from .deps import Authorized, CpuSlotsDep, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
 from .models import EvaluationList, EvaluationRequest, EvaluationStatus, JobState
@@ -27,10 +27,10 @@ FILES = {
 
 
 def evaluation_status(
-    ledger: Ledger, job: dict, committed: list[dict] | None = None, summary: ChunkSummary | None = None
+    ledger: Ledger, job: JobRow, committed: list[dict] | None = None, summary: ChunkSummary | None = None
 ) -> EvaluationStatus:
     """The API view of an evaluation's ledger row; ``committed`` and ``summary`` (batched by the list) save queries."""
-    spec, eid = job["spec"], job["job_id"]
+    spec, eid = job.spec, job.job_id
     ev = EvaluationJobSpec.from_dict(spec)
     committed = ledger.committed(eid) if committed is None else committed
     samples = [m for m in committed if m.get("kind") != "final"]
@@ -41,28 +41,28 @@ def evaluation_status(
     links["samples"] = f"/v1/evaluations/{eid}/samples/{{chunk}}"
     return EvaluationStatus(
         evaluation_id=eid,
-        state=job["state"],
+        state=job.state,
         reference_job_id=ev.reference_job_id,
-        object_id=job["object_id"],
+        object_id=job.object_id,
         sampler=ev.evaluation.sampler,
         params=dict(ev.evaluation.params),
         spec=spec,
-        cancel_requested=job["cancel_requested"],
-        created_at=job["created_at"],
-        started_at=job["started_at"],
-        finished_at=job["finished_at"],
-        chunks={"total": job["num_chunks"], "done": job["chunks_done"], "failed": job["chunks_failed"]},
+        cancel_requested=job.cancel_requested,
+        created_at=job.created_at,
+        started_at=job.started_at,
+        finished_at=job.finished_at,
+        chunks={"total": job.num_chunks, "done": job.chunks_done, "failed": job.chunks_failed},
         samples={
             "budget": ev.evaluation.n,
-            "drawn": job["rows"],  # the final chunk adds no rows
+            "drawn": job.rows,  # the final chunk adds no rows
             "candidates": sum(m.get("attempts_drawn", 0) for m in samples),
-            "simulated": job["simulated"],
-            "succeeded": job["sim_succeeded"],
+            "simulated": job.simulated,
+            "succeeded": job.sim_succeeded,
         },
         cpu_seconds=round(sum(m.get("cpu_seconds", 0.0) for m in samples), 6),
         result=final["summary"] if final is not None else None,
         links=links,
-        error=job["error"],
+        error=job.error,
         errors=[e.as_dict() for e in (summary.errors if summary is not None else ledger.job_errors(eid))],
     )
 
@@ -85,9 +85,9 @@ def evaluation_spec(req: EvaluationRequest) -> EvaluationSpec:
     )
 
 
-def _evaluation_or_404(ledger: Ledger, eid: str) -> dict:
+def _evaluation_or_404(ledger: Ledger, eid: str) -> JobRow:
     job = ledger.get_job(eid)
-    if job is None or job.get("kind") != "evaluation":
+    if job is None or job.kind != "evaluation":
         raise HTTPException(404, f"unknown evaluation {eid!r}")
     return job
 
@@ -134,9 +134,6 @@ async def create_evaluation(
 
 
 def _submit(req: EvaluationRequest, ledger: Ledger, store, settings, idempotency_key: str | None):
-    active = ledger.count_active()  # evaluations count toward the controller's active-job limit too
-    if active >= settings.max_active_jobs:
-        raise ActiveJobLimitError(active, settings.max_active_jobs)
     job, created = submit_evaluation(
         ledger,
         store,
@@ -144,6 +141,7 @@ def _submit(req: EvaluationRequest, ledger: Ledger, store, settings, idempotency
         evaluation_spec(req),
         idempotency_key=idempotency_key,
         max_samples=settings.max_evaluation_samples,
+        max_active=settings.max_active_jobs,  # evaluations count toward the active-job limit too
     )
     return evaluation_status(ledger, job), created
 
@@ -156,10 +154,10 @@ def list_evaluations(
     state: JobState | None = None,
 ) -> EvaluationList:
     jobs = ledger.list_jobs(limit=limit, offset=offset, state=state, kind="evaluation")
-    ids = [j["job_id"] for j in jobs]  # a constant number of queries per page
+    ids = [j.job_id for j in jobs]  # a constant number of queries per page
     committed, summaries = ledger.committed_by_job(ids), ledger.chunk_summaries(ids)
     return EvaluationList(
-        evaluations=[evaluation_status(ledger, j, committed[j["job_id"]], summaries[j["job_id"]]) for j in jobs], limit=limit, offset=offset
+        evaluations=[evaluation_status(ledger, j, committed[j.job_id], summaries[j.job_id]) for j in jobs], limit=limit, offset=offset
     )
 
 
@@ -184,8 +182,8 @@ def cancel_evaluation(evaluation_id: EvalId, ledger: LedgerDep, scheduler: Sched
 async def _result_file(ledger: Ledger, store, eid: str, what: str) -> Response:
     job = _evaluation_or_404(ledger, eid)
     name, media = FILES[what]
-    if job["state"] != "succeeded":
-        raise HTTPException(404, f"evaluation {eid} is {job['state']}: its {name} exists once it has succeeded")
+    if job.state != "succeeded":
+        raise HTTPException(404, f"evaluation {eid} is {job.state}: its {name} exists once it has succeeded")
     try:
         data = await run_in_threadpool(store.read_eval_file, eid, name)
     except FileNotFoundError:
@@ -246,12 +244,12 @@ async def evaluation_samples(
     """Download one committed sample chunk (positions [m], quaternions w,x,y,z, simulation labels)."""
     job = _evaluation_or_404(ledger, evaluation_id)
     row = ledger.chunk(evaluation_id, chunk)
-    sample_chunks = EvaluationJobSpec.from_dict(job["spec"]).num_sample_chunks
-    if chunk >= sample_chunks or row is None or row["state"] != "committed":
+    sample_chunks = EvaluationJobSpec.from_dict(job.spec).num_sample_chunks
+    if chunk >= sample_chunks or row is None or row.state != "committed":
         raise HTTPException(404, f"sample chunk {chunk} of evaluation {evaluation_id} is not committed")
-    data = await run_in_threadpool(store.read_chunk_bytes, evaluation_id, row["relpath"])
+    data = await run_in_threadpool(store.read_chunk_bytes, evaluation_id, row.relpath)
     return Response(
         data,
         media_type="application/vnd.apache.parquet",
-        headers={"ETag": f'"{row["sha256"]}"', "Content-Disposition": f'attachment; filename="samples-{chunk:08d}.parquet"'},
+        headers={"ETag": f'"{row.sha256}"', "Content-Disposition": f'attachment; filename="samples-{chunk:08d}.parquet"'},
     )

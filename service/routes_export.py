@@ -21,6 +21,7 @@ from starlette.background import BackgroundTask
 
 from graspgrid.export import FORMATS, MEDIA_TYPES, ExportObject, ExportOptions, chunk_dataset, export_grasps
 from graspgrid.store import load_stored_object
+from scheduler.ledger_rows import JobRow
 
 from .deps import Authorized, LedgerDep, StoreDep
 
@@ -29,16 +30,16 @@ MAX_CONCURRENT_EXPORTS = 2
 _limiter: anyio.CapacityLimiter | None = None  # made on the serving event loop, at first use
 
 
-def _export_to(tmpdir: str, store, job: dict, fmt: str, options: ExportOptions) -> FsPath:
-    """Write the export of ``job`` (a ledger row plus its ``committed`` chunk entries) into ``tmpdir``, on a
+def _export_to(tmpdir: str, store, job: JobRow, committed: list[dict], fmt: str, options: ExportOptions) -> FsPath:
+    """Write the export of ``job`` (its ledger row and ``committed`` chunk entries) into ``tmpdir``, on a
     worker thread; returns the file."""
-    spec = job["spec"]
+    spec = job.spec
     obj = ExportObject.from_object(load_stored_object(store, spec["object_id"]), spec.get("simulation"))
-    base = store.dataset_dir(job["job_id"])
-    dataset = chunk_dataset(store.fs, [f"{base}/{c['relpath']}" for c in job["committed"]])
-    out = FsPath(tmpdir) / f"{job['job_id']}{FORMATS[fmt]}"
+    base = store.dataset_dir(job.job_id)
+    dataset = chunk_dataset(store.fs, [f"{base}/{c['relpath']}" for c in committed])
+    out = FsPath(tmpdir) / f"{job.job_id}{FORMATS[fmt]}"
     export_grasps(
-        dataset, fmt, out, obj, simulation_spec=spec.get("simulation"), grid_spec=spec["grid"], job_id=job["job_id"], options=options
+        dataset, fmt, out, obj, simulation_spec=spec.get("simulation"), grid_spec=spec["grid"], job_id=job.job_id, options=options
     )
     return out
 
@@ -67,19 +68,19 @@ async def export_job(
     """Download the job's grasps in one file (formats and fields: graspgrid.export); the file is built on request."""
     global _limiter
     job = ledger.get_job(job_id)
-    if job is None or job.get("kind") == "evaluation":
+    if job is None or job.kind == "evaluation":
         raise HTTPException(404, f"unknown job {job_id!r}" if job is None else f"{job_id} is an evaluation, not a grid job")
-    if job["state"] in ("queued", "running"):
-        raise HTTPException(409, f"job {job_id} is {job['state']}: export it when it has finished", headers={"Retry-After": "30"})
+    if job.state in ("queued", "running"):
+        raise HTTPException(409, f"job {job_id} is {job.state}: export it when it has finished", headers={"Retry-After": "30"})
     options = ExportOptions(
         successes_only=successes_only, include_unsimulated=include_unsimulated, max_grasps=max, seed=seed, flex_alias=flex_alias
     )
-    job = {**job, "committed": ledger.committed(job_id)}
+    committed = ledger.committed(job_id)
     tmpdir = tempfile.mkdtemp(prefix="graspgrid-export-")
     try:
         if _limiter is None:
             _limiter = anyio.CapacityLimiter(MAX_CONCURRENT_EXPORTS)
-        path = await anyio.to_thread.run_sync(_export_to, tmpdir, store, job, format, options, limiter=_limiter)
+        path = await anyio.to_thread.run_sync(_export_to, tmpdir, store, job, committed, format, options, limiter=_limiter)
     except BaseException:
         shutil.rmtree(tmpdir, ignore_errors=True)
         raise
@@ -88,6 +89,6 @@ async def export_job(
         path,
         media_type=MEDIA_TYPES[format],
         filename=name,
-        headers={"X-Graspgrid-Job-State": job["state"]},
+        headers={"X-Graspgrid-Job-State": job.state},
         background=BackgroundTask(shutil.rmtree, tmpdir, ignore_errors=True),
     )

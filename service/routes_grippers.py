@@ -16,7 +16,7 @@ from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
 from graspgrid.errors import SpecError
-from graspgrid.gripper import GRIPPERS, GripperDescription, get_gripper
+from graspgrid.gripper import DEFAULT_GRIPPER, GRIPPERS, GripperDescription, get_gripper
 from graspgrid.grippers import GRIPPER_ID, gripper_from_upload, register_gripper
 from graspgrid.grippers.stored import gripper_summary
 
@@ -60,7 +60,7 @@ class GripperTooLarge(HTTPException):
 
 
 def info(gid: str, desc: GripperDescription, source: str) -> GripperInfo:
-    return GripperInfo(id=gid, source=source, **gripper_summary(desc))  # type: ignore[arg-type]
+    return GripperInfo(id=gid, source=source, default=gid == DEFAULT_GRIPPER, **gripper_summary(desc))  # type: ignore[arg-type]
 
 
 async def _limited(request: Request, limit: int) -> AsyncGenerator[bytes, None]:

@@ -92,7 +92,7 @@ def _job_or_404(ledger: Ledger, job_id: str) -> JobRow:
     job = ledger.get_job(job_id)
     if job is None:
         raise HTTPException(404, f"unknown job {job_id!r}")
-    if job.get("kind") == "evaluation":
+    if job.kind == "evaluation":
         raise HTTPException(404, f"{job_id} is an evaluation: see /v1/evaluations/{job_id}")
     return job
 
@@ -248,11 +248,11 @@ async def download_chunk(
     """Download one committed chunk's Parquet file by its number."""
     _job_or_404(ledger, job_id)
     row = ledger.chunk(job_id, chunk)
-    if row is None or row["state"] != "committed":
+    if row is None or row.state != "committed":
         raise HTTPException(404, f"chunk {chunk} of job {job_id} is not committed")
-    data = await run_in_threadpool(store.read_chunk_bytes, job_id, row["relpath"])
+    data = await run_in_threadpool(store.read_chunk_bytes, job_id, row.relpath)
     return Response(
         data,
         media_type="application/vnd.apache.parquet",
-        headers={"ETag": f'"{row["sha256"]}"', "Content-Disposition": f'attachment; filename="chunk-{chunk:08d}.parquet"'},
+        headers={"ETag": f'"{row.sha256}"', "Content-Disposition": f'attachment; filename="chunk-{chunk:08d}.parquet"'},
     )

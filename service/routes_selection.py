@@ -23,6 +23,7 @@ from starlette.background import BackgroundTask
 from graspgrid.errors import SpecError
 from graspgrid.metrics import MAX_OMEGA, OMEGA_PAPER
 from graspgrid.selection import ACRONYM_FILE, MAX_SELECT, PLOT_FILE, POSES_FILE
+from scheduler.ledger_rows import JobRow
 
 from .deps import Authorized, CpuSlotsDep, LedgerDep, StoreDep
 from .models import Strict
@@ -74,8 +75,8 @@ class SelectionResult(Strict):
     grasps: list[SelectedGrasp]
 
 
-def _select(tmpdir: str, store, job: dict, req: SelectionRequest) -> dict:
-    """The selection of ``job`` (a ledger row plus its ``committed`` chunk entries), written into ``tmpdir``."""
+def _select(tmpdir: str, store, job: JobRow, committed: list[dict], req: SelectionRequest) -> dict:
+    """The selection of ``job`` (its ledger row and ``committed`` chunk entries), written into ``tmpdir``."""
     import numpy as np
     import pyarrow.parquet as pq
 
@@ -84,12 +85,10 @@ def _select(tmpdir: str, store, job: dict, req: SelectionRequest) -> dict:
     from graspgrid.store import load_stored_object
 
     spec = SelectionSpec(robust_eps=req.robust_eps, gamma=req.gamma, n=req.n, k=req.k, support=req.support, omega=req.omega)
-    job_spec, job_id = job["spec"], job["job_id"]
+    job_spec, job_id = job.spec, job.job_id
     if job_spec.get("simulation") is None:
         raise SpecError(f"job {job_id} was not simulated: grasp selection needs its simulation labels")
-    grasps = job_grasps(
-        manifest_chunks({"chunks": job["committed"]}, lambda relpath: store.read_chunk_bytes(job_id, relpath)), f"job {job_id}"
-    )
+    grasps = job_grasps(manifest_chunks({"chunks": committed}, lambda relpath: store.read_chunk_bytes(job_id, relpath)), f"job {job_id}")
     obj = load_stored_object(store, job_spec["object_id"])
     gripper = GridSpec.from_dict(job_spec["grid"]).gripper_description()
     sel = select_grasps(grasps, obj.mesh, gripper, spec)
@@ -146,14 +145,14 @@ async def select_job_grasps(
 ) -> SelectionResult | FileResponse:
     """Choose k diverse robust grasps of a finished, simulated job (the paper's real-robot selection)."""
     job = ledger.get_job(job_id)
-    if job is None or job.get("kind") == "evaluation":
+    if job is None or job.kind == "evaluation":
         raise HTTPException(404, f"unknown job {job_id!r}" if job is None else f"{job_id} is an evaluation, not a grid job")
-    if job["state"] in ("queued", "running"):
-        raise HTTPException(409, f"job {job_id} is {job['state']}: select grasps when it has finished", headers={"Retry-After": "30"})
-    job = {**job, "committed": ledger.committed(job_id)}
+    if job.state in ("queued", "running"):
+        raise HTTPException(409, f"job {job_id} is {job.state}: select grasps when it has finished", headers={"Retry-After": "30"})
+    committed = ledger.committed(job_id)
     tmpdir = tempfile.mkdtemp(prefix="graspgrid-select-")
     try:
-        result = await cpu.run(_select, tmpdir, store, job, req)
+        result = await cpu.run(_select, tmpdir, store, job, committed, req)
     except BaseException:
         shutil.rmtree(tmpdir, ignore_errors=True)
         raise

@@ -146,7 +146,7 @@ async def job_grasps(
 ) -> Response:
     """Grasps of the job's committed chunks, labelled success / failure / unstable / unsimulated."""
     job = ledger.get_job(job_id)
-    if job is None or job.get("kind") == "evaluation":
+    if job is None or job.kind == "evaluation":
         raise HTTPException(404, f"unknown job {job_id!r}")
 
     def build() -> dict:
@@ -171,10 +171,10 @@ async def evaluation_grasps(
 ) -> Response:
     """An evaluation's missed reference grasps (label ``missed``) or its samples (labelled by their simulation)."""
     job = ledger.get_job(evaluation_id)
-    if job is None or job.get("kind") != "evaluation":
+    if job is None or job.kind != "evaluation":
         raise HTTPException(404, f"unknown evaluation {evaluation_id!r}")
-    if which == "missed" and job["state"] != "succeeded":
-        raise HTTPException(404, f"evaluation {evaluation_id} is {job['state']}: its missed grasps exist once it has succeeded")
+    if which == "missed" and job.state != "succeeded":
+        raise HTTPException(404, f"evaluation {evaluation_id} is {job.state}: its missed grasps exist once it has succeeded")
 
     def build() -> dict:
         if which == "samples":

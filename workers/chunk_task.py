@@ -17,7 +17,6 @@ chunk, and a rerun replaces it.
 from __future__ import annotations
 
 import os
-import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -97,11 +96,6 @@ def run_chunk(store_uri: str, job_id: str, object_id: str, grid: dict, simulatio
         "compute_seconds": round(t2 - t1, 6),
         "store_seconds": round(t3 - t2, 6),
     }
-
-
-def cleanup_scratch() -> None:
-    if _scratch:
-        shutil.rmtree(_scratch, ignore_errors=True)
 
 
 process_chunk = ray.remote(num_cpus=1)(run_chunk)

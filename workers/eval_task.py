@@ -200,7 +200,7 @@ def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: in
         plot_curves([ev], png, title=f"{result['label']} vs reference {job.reference_job_id[:8]}")
         with open(png, "rb") as fh:
             store.write_eval_file(job_id, "coverage.png", fh.read())
-    store.write_eval_file(job_id, "missed.parquet", missed_table_bytes(ev.missed))
+    store.write_eval_file(job_id, "missed.parquet", missed_table_bytes(ev.missed, job.evaluation.omega))
     final = {e: v[-1] for e, v in ev.coverage.items()} if ev.checkpoints else {}
     return {
         "chunk": int(k),
@@ -229,8 +229,8 @@ def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: in
     }
 
 
-def missed_table_bytes(missed: list[dict]) -> bytes:
-    """The missed grasps as Parquet: rank, reference_index, distance [rad], pose columns (m; w,x,y,z)."""
+def missed_table_bytes(missed: list[dict], omega: float) -> bytes:
+    """The missed grasps as Parquet: rank, reference_index, distance [rad of ρ under ``omega`` rad/m], pose columns (m; w,x,y,z)."""
     P = np.array([m["position"] for m in missed], np.float64).reshape(-1, 3)
     Q = np.array([m["quat"] for m in missed], np.float64).reshape(-1, 4)
     cols = {
@@ -242,8 +242,9 @@ def missed_table_bytes(missed: list[dict]) -> bytes:
         cols[c] = pa.array(P[:, i], pa.float64())
     for i, c in enumerate(("quat_w", "quat_x", "quat_y", "quat_z")):
         cols[c] = pa.array(Q[:, i], pa.float64())
+    units = f"distance: rho [rad] = omega |dt| + arccos|<q,q'>|, omega = {omega!r} rad/m; m; quaternions w,x,y,z; ACRONYM hand frame"
     table = pa.table(cols).replace_schema_metadata(
-        {b"graspgrid.units": b'"distance: rho [rad], 1 mm == 1 deg; m; quaternions w,x,y,z; ACRONYM hand frame"'}
+        {b"graspgrid.units": json.dumps(units).encode(), b"graspgrid.omega": repr(omega).encode()}
     )
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink)

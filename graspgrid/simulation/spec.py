@@ -36,6 +36,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 
 from ..errors import SpecError
+from ..gripper import DEFAULT_GRIPPER
 
 SIM_SPEC_VERSION = 3
 # Fields added in version 2, with the values that reproduce version 1's model. A version-1
@@ -172,7 +173,7 @@ class SimulationSpec:
     hand_armature_linear: float = 5.0
     hand_armature_angular: float = 0.5
     hand_servo_frequency: float = 40.0
-    gripper: str = "franka_panda"
+    gripper: str = DEFAULT_GRIPPER
     gripper_hash: str = ""
     close_duration: float = 0.3
     linear_shake_amplitude: float = 0.02

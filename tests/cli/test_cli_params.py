@@ -51,7 +51,7 @@ def test_sample_rejects_bad_values_with_exit_2(tmp_path, value, reason):
 def test_evaluate_rejects_bad_values_before_opening_the_ledger(tmp_path):
     r = _run(
         "evaluate",
-        "--reference-job",
+        "--job",
         "0" * 32,
         "--sampler",
         "antipodal",
@@ -59,7 +59,7 @@ def test_evaluate_rejects_bad_values_before_opening_the_ledger(tmp_path):
         "alpha=pi*9**9**9",
         "--n",
         "10",
-        "--out",
+        "--store",
         str(tmp_path / "nowhere"),
         timeout=60,
     )

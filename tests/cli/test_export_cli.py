@@ -34,9 +34,9 @@ def run_job(ledger: Ledger, store: ResultsStore, object_id: str, simulation: dic
         for job_id, k, spec in claimed:
             m = run_chunk(store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"), bool(spec.get("include_rejected")), k)
             ledger.commit_chunk(job_id, k, m)
-    assert ledger.get_job(job["job_id"])["state"] == "succeeded"
-    write_manifest(ledger, store, job["job_id"])
-    return job["job_id"]
+    assert ledger.get_job(job.job_id).state == "succeeded"
+    write_manifest(ledger, store, job.job_id)
+    return job.job_id
 
 
 @pytest.fixture(scope="module")
@@ -51,13 +51,13 @@ def jobs(tmp_path_factory):
         "filtered": run_job(ledger, store, box.object_id, None),
         "custom": run_job(ledger, store, box.object_id, CUSTOM_SIM),
     }
-    out["queued"] = submit_job(ledger, box.object_id, GridSpec(step=0.05, so3_level=0), None)[0]["job_id"]
+    out["queued"] = submit_job(ledger, box.object_id, GridSpec(step=0.05, so3_level=0), None)[0].job_id
     ledger.close()
     return out
 
 
 def _export(jobs, job, *args):
-    return main(["export", jobs[job], "--store", str(jobs["root"]), *map(str, args)])
+    return main(["export", "--job", jobs[job], "--store", str(jobs["root"]), *map(str, args)])
 
 
 def test_acronym_round_trip_through_simulate(jobs, capsys):
@@ -121,7 +121,7 @@ def test_errors_exit_2_with_the_reason(jobs, tmp_path, capsys):
     assert _export(jobs, "simulated", "--format", "acronym", "--out", out, "--quiet") == 0
     capsys.readouterr()
     bogus = "f" * 32
-    assert main(["export", bogus, "--store", str(jobs["root"]), "--format", "npz", "--out", str(tmp_path / "y")]) == 2
+    assert main(["export", "--job", bogus, "--store", str(jobs["root"]), "--format", "npz", "--out", str(tmp_path / "y")]) == 2
     assert f"unknown job '{bogus}'" in capsys.readouterr().err
     assert _export(jobs, "filtered", "--format", "npz", "--out", tmp_path / "f.npz", "--successes-only") == 2
     assert "was not simulated" in capsys.readouterr().err

@@ -32,8 +32,8 @@ def run_job(ledger: Ledger, store: ResultsStore, object_id: str, simulation: dic
         for job_id, k, spec in claimed:
             m = run_chunk(store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"), bool(spec.get("include_rejected")), k)
             ledger.commit_chunk(job_id, k, m)
-    write_manifest(ledger, store, job["job_id"])
-    return job["job_id"]
+    write_manifest(ledger, store, job.job_id)
+    return job.job_id
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,7 @@ def jobs(tmp_path_factory):
         "simulated": run_job(ledger, store, box.object_id, SimulationSpec().to_dict()),
         "filtered": run_job(ledger, store, box.object_id, None),
     }
-    out["queued"] = submit_job(ledger, box.object_id, GridSpec(step=0.05, so3_level=0), None)[0]["job_id"]
+    out["queued"] = submit_job(ledger, box.object_id, GridSpec(step=0.05, so3_level=0), None)[0].job_id
     ledger.close()
     return out
 

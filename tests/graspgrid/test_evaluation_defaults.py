@@ -13,6 +13,7 @@ from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
 from graspgrid.grid import GridSpec
 from graspgrid.metrics import OMEGA_PAPER, to_mm_deg
 from scheduler.evaluations import bind_to_reference
+from scheduler.ledger_rows import JobRow
 
 COARSE = GridSpec(step=0.02, so3_level=1, chunk_size=4096)
 
@@ -45,7 +46,16 @@ def test_reference_resolution_is_one_lattice_step_plus_half_an_orientation_step(
 def test_binding_stores_explicit_derived_radii():
     spec = EvaluationSpec(sampler="antipodal", params={"alpha": "pi/6", "s_min": 0}, n=50)
     assert spec.eps is None
-    row = {"spec": {"grid": COARSE.to_dict(), "simulation": None}, "object_id": "ab" * 8, "job_id": "cd" * 16}
+    row = JobRow(
+        job_id="cd" * 16,
+        object_id="ab" * 8,
+        spec={"grid": COARSE.to_dict(), "simulation": None},
+        grid_hash=COARSE.content_hash(),
+        num_chunks=1,
+        total_poses=1,
+        state="succeeded",
+        created_at=0.0,
+    )
     job = bind_to_reference(row, spec)
     want, source = default_eps(COARSE.step, COARSE.so3_level, spec.omega)
     assert job.evaluation.eps == want and job.evaluation.eps_source == source

@@ -80,14 +80,14 @@ def test_killing_workers_mid_chunk_loses_and_duplicates_nothing(ray_cluster, tmp
     from graspgrid.simulation.spec import SimulationSpec
 
     job, _ = submit_job(ledger, box.object_id, GridSpec(**CHAOS_GRID), SimulationSpec().to_dict())
-    assert job["num_chunks"] >= 50
+    assert job.num_chunks >= 50
     sched = Scheduler(ledger, store, max_in_flight=2, max_retries=4).start()
     killed = []
     try:
         deadline = time.monotonic() + 240
-        while (len(killed) < 6 and time.monotonic() < deadline and ledger.get_job(job["job_id"])["state"] == "running") or ledger.get_job(
-            job["job_id"]
-        )["state"] == "queued":
+        while (len(killed) < 6 and time.monotonic() < deadline and ledger.get_job(job.job_id).state == "running") or ledger.get_job(
+            job.job_id
+        ).state == "queued":
             busy = busy_chunk_workers(ray_cluster, MIN_AGE_S)
             if busy:
                 time.sleep(0.03)  # well inside the chunk
@@ -99,21 +99,21 @@ def test_killing_workers_mid_chunk_loses_and_duplicates_nothing(ray_cluster, tmp
                 time.sleep(0.3)
             else:
                 time.sleep(0.02)
-        j = sched.wait_job(job["job_id"], timeout=300)
+        j = sched.wait_job(job.job_id, timeout=300)
     finally:
         sched.stop()
     assert len(killed) >= 5, killed
-    assert j["state"] == "succeeded" and j["chunks_failed"] == 0
-    t = store.dataset(job["job_id"]).to_table()
+    assert j.state == "succeeded" and j.chunks_failed == 0
+    t = store.dataset(job.job_id).to_table()
     ids = t.column("grasp_id").to_pylist()
     assert len(ids) == chaos_feasible and len(set(ids)) == chaos_feasible  # 0 lost, 0 duplicated
-    stats = ledger.attempt_stats(job["job_id"])
+    stats = ledger.attempt_stats(job.job_id)
     # Attempts are counted from markers each execution writes first: a kill that lands before the
     # marker is written (worker start-up) is not an attempt at the chunk.
     # (a retried chunk can be killed again on its new worker, so distinct retried chunks may be fewer)
     print(f"killed {len(killed)} workers; attempts {stats}")
-    assert stats["chunks_retried"] >= 1 and stats["attempts"] >= j["num_chunks"] + 3, stats
-    assert stats["submissions"] == j["num_chunks"]  # Ray's own retries did it, not the controller
+    assert stats.chunks_retried >= 1 and stats.attempts >= j.num_chunks + 3, stats
+    assert stats.submissions == j.num_chunks  # Ray's own retries did it, not the controller
 
 
 def test_controller_sigkill_and_restart_resumes(ray_cluster, tmp_path, chaos_feasible):

@@ -37,8 +37,8 @@ def reference(ray_cluster, tmp_path_factory):
     register_object(ledger, store, box)
     job, _ = submit_job(ledger, box.object_id, REF_GRID, SimulationSpec().to_dict())
     sched = Scheduler(ledger, store, max_in_flight=2).start()
-    ref = sched.wait_job(job["job_id"], timeout=300)
-    assert ref["state"] == "succeeded" and ref["simulated"] == ref["feasible"] > 0
+    ref = sched.wait_job(job.job_id, timeout=300)
+    assert ref.state == "succeeded" and ref.simulated == ref.feasible > 0
     yield {"ledger": ledger, "store": store, "sched": sched, "job": ref, "obj": box}
     sched.stop()
 
@@ -55,20 +55,20 @@ def test_evaluation_job_equals_the_in_process_evaluation(reference):
         robust=RobustSpec(eps=0.5, gamma=0.05),
         missed_k=5,
     )
-    ev, created = submit_evaluation(ledger, store, ref["job_id"], spec)
-    assert created and ev["kind"] == "evaluation" and ev["num_chunks"] == 4
-    stored = EvaluationJobSpec.from_dict(ev["spec"])  # canonical params, simulate resolved from the reference
+    ev, created = submit_evaluation(ledger, store, ref.job_id, spec)
+    assert created and ev.kind == "evaluation" and ev.num_chunks == 4
+    stored = EvaluationJobSpec.from_dict(ev.spec)  # canonical params, simulate resolved from the reference
     assert stored.evaluation == replace(spec, params={"alpha": np.pi / 6, "s_min": 0.0, "qmc": "none"}, simulate=True)
-    assert stored.reference_job_id == ref["job_id"] and stored.simulation == SimulationSpec()
+    assert stored.reference_job_id == ref.job_id and stored.simulation == SimulationSpec()
     sched.wake()
-    done = sched.wait_job(ev["job_id"], timeout=300)
-    assert done["state"] == "succeeded", ledger.job_errors(ev["job_id"])
-    assert done["rows"] == 300 and done["simulated"] == 300
+    done = sched.wait_job(ev.job_id, timeout=300)
+    assert done.state == "succeeded", ledger.job_errors(ev.job_id)
+    assert done.rows == 300 and done.simulated == 300
 
-    curves = json.loads(store.read_eval_file(ev["job_id"], "curves.json"))
+    curves = json.loads(store.read_eval_file(ev.job_id, "curves.json"))
     local = evaluate_sampler(
         reference["obj"],
-        load_reference(store.dataset_dir(ref["job_id"])),
+        load_reference(store.dataset_dir(ref.job_id)),
         replace(spec, params={"alpha": np.pi / 6}, simulate=True),
         sim_spec=SimulationSpec(),
     ).to_dict()
@@ -87,30 +87,30 @@ def test_evaluation_job_equals_the_in_process_evaluation(reference):
         "spec_hash",
     ):
         assert curves[key] == local[key], key
-    assert 0 < curves["precision"][-1] < 1 and curves["references"] == ref["sim_succeeded"]
+    assert 0 < curves["precision"][-1] < 1 and curves["references"] == ref.sim_succeeded
     cpu = np.array(curves["cpu_seconds"])
     assert np.all(np.diff(cpu) >= 0) and cpu[-1] > 0
     assert np.all(np.array(curves["sampling_cpu_seconds"]) <= cpu + 1e-9)
 
     # samples: three chunk files, 300 rows in sample order, simulated
-    m = store.read_manifest(ev["job_id"])
-    files = store.list_chunk_files(ev["job_id"])
+    m = store.read_manifest(ev.job_id)
+    files = store.list_chunk_files(ev.job_id)
     assert len(files) == 3 and m["rows"] == 300
-    table = store.dataset(ev["job_id"]).to_table()
+    table = store.dataset(ev.job_id).to_table()
     assert table.num_rows == 300 and table.column("object_in_gripper").null_count == 0
     assert set(table.column("grasp_id").to_pylist()) == {-1}
     # a sample chunk run again writes the same bytes (idempotent, at-least-once safe)
     from workers.eval_task import run_sample_chunk
 
-    committed = {c["chunk"]: c for c in ledger.committed(ev["job_id"])}
-    again = run_sample_chunk(store.uri, ev["job_id"], ev["spec"], 1)
+    committed = {c["chunk"]: c for c in ledger.committed(ev.job_id)}
+    again = run_sample_chunk(store.uri, ev.job_id, ev.spec, 1)
     assert again["sha256"] == committed[1]["sha256"] and again["relpath"] == committed[1]["relpath"]
-    assert hashlib.sha256(store.read_chunk_bytes(ev["job_id"], again["relpath"])).hexdigest() == again["sha256"]
-    assert len(store.list_chunk_files(ev["job_id"])) == 3
+    assert hashlib.sha256(store.read_chunk_bytes(ev.job_id, again["relpath"])).hexdigest() == again["sha256"]
+    assert len(store.list_chunk_files(ev.job_id)) == 3
 
     # plot and missed grasps
-    assert store.read_eval_file(ev["job_id"], "coverage.png")[:8] == b"\x89PNG\r\n\x1a\n"
-    missed_path = store.job_dir(ev["job_id"]) + "/evaluation/missed.parquet"
+    assert store.read_eval_file(ev.job_id, "coverage.png")[:8] == b"\x89PNG\r\n\x1a\n"
+    missed_path = store.job_dir(ev.job_id) + "/evaluation/missed.parquet"
     p, _q, _ = load_pose_set(missed_path)
     missed = pq.read_table(missed_path)
     d = missed.column("distance").to_numpy()
@@ -119,12 +119,12 @@ def test_evaluation_job_equals_the_in_process_evaluation(reference):
 
     # idempotent submission with a key
     uniform = EvaluationSpec(sampler="uniform", n=10)
-    again1, c1 = submit_evaluation(ledger, store, ref["job_id"], uniform, idempotency_key="k-1")
-    again2, c2 = submit_evaluation(ledger, store, ref["job_id"], uniform, idempotency_key="k-1")
-    assert c1 and not c2 and again1["job_id"] == again2["job_id"]
+    again1, c1 = submit_evaluation(ledger, store, ref.job_id, uniform, idempotency_key="k-1")
+    again2, c2 = submit_evaluation(ledger, store, ref.job_id, uniform, idempotency_key="k-1")
+    assert c1 and not c2 and again1.job_id == again2.job_id
     with pytest.raises(IdempotencyConflictError):
-        submit_evaluation(ledger, store, ref["job_id"], replace(uniform, seed=1), idempotency_key="k-1")
-    ledger.request_cancel(again1["job_id"])
+        submit_evaluation(ledger, store, ref.job_id, replace(uniform, seed=1), idempotency_key="k-1")
+    ledger.request_cancel(again1.job_id)
 
 
 def test_evaluation_bad_input_is_a_typed_error(reference, tmp_path):
@@ -133,33 +133,33 @@ def test_evaluation_bad_input_is_a_typed_error(reference, tmp_path):
     with pytest.raises(UnknownJobError, match="unknown reference job"):
         submit_evaluation(ledger, store, "0" * 32, uniform)
     with pytest.raises(SpecError, match="alpha"):  # its range is checked on the reference's object
-        submit_evaluation(ledger, store, ref["job_id"], EvaluationSpec(sampler="antipodal", params={"alpha": 3.0}, n=10))
+        submit_evaluation(ledger, store, ref.job_id, EvaluationSpec(sampler="antipodal", params={"alpha": 3.0}, n=10))
     with pytest.raises(SpecError, match=r"n \(feasible samples\) must be in \[1, 50\]"):
-        submit_evaluation(ledger, store, ref["job_id"], replace(uniform, n=51), max_samples=50)
+        submit_evaluation(ledger, store, ref.job_id, replace(uniform, n=51), max_samples=50)
     with pytest.raises(SpecError, match="submitted as an EvaluationSpec"):
-        submit_evaluation(ledger, store, ref["job_id"], uniform.to_dict())
+        submit_evaluation(ledger, store, ref.job_id, uniform.to_dict())
     with pytest.raises(SpecError, match="unknown gripper"):  # before any submission
-        submit_evaluation(ledger, store, ref["job_id"], replace(uniform, gripper="no_such_gripper"))
+        submit_evaluation(ledger, store, ref.job_id, replace(uniform, gripper="no_such_gripper"))
     # the gripper is the spec's: a known gripper other than the reference's is refused at submission
     from tests.graspgrid.test_evaluation_spec import second_gripper
 
     with pytest.MonkeyPatch.context() as mp:
         name = second_gripper(mp)
         with pytest.raises(SpecError, match=f"gripper: the evaluation names '{name}', but reference job"):
-            submit_evaluation(ledger, store, ref["job_id"], replace(uniform, gripper=name))
+            submit_evaluation(ledger, store, ref.job_id, replace(uniform, gripper=name))
     with pytest.raises(SpecError, match="simulate: reference job"):  # a feasible-only reference has no physics
-        unsimulated = dict(ref, spec={**ref["spec"], "simulation": None})
+        unsimulated = replace(ref, spec={**ref.spec, "simulation": None})
         bind_to_reference(unsimulated, replace(uniform, simulate=True))
-    assert bind_to_reference(dict(ref, spec={**ref["spec"], "simulation": None}), uniform).evaluation.simulate is False
+    assert bind_to_reference(replace(ref, spec={**ref.spec, "simulation": None}), uniform).evaluation.simulate is False
     # references not finished: a ledger with no dispatch loop, so its jobs stay as created
     idle = Ledger(str(tmp_path / "idle.sqlite"))
     register_object(idle, store, reference["obj"])
-    queued, _ = submit_job(idle, ref["object_id"], REF_GRID)
+    queued, _ = submit_job(idle, ref.object_id, REF_GRID)
     with pytest.raises(ReferenceNotReadyError, match="still queued"):
-        submit_evaluation(idle, store, queued["job_id"], uniform)
-    idle.request_cancel(queued["job_id"])
+        submit_evaluation(idle, store, queued.job_id, uniform)
+    idle.request_cancel(queued.job_id)
     with pytest.raises(SpecError, match="ended cancelled"):
-        submit_evaluation(idle, store, queued["job_id"], uniform)
+        submit_evaluation(idle, store, queued.job_id, uniform)
     assert idle.list_jobs(kind="evaluation") == []
     idle.close()
 
@@ -170,8 +170,8 @@ def test_a_stored_version_1_evaluation_runs_as_before(reference):
     spec = EvaluationSpec(
         sampler="approach", params={"alpha": 0.2, "beta": 0.1}, n=60, chunk_samples=30, seed=5, eps=[0.3], missed_k=3, omega="graspgrid-v1"
     )  # what a spec stored without omega means
-    new, _ = submit_evaluation(ledger, store, ref["job_id"], spec)
-    job = EvaluationJobSpec.from_dict(new["spec"])
+    new, _ = submit_evaluation(ledger, store, ref.job_id, spec)
+    job = EvaluationJobSpec.from_dict(new.spec)
     ev = job.evaluation
     flat = {
         "kind": "evaluation",
@@ -194,18 +194,70 @@ def test_a_stored_version_1_evaluation_runs_as_before(reference):
     old, _ = ledger.create_job(
         object_id=job.object_id,
         spec=flat,
-        grid_hash=ref["grid_hash"],
+        grid_hash=ref.grid_hash,
         num_chunks=ev.num_sample_chunks + 1,
         total_poses=ev.n,
         kind="evaluation",
         gated=True,
     )
     sched.wake()
-    done = [sched.wait_job(j["job_id"], timeout=300) for j in (new, old)]
-    assert [d["state"] for d in done] == ["succeeded", "succeeded"], [ledger.job_errors(d["job_id"]) for d in done]
-    a, b = (json.loads(store.read_eval_file(d["job_id"], "curves.json")) for d in done)
+    done = [sched.wait_job(j.job_id, timeout=300) for j in (new, old)]
+    assert [d.state for d in done] == ["succeeded", "succeeded"], [ledger.job_errors(d.job_id) for d in done]
+    a, b = (json.loads(store.read_eval_file(d.job_id, "curves.json")) for d in done)
     for key in ("coverage", "precision", "grid_precision", "missed", "attempts", "params", "spec_hash", "spec"):
         assert a[key] == b[key], key
+
+
+def _finished_reference_without_ray(ledger: Ledger, store: ResultsStore) -> str:
+    """A succeeded, published grid job of the built-in box whose chunks were committed by hand (no workers)."""
+    box = resolve_object("builtin:box")
+    register_object(ledger, store, box)
+    job, _ = submit_job(ledger, box.object_id, REF_GRID)
+    for job_id, k, _ in ledger.claim(job.num_chunks):
+        m = {"chunk": k, "relpath": f"r/{k}", "sha256": "0" * 64, "bytes": 1, "rows": 0, "poses": 1, "counts": {}}
+        ledger.commit_chunk(job_id, k, m)
+    ledger.mark_published(job.job_id)
+    ref = ledger.get_job(job.job_id)
+    assert ref.state == "succeeded" and ref.manifest_at is not None
+    return ref.job_id
+
+
+def test_concurrent_evaluations_never_overshoot_the_active_job_limit(tmp_path):
+    """The active-job count is checked in the insert's transaction, as for grid jobs: of evaluations submitted
+    at once under max_active, exactly as many as the limit allows are created; the rest are refused."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    from scheduler.ledger import ActiveJobLimitError
+
+    ledger, store = Ledger(str(tmp_path / "ledger.sqlite")), ResultsStore(tmp_path / "store")
+    ref_id = _finished_reference_without_ray(ledger, store)
+    n = 8
+    start = threading.Barrier(n)
+
+    def submit(seed: int):
+        start.wait()
+        try:
+            return submit_evaluation(ledger, store, ref_id, EvaluationSpec(sampler="uniform", n=10, seed=seed), max_active=1)
+        except ActiveJobLimitError as e:
+            return e
+
+    with ThreadPoolExecutor(n) as pool:
+        results = list(pool.map(submit, range(n)))
+    created = [r for r in results if not isinstance(r, ActiveJobLimitError)]
+    refused = [r for r in results if isinstance(r, ActiveJobLimitError)]
+    assert len(created) == 1 and created[0][1] and len(refused) == n - 1
+    assert all((e.active, e.limit) == (1, 1) for e in refused)
+    assert [j.job_id for j in ledger.list_jobs(kind="evaluation")] == [created[0][0].job_id]
+    assert ledger.count_active() == 1
+    # an idempotent replay at the limit returns its job (the key is looked up before the count)
+    ledger.request_cancel(created[0][0].job_id)
+    first, made = submit_evaluation(ledger, store, ref_id, EvaluationSpec(sampler="uniform", n=10), idempotency_key="k", max_active=1)
+    again, made_again = submit_evaluation(ledger, store, ref_id, EvaluationSpec(sampler="uniform", n=10), idempotency_key="k", max_active=1)
+    assert made and not made_again and again.job_id == first.job_id
+    with pytest.raises(ActiveJobLimitError):
+        submit_evaluation(ledger, store, ref_id, EvaluationSpec(sampler="uniform", n=10, seed=1), max_active=1)
+    ledger.close()
 
 
 @pytest.mark.chaos
@@ -222,16 +274,16 @@ def test_worker_crash_mid_sample_write_changes_nothing(reference, tmp_path):
     sched = Scheduler(ledger, store, max_in_flight=2, task_options={"runtime_env": {"env_vars": env}}).start()
     spec = EvaluationSpec(sampler="approach", params={"alpha": 0.3, "beta": 0.2}, n=240, chunk_samples=80, seed=11, eps=[0.3])
     try:
-        ev, _ = submit_evaluation(ledger, store, ref["job_id"], spec)
+        ev, _ = submit_evaluation(ledger, store, ref.job_id, spec)
         sched.wake()
-        done = sched.wait_job(ev["job_id"], timeout=300)
+        done = sched.wait_job(ev.job_id, timeout=300)
     finally:
         sched.stop()
-    assert (tmp_path / "fired").exists() and done["state"] == "succeeded"
-    assert ledger.chunk(ev["job_id"], 1)["attempts"] == 2
-    assert len(store.list_chunk_files(ev["job_id"])) == 3
-    assert store.sweep_temporaries(ev["job_id"]) == 1  # the half-written temporary, never a visible chunk file
-    curves = json.loads(store.read_eval_file(ev["job_id"], "curves.json"))
-    local = evaluate_sampler(reference["obj"], load_reference(store.dataset_dir(ref["job_id"])), spec, sim_spec=SimulationSpec()).to_dict()
+    assert (tmp_path / "fired").exists() and done.state == "succeeded"
+    assert ledger.chunk(ev.job_id, 1).attempts == 2
+    assert len(store.list_chunk_files(ev.job_id)) == 3
+    assert store.sweep_temporaries(ev.job_id) == 1  # the half-written temporary, never a visible chunk file
+    curves = json.loads(store.read_eval_file(ev.job_id, "curves.json"))
+    local = evaluate_sampler(reference["obj"], load_reference(store.dataset_dir(ref.job_id)), spec, sim_spec=SimulationSpec()).to_dict()
     assert curves["coverage"] == local["coverage"] and curves["precision"] == local["precision"]
     ledger.close()

@@ -42,8 +42,8 @@ def test_claim_is_bounded_and_lazy(ledger):
     j = _job(ledger, n=1000)
     got = ledger.claim(3)
     assert [k for _, k, _ in got] == [0, 1, 2]
-    assert ledger.get_job(j["job_id"])["state"] == "running"
-    assert ledger.get_job(j["job_id"])["next_chunk"] == 3
+    assert ledger.get_job(j.job_id).state == "running"
+    assert ledger.get_job(j.job_id).next_chunk == 3
     n_rows = ledger._db.execute("SELECT count(*) FROM chunks").fetchone()[0]
     assert n_rows == 3  # rows only for dispatched chunks, not the job's 1000
 
@@ -51,41 +51,41 @@ def test_claim_is_bounded_and_lazy(ledger):
 def test_commit_counts_once_and_finishes(ledger):
     j = _job(ledger, n=2)
     ledger.claim(2)
-    assert ledger.commit_chunk(j["job_id"], 0, _manifest(0))
-    assert not ledger.commit_chunk(j["job_id"], 0, _manifest(0))  # at-least-once: second delivery ignored
-    assert ledger.get_job(j["job_id"])["chunks_done"] == 1
-    assert ledger.commit_chunk(j["job_id"], 1, _manifest(1))
-    job = ledger.get_job(j["job_id"])
-    assert (job["state"], job["chunks_done"], job["rows"], job["poses_done"], job["feasible"]) == ("succeeded", 2, 4, 20, 4)
-    assert [m["chunk"] for m in ledger.committed(j["job_id"])] == [0, 1]
+    assert ledger.commit_chunk(j.job_id, 0, _manifest(0))
+    assert not ledger.commit_chunk(j.job_id, 0, _manifest(0))  # at-least-once: second delivery ignored
+    assert ledger.get_job(j.job_id).chunks_done == 1
+    assert ledger.commit_chunk(j.job_id, 1, _manifest(1))
+    job = ledger.get_job(j.job_id)
+    assert (job.state, job.chunks_done, job.rows, job.poses_done, job.feasible) == ("succeeded", 2, 4, 20, 4)
+    assert [m["chunk"] for m in ledger.committed(j.job_id)] == [0, 1]
 
 
 def test_failures_retry_then_fail_with_reason(ledger):
     j = _job(ledger, n=2)
     ledger.claim(2)
-    assert ledger.fail_chunk(j["job_id"], 0, "StoreUnavailableError: x", retry=True, max_submissions=2) == "pending"
+    assert ledger.fail_chunk(j.job_id, 0, "StoreUnavailableError: x", retry=True, max_submissions=2) == "pending"
     assert [k for _, k, _ in ledger.claim(5)] == [0]
-    assert ledger.fail_chunk(j["job_id"], 0, "StoreUnavailableError: x", retry=True, max_submissions=2) == "failed"
-    assert ledger.fail_chunk(j["job_id"], 1, "MeshError: bad", retry=False, max_submissions=9) == "failed"
-    job = ledger.get_job(j["job_id"])
-    assert job["state"] == "failed" and job["chunks_failed"] == 2 and "2 of 2" in job["error"]
-    assert {e["error"] for e in ledger.job_errors(j["job_id"])} == {"StoreUnavailableError: x", "MeshError: bad"}
+    assert ledger.fail_chunk(j.job_id, 0, "StoreUnavailableError: x", retry=True, max_submissions=2) == "failed"
+    assert ledger.fail_chunk(j.job_id, 1, "MeshError: bad", retry=False, max_submissions=9) == "failed"
+    job = ledger.get_job(j.job_id)
+    assert job.state == "failed" and job.chunks_failed == 2 and "2 of 2" in job.error
+    assert {e.error for e in ledger.job_errors(j.job_id)} == {"StoreUnavailableError: x", "MeshError: bad"}
 
 
 def test_recover_requeues_in_flight_only(tmp_path, ledger):
     j = _job(ledger, n=4)
     ledger.claim(3)
-    ledger.commit_chunk(j["job_id"], 0, _manifest(0))
+    ledger.commit_chunk(j.job_id, 0, _manifest(0))
     led2 = Ledger(ledger.path)  # a restarted controller
     assert led2.recover() == 2
     assert [k for _, k, _ in led2.claim(10)] == [1, 2, 3]
-    assert led2.get_job(j["job_id"])["chunks_done"] == 1
+    assert led2.get_job(j.job_id).chunks_done == 1
 
 
 def test_cancel_stops_claims(ledger):
     j = _job(ledger, n=10)
     ledger.claim(2)
-    assert ledger.request_cancel(j["job_id"])["state"] == "cancelled"
+    assert ledger.request_cancel(j.job_id).state == "cancelled"
     assert ledger.claim(10) == []
 
 
@@ -93,9 +93,9 @@ def test_submit_job_idempotency_and_unknown_object(ledger):
     spec = GridSpec(step=0.02, so3_level=0, chunk_size=256)
     a, created = submit_job(ledger, OID, spec, idempotency_key="key-1")
     b, created2 = submit_job(ledger, OID, spec, idempotency_key="key-1")
-    assert created and not created2 and a["job_id"] == b["job_id"]
+    assert created and not created2 and a.job_id == b.job_id
     plan = GridPlan.build(ledger.get_object(OID)["bounds"], spec)  # the grid's own counts: tests/graspgrid
-    assert a["total_poses"] == plan.total > 0 and a["num_chunks"] == plan.num_chunks == -(-plan.total // 256)
+    assert a.total_poses == plan.total > 0 and a.num_chunks == plan.num_chunks == -(-plan.total // 256)
     with pytest.raises(IdempotencyConflictError):
         submit_job(ledger, OID, GridSpec(step=0.03, so3_level=0, chunk_size=256), idempotency_key="key-1")
     with pytest.raises(UnknownObjectError):
@@ -105,27 +105,27 @@ def test_submit_job_idempotency_and_unknown_object(ledger):
 def test_gated_job_holds_its_last_chunk_until_the_others_commit(ledger):
     j = _job(ledger, n=3, kind="evaluation", gated=True)
     assert [k for _, k, _ in ledger.claim(10)] == [0, 1]  # chunk 2 waits
-    ledger.commit_chunk(j["job_id"], 0, _manifest(0))
+    ledger.commit_chunk(j.job_id, 0, _manifest(0))
     assert ledger.claim(10) == []
-    ledger.commit_chunk(j["job_id"], 1, _manifest(1))
+    ledger.commit_chunk(j.job_id, 1, _manifest(1))
     assert [k for _, k, _ in ledger.claim(10)] == [2]
-    assert ledger.get_job(j["job_id"])["state"] == "running"
-    ledger.commit_chunk(j["job_id"], 2, _manifest(2))
-    done = ledger.get_job(j["job_id"])
-    assert done["state"] == "succeeded" and done["kind"] == "evaluation" and done["gated"]
-    assert [x["job_id"] for x in ledger.list_jobs(kind="evaluation")] == [j["job_id"]]
+    assert ledger.get_job(j.job_id).state == "running"
+    ledger.commit_chunk(j.job_id, 2, _manifest(2))
+    done = ledger.get_job(j.job_id)
+    assert done.state == "succeeded" and done.kind == "evaluation" and done.gated
+    assert [x.job_id for x in ledger.list_jobs(kind="evaluation")] == [j.job_id]
     assert ledger.list_jobs(kind="grid") == []
 
 
 def test_gated_job_fails_without_running_its_last_chunk(ledger):
     j = _job(ledger, n=3, kind="evaluation", gated=True)
     ledger.claim(10)
-    assert ledger.fail_chunk(j["job_id"], 0, "SpecError: no feasible poses", retry=False, max_submissions=3) == "failed"
-    assert ledger.get_job(j["job_id"])["state"] == "running"  # chunk 1 still in flight
-    ledger.commit_chunk(j["job_id"], 1, _manifest(1))
-    failed = ledger.get_job(j["job_id"])
-    assert failed["state"] == "failed" and "final chunk did not run" in failed["error"]
-    assert ledger.claim(10) == [] and ledger.chunk(j["job_id"], 2) is None
+    assert ledger.fail_chunk(j.job_id, 0, "SpecError: no feasible poses", retry=False, max_submissions=3) == "failed"
+    assert ledger.get_job(j.job_id).state == "running"  # chunk 1 still in flight
+    ledger.commit_chunk(j.job_id, 1, _manifest(1))
+    failed = ledger.get_job(j.job_id)
+    assert failed.state == "failed" and "final chunk did not run" in failed.error
+    assert ledger.claim(10) == [] and ledger.chunk(j.job_id, 2) is None
 
 
 def test_ledger_of_an_older_schema_gains_the_new_columns(tmp_path):
@@ -147,23 +147,23 @@ def test_ledger_of_an_older_schema_gains_the_new_columns(tmp_path):
     db.close()
     led = Ledger(str(path))
     old = led.get_job("a1")
-    assert old["kind"] == "grid" and old["gated"] is False
+    assert old.kind == "grid" and old.gated is False
     assert [k for _, k, _ in led.claim(5)] == [0, 1]
     led.close()
 
 
-def test_rows_are_typed_and_read_by_column_name(ledger):
+def test_rows_are_typed_and_read_by_attribute(ledger):
     from scheduler.ledger_rows import ChunkRow, JobRow
 
     j = _job(ledger, n=2)
-    assert isinstance(j, JobRow) and j.state == j["state"] == "queued" and j.get("kind") == "grid"
-    assert dict(j)["total_poses"] == 20 and j.spec == {"object_id": OID}
+    assert isinstance(j, JobRow) and j.state == "queued" and j.kind == "grid"
+    assert j.as_dict()["total_poses"] == 20 and j.spec == {"object_id": OID}
     with pytest.raises(dataclasses.FrozenInstanceError):
         j.state = "running"  # frozen
     ledger.claim(1)
     ledger.commit_chunk(j.job_id, 0, _manifest(0))
     c = ledger.chunk(j.job_id, 0)
-    assert isinstance(c, ChunkRow) and c.state == "committed" and c.manifest["relpath"] == "r/0" and c["rows"] == 2
+    assert isinstance(c, ChunkRow) and c.state == "committed" and c.manifest["relpath"] == "r/0" and c.rows == 2
 
 
 def test_chunk_summaries_of_many_jobs_match_the_per_job_queries(ledger):

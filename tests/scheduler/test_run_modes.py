@@ -51,7 +51,7 @@ def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
     # graspgrid evaluate: a sampler scored against that job, through the same scheduler
     def evaluate(*extra):
         return subprocess.run(
-            [sys.executable, "-m", "cli.main", "evaluate", "--reference-job", summary["job_id"], *extra],
+            [sys.executable, "-m", "cli.main", "evaluate", "--job", summary["job_id"], *extra],
             cwd=tmp_path,
             env={**_env(), "PYTHONPATH": str(PROJECT_ROOT)},
             capture_output=True,
@@ -89,7 +89,7 @@ def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
     assert samples.num_rows == 300
     bad = evaluate("--sampler", "antipodal", "--param", "alpha=2", "--n", "10")
     assert bad.returncode == 2 and "alpha must be an angle" in bad.stderr
-    unknown = evaluate("--sampler", "uniform", "--n", "10", "--out", str(tmp_path / "nowhere"))
+    unknown = evaluate("--sampler", "uniform", "--n", "10", "--store", str(tmp_path / "nowhere"))
     assert unknown.returncode == 2 and "no ledger.sqlite" in unknown.stderr
 
 

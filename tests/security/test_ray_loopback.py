@@ -112,7 +112,7 @@ def test_embedded_ray_of_serve_listens_on_loopback_only(tmp_path):
 
 
 def test_embedded_ray_of_run_listens_on_loopback_only(tmp_path):
-    cmd = [str(VENV_BIN / "graspgrid"), "run", "--out", str(tmp_path / "out"), "--step", "0.04", "--level", "0", "--workers", "2"]
+    cmd = [str(VENV_BIN / "graspgrid"), "run", "--store", str(tmp_path / "out"), "--step", "0.04", "--level", "0", "--workers", "2"]
     proc = subprocess.Popen(cmd, cwd=PROJECT_ROOT, env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     watcher = SocketWatcher(proc.pid)
     watcher.start()

@@ -68,6 +68,7 @@ def object_id(api):
 def test_upload_returns_the_content_hash_id(api, controller, uploaded):
     expected = gripper_from_upload(YAML.encode(), {})
     assert uploaded == {
+        "default": False,
         "id": expected.content_hash(),
         "name": "uploaded_panda_boxes",
         "source": "uploaded",

@@ -138,7 +138,7 @@ def test_dashboard_end_to_end(controller, page, tmp_path):
     from graspgrid.grid import GridPlan, GridSpec
 
     expected = GridPlan.build(trimesh.creation.box(extents=(0.05, 0.05, 0.10)).bounds, GridSpec(step=0.02, so3_level=0, chunk_size=2048))
-    assert f"{expected.total:,} poses in {expected.num_chunks:,} chunks" in page.inner_text("#plan-size")
+    assert f"{expected.total:,} poses in {expected.num_chunks:,} chunks" in page.inner_text("#plan-size"), page.inner_text("#submit-status")
     assert page.is_hidden("#confirm-row") and page.inner_text("#submit-button") == "Submit the job"
     page.click("#submit-form button[type=submit]")
     page.wait_for_selector("tr.new, #submit-status.alert", timeout=30_000)

@@ -22,7 +22,7 @@ function overview(j) {
     h("div", { class: "card" }, kv([
       ["State", [stateBadge(j.state), j.cancel_requested ? " (cancel requested)" : ""]],
       ["Object", h("span", { class: "mono" }, j.object_id)],
-      ["Grid", `step ${g.step} m, SO(3) level ${g.so3_level}, chunks of ${fmt.int(g.chunk_size)} poses, ${g.gripper?.name || g.gripper || "franka_panda"}`],
+      ["Grid", `step ${g.step} m, SO(3) level ${g.so3_level}, chunks of ${fmt.int(g.chunk_size)} poses, ${g.gripper_name || g.gripper}`],
       ["Simulation", sim ? `on (${Object.keys(sim).length ? JSON.stringify(sim) : "default spec"})` : "off"],
       ["Created", fmt.time(j.created_at)], ["Started", fmt.time(j.started_at)], ["Finished", fmt.time(j.finished_at)],
       ["Throughput", `${fmt.rate(j.throughput)} poses`], ["ETA", fmt.secs(j.eta_s)],

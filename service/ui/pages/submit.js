@@ -18,7 +18,7 @@ export function submitPage(root) {
   const level = h("select", { id: "level" }, [0, 1, 2, 3, 4].map((l) =>
     h("option", { value: l, selected: l === 1 }, `L = ${l}: ${(72 * 8 ** l).toLocaleString("en")} orientations`)));
   const chunk = h("input", { id: "chunk", type: "number", min: 1, max: 16777216, step: 1, value: 4096, required: true });
-  const gripper = h("select", { id: "gripper" }, h("option", { value: "franka_panda" }, "franka_panda"));
+  const gripper = h("select", { id: "gripper" });  // filled from GET /v1/grippers, the default selected
   const sim = h("input", { id: "simulate", type: "checkbox", checked: true });
   const button = h("button", { type: "submit", id: "submit-button" }, "Upload and show the size");
   const size = h("div", { class: "status", id: "plan-size", "data-testid": "plan-size" });
@@ -29,10 +29,11 @@ export function submitPage(root) {
   let obj = null; // the uploaded object of the current file and mesh options
   let plan = null; // the size of the job the form describes now
 
-  api("/v1/grippers?limit=500").then((list) => {
-    gripper.replaceChildren(...list.grippers.map((g) => h("option", { value: g.id, selected: g.id === "franka_panda" },
+  // The grippers the controller knows (built-ins, then uploads), the default selected; a submit waits for them.
+  const grippersReady = api("/v1/grippers?limit=500").then((list) => {
+    gripper.replaceChildren(...list.grippers.map((g) => h("option", { value: g.id, selected: g.default },
       g.source === "builtin" ? g.id : `${g.name} (${g.id})`)));
-  }).catch(() => {});
+  });
 
   const jobBody = () => ({
     object_id: obj.object_id, chunk_size: Number(chunk.value),
@@ -63,6 +64,7 @@ export function submitPage(root) {
     button.disabled = true;
     status.className = "status";
     try {
+      await grippersReady;
       if (!obj) {
         status.textContent = "Uploading the mesh…";
         const q = new URLSearchParams({ format: fmtName });
