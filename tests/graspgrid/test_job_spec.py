@@ -45,7 +45,7 @@ def test_stored_legacy_versions_read_back_to_the_same_dict():
 
 
 def test_bad_specs_name_the_field():
-    with pytest.raises(SpecError, match="simulation.gripper"):
+    with pytest.raises(SpecError, match=r"simulation\.gripper"):
         GridJobSpec.from_request(OID, step=0.02, so3_level=1, gripper="franka_panda", simulation={"gripper": "robotiq_2f85"})
     with pytest.raises(SpecError, match="step"):
         GridJobSpec.from_request(OID, step=float("nan"), so3_level=1)
