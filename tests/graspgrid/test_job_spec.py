@@ -25,7 +25,9 @@ def legacy_dict(object_id, grid: GridSpec, simulation: dict | None, include_reje
 @pytest.mark.parametrize("sim", [None, {}, {"linear_shake_cycles": 3}])
 @pytest.mark.parametrize("rejected", [False, True])
 def test_stored_form_and_hashes_are_the_old_ones(gripper, sim, rejected):
-    spec = GridJobSpec.from_request(OID, step=0.02, so3_level=1, chunk_size=4096, gripper=gripper, simulation=sim, include_rejected=rejected)
+    spec = GridJobSpec.from_request(
+        OID, step=0.02, so3_level=1, chunk_size=4096, gripper=gripper, simulation=sim, include_rejected=rejected
+    )
     grid = GridSpec(step=0.02, so3_level=1, chunk_size=4096, gripper=gripper)
     old_sim = None if sim is None else build_sim_spec({**sim, "gripper": gripper}).to_dict()
     old = legacy_dict(OID, grid, old_sim, rejected)
