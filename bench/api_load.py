@@ -38,7 +38,8 @@ sys.path.insert(0, str(ROOT))
 
 from graspgrid.catalog import resolve_object  # noqa: E402
 from graspgrid.grid import GridPlan, GridSpec  # noqa: E402
-from scheduler.jobs import job_spec, register_object  # noqa: E402
+from graspgrid.job_spec import GridJobSpec  # noqa: E402
+from scheduler.jobs import register_object  # noqa: E402
 from scheduler.ledger import Ledger  # noqa: E402
 from scheduler.store import ResultsStore  # noqa: E402
 
@@ -56,7 +57,7 @@ def fill_ledger(path: Path, store: ResultsStore, n_jobs: int) -> str:
     try:
         register_object(ledger, store, obj)
         plan = GridPlan.build(obj.bounds, HISTORY_GRID)
-        spec = job_spec(obj.object_id, HISTORY_GRID, None, False)
+        spec = GridJobSpec(obj.object_id, HISTORY_GRID).to_dict()
         rng = random.Random(0)
         for i in range(n_jobs):
             job, _ = ledger.create_job(

@@ -71,6 +71,7 @@ def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
     import ray
     from ray.cluster_utils import Cluster
 
+    from graspgrid.job_spec import GridJobSpec
     from scheduler.dispatch import Scheduler
     from scheduler.jobs import register_object, submit_job
     from scheduler.ledger import Ledger
@@ -92,7 +93,7 @@ def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
         t0 = time.perf_counter()
         obj = resolve_object("builtin:box")
         register_object(ledger, store, obj)
-        job, _ = submit_job(ledger, obj.object_id, spec, sim)
+        job, _ = submit_job(ledger, GridJobSpec(obj.object_id, spec, build_sim_spec(sim)))
         sched.wake()
         j = sched.wait_job(job.job_id, timeout=1800, poll_s=0.02)
         wall = time.perf_counter() - t0

@@ -23,6 +23,7 @@ from pathlib import Path
 from rich.console import Console
 
 from graspgrid.catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
+from graspgrid.job_spec import GridJobSpec
 from graspgrid.simulation.spec import SimulationSpec
 
 from .common import add_grid_args, add_ledger_arg, add_object_args, add_store_arg, ledger_path, object_from_args, print_json, spec_from_args
@@ -72,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     ledger = Ledger(str(path), owner=True)  # one dispatcher per ledger
     try:
         register_object(ledger, store, obj)
-        job, _ = submit_job(ledger, obj.object_id, spec, simulation)
+        job, _ = submit_job(ledger, GridJobSpec(obj.object_id, spec, SimulationSpec.from_dict(simulation) if simulation else None))
         j, info, wall = run_scheduled(
             ledger,
             store,

@@ -37,6 +37,7 @@ from ray.exceptions import RayTaskError, TaskCancelledError
 
 from graspgrid.errors import DeterministicError, RetryableError, SpecError
 from graspgrid.evaluation_spec import EvaluationJobSpec
+from graspgrid.job_spec import GridJobSpec
 from scheduler.store import ResultsStore
 
 from .ledger import Ledger
@@ -163,9 +164,12 @@ class Scheduler:
         else:
             from workers.chunk_task import process_chunk
 
-            ref = process_chunk.options(**opts).remote(
-                self.store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"), bool(spec.get("include_rejected")), k
-            )
+            try:
+                grid_job = GridJobSpec.from_dict(spec)
+            except SpecError as e:  # a stored spec this version cannot read: no task can run it
+                self.ledger.fail_chunk(job_id, k, f"{type(e).__name__}: {e}", retry=False, max_submissions=self.max_submissions)
+                return
+            ref = process_chunk.options(**opts).remote(self.store.uri, job_id, grid_job, k)
         self._inflight[ref] = (job_id, k)
 
     def _handle(self, ref: ray.ObjectRef) -> None:

@@ -1,9 +1,9 @@
 """Registering objects and planning jobs into chunks (no Ray here).
 
-A job spec (stored as JSON in the ledger) is::
-
-    {"object_id": str, "grid": GridSpec.to_dict() (step [m], so3_level, chunk_size, gripper),
-     "simulation": dict | None, "include_rejected": bool}
+A grid job is a :class:`graspgrid.job_spec.GridJobSpec`, built once at the edge (a route, the
+CLI, a benchmark); the ledger stores its :meth:`~graspgrid.job_spec.GridJobSpec.to_dict`
+(``{"object_id", "grid", "simulation", "include_rejected"}``) and the dispatcher hands the typed
+spec whole to the worker.
 
 Planning counts poses and chunks (``total`` and ``num_chunks``). Limits come first: the
 arithmetic bounds of :func:`graspgrid.grid.pose_count_bounds` refuse a grid whose *lower*
@@ -16,13 +16,10 @@ own poses, so nothing per chunk is materialised here.
 
 from __future__ import annotations
 
-import hashlib
-import json
-
 from graspgrid.errors import SpecError
 from graspgrid.grid import GridPlan, GridSpec, pose_count_bounds
+from graspgrid.job_spec import GridJobSpec
 from graspgrid.objects import GraspObject
-from graspgrid.simulation.spec import build_sim_spec
 from scheduler.store import ResultsStore
 
 from .ledger import Ledger
@@ -80,46 +77,40 @@ def register_object(ledger: Ledger, store: ResultsStore, obj: GraspObject) -> di
     return ledger.add_object(obj.object_id, obj.name, obj.bounds.tolist(), float(obj.mass_properties.volume), bool(obj.repaired))
 
 
-def job_spec(object_id: str, grid: GridSpec, simulation: dict | None = None, include_rejected: bool = False) -> dict:
-    return {"object_id": object_id, "grid": grid.to_dict(), "simulation": simulation, "include_rejected": bool(include_rejected)}
-
-
 def submit_job(
     ledger: Ledger,
-    object_id: str,
-    grid: GridSpec,
-    simulation: dict | None = None,
+    spec: GridJobSpec,
     *,
-    include_rejected: bool = False,
     idempotency_key: str | None = None,
     max_poses: int = MAX_JOB_POSES,
     max_active: int | None = None,
     confirm_poses: int | None = None,
     confirmed: bool = False,
 ) -> tuple[JobRow, bool]:
-    """Plan and enqueue a job; returns (job row, created).
+    """Plan and enqueue the job ``spec`` (built once at the edge, stored as :meth:`GridJobSpec.to_dict`); (job row, created).
 
-    Raises SpecError subclasses on bad input (:class:`JobTooLargeError` over ``max_poses``;
-    :class:`ConfirmationRequiredError` over ``confirm_poses`` unless ``confirmed``) and
+    Raises SpecError subclasses on bad input (:class:`UnknownObjectError`; :class:`JobTooLargeError` over
+    ``max_poses``; :class:`ConfirmationRequiredError` over ``confirm_poses`` unless ``confirmed``) and
     :class:`~scheduler.ledger.ActiveJobLimitError` while ``max_active`` jobs are queued or running.
     """
-    meta = ledger.get_object(object_id)
+    if not isinstance(spec, GridJobSpec):
+        raise SpecError(f"submit_job takes a GridJobSpec, got {type(spec).__name__}")
+    meta = ledger.get_object(spec.object_id)
     if meta is None:
-        raise UnknownObjectError(f"unknown object id {object_id!r}: upload the mesh first (POST /v1/objects)")
-    build_sim_spec(simulation)  # validates (raises SpecError)
-    spec = job_spec(object_id, grid, simulation, include_rejected)
-    request_hash = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
+        raise UnknownObjectError(f"unknown object id {spec.object_id!r}: upload the mesh first (POST /v1/objects)")
+    stored = spec.to_dict()
+    request_hash = spec.request_hash()
     if idempotency_key is not None:
         # fast path without planning; create_job re-checks inside its transaction
         for j in ledger.list_jobs_by_key(idempotency_key):
             return _same_request(j, request_hash), False
-    total, num_chunks = grid_size(meta["bounds"], grid, max_poses)
+    total, num_chunks = grid_size(meta["bounds"], spec.grid, max_poses)
     if confirm_poses is not None and total > confirm_poses and not confirmed:
         raise ConfirmationRequiredError(total, confirm_poses)
     job, created = ledger.create_job(
-        object_id=object_id,
-        spec=spec,
-        grid_hash=grid.content_hash(),
+        object_id=spec.object_id,
+        spec=stored,
+        grid_hash=spec.grid.content_hash(),
         num_chunks=num_chunks,
         total_poses=total,
         idempotency_key=idempotency_key,

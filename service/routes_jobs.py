@@ -10,9 +10,7 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Path, Query, Response
 from fastapi.concurrency import run_in_threadpool
 
-from graspgrid.errors import SpecError
-from graspgrid.grid import GridSpec
-from graspgrid.simulation.spec import SimulationSpec, build_sim_spec
+from graspgrid.job_spec import GridJobSpec
 from scheduler.dispatch import manifest
 from scheduler.jobs import submit_job
 from scheduler.ledger import TERMINAL, Ledger
@@ -65,21 +63,24 @@ def job_status(ledger: Ledger, job: JobRow, summary: ChunkSummary | None = None)
     )
 
 
-def job_simulation(req: JobRequest, grid: GridSpec) -> dict | None:
-    """The job's simulation spec dict for its grid's gripper (None: filter only); SpecError (422) naming the field.
+def job_spec(req: JobRequest) -> GridJobSpec:
+    """The request as the job's one typed spec; SpecError (422) naming the field.
 
-    Omitted: the default spec for that gripper. Given without ``gripper``: that gripper. The stored dict is the
-    whole spec, ``gripper_hash`` included, so workers check the geometry they load against the one submitted.
+    An omitted ``simulation`` is the default spec for the grid's gripper; one given without
+    ``gripper`` gets that gripper; null (or ``simulate: false``) filters only. The stored spec
+    carries the whole simulation spec, ``gripper_hash`` included, so workers check the geometry
+    they load against the one submitted.
     """
-    if req.simulation is None:
-        return None
-    d = {} if "simulation" not in req.model_fields_set else dict(req.simulation)
-    d.setdefault("gripper", grid.gripper)
-    if d["gripper"] != grid.gripper:
-        raise SpecError(f"simulation.gripper: {d['gripper']!r} is not the grid's gripper {grid.gripper!r}: leave it out")
-    spec = build_sim_spec(d)
-    assert isinstance(spec, SimulationSpec)  # d is a dict
-    return spec.to_dict()
+    simulation = None if req.simulation is None else ({} if "simulation" not in req.model_fields_set else req.simulation)
+    return GridJobSpec.from_request(
+        req.object_id,
+        step=req.grid.step,
+        so3_level=req.grid.so3_level,
+        chunk_size=req.chunk_size,
+        gripper=req.grid.gripper,
+        simulation=simulation,
+        include_rejected=req.include_rejected,
+    )
 
 
 def refuse_if_finished(job: JobRow) -> None:
@@ -129,21 +130,19 @@ async def create_job(
     default SimulationSpec, as `graspgrid run` does; `"simulate": false` (or `"simulation": null`) filters
     only. Planning runs on a worker thread under the CPU slots (GRASPGRID_MAX_CPU_REQUESTS).
     """
-    grid = GridSpec(step=req.grid.step, so3_level=req.grid.so3_level, chunk_size=req.chunk_size, gripper=req.grid.gripper)
-    simulation = job_simulation(req, grid)
-    job, created = await cpu.run(
-        submit_job,
-        ledger,
-        req.object_id,
-        grid,
-        simulation,
-        include_rejected=req.include_rejected,
-        idempotency_key=idempotency_key,
-        max_poses=settings.max_job_poses,
-        max_active=settings.max_active_jobs,
-        confirm_poses=settings.confirm_poses,
-        confirmed=req.confirm,
-    )
+
+    def plan_and_submit():  # on a worker thread: resolving an uploaded gripper reads the store, planning is CPU
+        return submit_job(
+            ledger,
+            job_spec(req),
+            idempotency_key=idempotency_key,
+            max_poses=settings.max_job_poses,
+            max_active=settings.max_active_jobs,
+            confirm_poses=settings.confirm_poses,
+            confirmed=req.confirm,
+        )
+
+    job, created = await cpu.run(plan_and_submit)
     if created:
         scheduler.wake()
     else:

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from graspgrid.grid import GridSpec
+from graspgrid.job_spec import GridJobSpec
 from scheduler.jobs import UnknownObjectError, grid_size
 
 from .deps import Authorized, CpuSlotsDep, LedgerDep, SettingsDep
 from .models import JobRequest, PlanInfo
-from .routes_jobs import job_simulation
+from .routes_jobs import job_spec
 
 router = APIRouter(prefix="/v1/plans", tags=["jobs"], dependencies=[Authorized])
 
@@ -31,12 +31,16 @@ router = APIRouter(prefix="/v1/plans", tags=["jobs"], dependencies=[Authorized])
 )
 async def plan_job(req: JobRequest, ledger: LedgerDep, settings: SettingsDep, cpu: CpuSlotsDep) -> PlanInfo:
     """What `POST /v1/jobs` with this body would start: poses and chunks (exact), and whether it needs `confirm`."""
-    grid = GridSpec(step=req.grid.step, so3_level=req.grid.so3_level, chunk_size=req.chunk_size, gripper=req.grid.gripper)
-    job_simulation(req, grid)  # the same 422s as a submission
-    meta = ledger.get_object(req.object_id)
-    if meta is None:
-        raise UnknownObjectError(f"unknown object id {req.object_id!r}: upload the mesh first (POST /v1/objects)")
-    poses, chunks = await cpu.run(grid_size, meta["bounds"], grid, settings.max_job_poses)
+
+    def plan() -> tuple[GridJobSpec, int, int]:  # on a worker thread, like a submission's planning
+        spec = job_spec(req)  # the same 422s as a submission
+        meta = ledger.get_object(req.object_id)
+        if meta is None:
+            raise UnknownObjectError(f"unknown object id {req.object_id!r}: upload the mesh first (POST /v1/objects)")
+        return (spec, *grid_size(meta["bounds"], spec.grid, settings.max_job_poses))
+
+    spec, poses, chunks = await cpu.run(plan)
+    grid = spec.grid
     return PlanInfo(
         object_id=req.object_id,
         grid_hash=grid.content_hash(),

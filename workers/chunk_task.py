@@ -23,9 +23,8 @@ from pathlib import Path
 
 import ray
 
-from graspgrid.grid import GridSpec
+from graspgrid.job_spec import GridJobSpec
 from graspgrid.pipeline import ChunkProcessor
-from graspgrid.simulation.spec import build_sim_spec, sim_spec_hash
 from graspgrid.store import load_stored_object
 from scheduler.store import ResultsStore
 
@@ -44,28 +43,31 @@ def _store(uri: str) -> ResultsStore:
     return _stores[uri]
 
 
-def get_processor(store: ResultsStore, object_id: str, grid: dict, simulation: dict | None, include_rejected: bool):
-    """The cached processor for (object, grid, simulation), built on first use in this process."""
-    spec = GridSpec.from_dict(grid)
-    key = (object_id, spec.content_hash(), sim_spec_hash(simulation), bool(include_rejected))
+def get_processor(store: ResultsStore, spec: GridJobSpec) -> ChunkProcessor:
+    """The cached processor for the job's (object, grid, simulation, include_rejected), built on first use in this process."""
+    key = (spec.object_id, spec.grid.content_hash(), spec.simulation_hash(), spec.include_rejected)
 
     def build() -> ChunkProcessor:
-        obj = load_stored_object(store, object_id)
-        return ChunkProcessor(obj, spec, include_rejected=include_rejected, sim_spec=build_sim_spec(simulation))
+        # Validated again here, from its stored form: a pickled spec skips validation, and the simulation's
+        # gripper_hash must match the gripper this worker loads (a node with other gripper files refuses).
+        checked = GridJobSpec.from_dict(spec.to_dict())
+        obj = load_stored_object(store, checked.object_id)
+        return ChunkProcessor(obj, checked.grid, include_rejected=checked.include_rejected, sim_spec=checked.simulation)
 
     return PROCESSORS.get(key, build)
 
 
-def run_chunk(store_uri: str, job_id: str, object_id: str, grid: dict, simulation: dict | None, include_rejected: bool, k: int) -> dict:
-    """Process chunk ``k`` of a job and store its file; returns the chunk's manifest entry.
+def run_chunk(store_uri: str, job_id: str, spec: GridJobSpec, k: int) -> dict:
+    """Process chunk ``k`` of the job ``spec`` and store its file; returns the chunk's manifest entry.
 
+    ``spec`` is the job's typed spec, passed whole (a stored dict is read with :meth:`GridJobSpec.from_dict`).
     Plain function (also used in-process by the benchmark); :data:`process_chunk` is its Ray task.
     """
     global _scratch
     t0 = time.perf_counter()
     store = _store(store_uri)
     attempt = store.mark_attempt(job_id, k)
-    proc = get_processor(store, object_id, grid, simulation, include_rejected)
+    proc = get_processor(store, GridJobSpec.from_dict(spec))
     if _scratch is None or not os.path.isdir(_scratch):
         _scratch = tempfile.mkdtemp(prefix="graspgrid-worker-")
     t1 = time.perf_counter()

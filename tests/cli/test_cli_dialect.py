@@ -21,6 +21,7 @@ from cli.main import build_parser, main
 from graspgrid.catalog import resolve_object
 from graspgrid.evaluation import default_eps
 from graspgrid.grid import GridSpec
+from graspgrid.job_spec import GridJobSpec
 from graspgrid.metrics import omega_value
 from graspgrid.simulation.spec import SimulationSpec
 from scheduler.dispatch import write_manifest
@@ -40,15 +41,15 @@ def jobs(tmp_path_factory):
     store, ledger = ResultsStore(root), Ledger(str(root / LEDGER_NAME))
     box = resolve_object("builtin:box")
     register_object(ledger, store, box)
-    job, _ = submit_job(ledger, box.object_id, GRID, SimulationSpec().to_dict())
+    job, _ = submit_job(ledger, GridJobSpec(box.object_id, GRID, SimulationSpec()))
     while claimed := ledger.claim(16):
         for job_id, k, spec in claimed:
-            m = run_chunk(store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"), False, k)
+            m = run_chunk(store.uri, job_id, spec, k)
             ledger.commit_chunk(job_id, k, m)
     assert ledger.get_job(job.job_id).state == "succeeded"
     write_manifest(ledger, store, job.job_id)
     ledger.mark_published(job.job_id)  # what the dispatcher does once the manifest is out
-    queued = submit_job(ledger, box.object_id, GridSpec(step=0.05, so3_level=0), None)[0].job_id
+    queued = submit_job(ledger, GridJobSpec(box.object_id, GridSpec(step=0.05, so3_level=0)))[0].job_id
     ledger.close()
     return {"root": root, "simulated": job.job_id, "queued": queued}
 

@@ -13,6 +13,7 @@ import pytest
 from cli.main import main
 from graspgrid.catalog import resolve_object
 from graspgrid.grid import GridSpec
+from graspgrid.job_spec import GridJobSpec
 from graspgrid.metrics import mm_deg, rho_matrix
 from graspgrid.simulation.spec import SimulationSpec
 from scheduler.dispatch import write_manifest
@@ -27,10 +28,15 @@ def run_job(ledger: Ledger, store: ResultsStore, object_id: str, simulation: dic
     """Submit a job and run every chunk with the worker's run_chunk in this process; publish its manifest."""
     from workers.chunk_task import run_chunk
 
-    job, _ = submit_job(ledger, object_id, GRID, simulation)
+    job, _ = submit_job(
+        ledger,
+        GridJobSpec.from_request(
+            object_id, step=GRID.step, so3_level=GRID.so3_level, chunk_size=GRID.chunk_size, gripper=GRID.gripper, simulation=simulation
+        ),
+    )
     while claimed := ledger.claim(16):
         for job_id, k, spec in claimed:
-            m = run_chunk(store.uri, job_id, spec["object_id"], spec["grid"], spec.get("simulation"), bool(spec.get("include_rejected")), k)
+            m = run_chunk(store.uri, job_id, spec, k)
             ledger.commit_chunk(job_id, k, m)
     write_manifest(ledger, store, job.job_id)
     return job.job_id
@@ -47,7 +53,7 @@ def jobs(tmp_path_factory):
         "simulated": run_job(ledger, store, box.object_id, SimulationSpec().to_dict()),
         "filtered": run_job(ledger, store, box.object_id, None),
     }
-    out["queued"] = submit_job(ledger, box.object_id, GridSpec(step=0.05, so3_level=0), None)[0].job_id
+    out["queued"] = submit_job(ledger, GridJobSpec(box.object_id, GridSpec(step=0.05, so3_level=0)))[0].job_id
     ledger.close()
     return out
 

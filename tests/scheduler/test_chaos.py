@@ -19,6 +19,7 @@ import pytest
 
 from graspgrid.catalog import resolve_object
 from graspgrid.grid import GridSpec
+from graspgrid.job_spec import GridJobSpec
 from scheduler.dispatch import Scheduler
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger
@@ -79,7 +80,7 @@ def test_killing_workers_mid_chunk_loses_and_duplicates_nothing(ray_cluster, tmp
     register_object(ledger, store, box)
     from graspgrid.simulation.spec import SimulationSpec
 
-    job, _ = submit_job(ledger, box.object_id, GridSpec(**CHAOS_GRID), SimulationSpec().to_dict())
+    job, _ = submit_job(ledger, GridJobSpec(box.object_id, GridSpec(**CHAOS_GRID), SimulationSpec()))
     assert job.num_chunks >= 50
     sched = Scheduler(ledger, store, max_in_flight=2, max_retries=4).start()
     killed = []

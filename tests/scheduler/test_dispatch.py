@@ -9,6 +9,7 @@ import pytest
 
 from graspgrid.catalog import resolve_object
 from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.job_spec import GridJobSpec
 from scheduler.dispatch import Scheduler
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger
@@ -32,7 +33,7 @@ def _setup(tmp_path, box, uri=None, **grid):
     ledger = Ledger(str(tmp_path / "ledger.sqlite"))
     store = ResultsStore(uri or tmp_path / "store")
     register_object(ledger, store, box)
-    job, _ = submit_job(ledger, box.object_id, GridSpec(**{**TINY, **grid}))
+    job, _ = submit_job(ledger, GridJobSpec(box.object_id, GridSpec(**{**TINY, **grid})))
     return ledger, store, job
 
 
@@ -88,7 +89,7 @@ def test_resume_after_restart_skips_committed_and_reruns_uncommitted(ray_cluster
     jid, spec = job.job_id, job.spec
     last = job.num_chunks - 1
     # "after the rename, before the ledger commit": the last chunk's file exists, the ledger never heard of it
-    run_chunk(store.uri, jid, box.object_id, spec["grid"], None, False, last)
+    run_chunk(store.uri, jid, {**spec, "simulation": None, "include_rejected": False}, last)
     sched = Scheduler(ledger, store, max_in_flight=2).start()
     while ledger.get_job(jid).chunks_done < 15:
         time.sleep(0.05)

@@ -15,6 +15,7 @@ from graspgrid.errors import SpecError
 from graspgrid.evaluation import evaluate_sampler
 from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec, RobustSpec
 from graspgrid.grid import GridSpec
+from graspgrid.job_spec import GridJobSpec
 from graspgrid.poses_io import load_pose_set
 from graspgrid.reference import load_reference
 from graspgrid.simulation.spec import SimulationSpec
@@ -35,7 +36,7 @@ def reference(ray_cluster, tmp_path_factory):
     box = resolve_object("builtin:box")
     ledger, store = Ledger(str(tmp / "ledger.sqlite")), ResultsStore(tmp / "store")
     register_object(ledger, store, box)
-    job, _ = submit_job(ledger, box.object_id, REF_GRID, SimulationSpec().to_dict())
+    job, _ = submit_job(ledger, GridJobSpec(box.object_id, REF_GRID, SimulationSpec()))
     sched = Scheduler(ledger, store, max_in_flight=2).start()
     ref = sched.wait_job(job.job_id, timeout=300)
     assert ref.state == "succeeded" and ref.simulated == ref.feasible > 0
@@ -154,7 +155,7 @@ def test_evaluation_bad_input_is_a_typed_error(reference, tmp_path):
     # references not finished: a ledger with no dispatch loop, so its jobs stay as created
     idle = Ledger(str(tmp_path / "idle.sqlite"))
     register_object(idle, store, reference["obj"])
-    queued, _ = submit_job(idle, ref.object_id, REF_GRID)
+    queued, _ = submit_job(idle, GridJobSpec(ref.object_id, REF_GRID))
     with pytest.raises(ReferenceNotReadyError, match="still queued"):
         submit_evaluation(idle, store, queued.job_id, uniform)
     idle.request_cancel(queued.job_id)
@@ -212,7 +213,7 @@ def _finished_reference_without_ray(ledger: Ledger, store: ResultsStore) -> str:
     """A succeeded, published grid job of the built-in box whose chunks were committed by hand (no workers)."""
     box = resolve_object("builtin:box")
     register_object(ledger, store, box)
-    job, _ = submit_job(ledger, box.object_id, REF_GRID)
+    job, _ = submit_job(ledger, GridJobSpec(box.object_id, REF_GRID))
     for job_id, k, _ in ledger.claim(job.num_chunks):
         m = {"chunk": k, "relpath": f"r/{k}", "sha256": "0" * 64, "bytes": 1, "rows": 0, "poses": 1, "counts": {}}
         ledger.commit_chunk(job_id, k, m)

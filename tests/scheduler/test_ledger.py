@@ -7,6 +7,7 @@ import dataclasses
 import pytest
 
 from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.job_spec import GridJobSpec
 from scheduler.jobs import IdempotencyConflictError, UnknownObjectError, submit_job
 from scheduler.ledger import Ledger
 
@@ -90,16 +91,17 @@ def test_cancel_stops_claims(ledger):
 
 
 def test_submit_job_idempotency_and_unknown_object(ledger):
-    spec = GridSpec(step=0.02, so3_level=0, chunk_size=256)
-    a, created = submit_job(ledger, OID, spec, idempotency_key="key-1")
-    b, created2 = submit_job(ledger, OID, spec, idempotency_key="key-1")
+    grid = GridSpec(step=0.02, so3_level=0, chunk_size=256)
+    spec = GridJobSpec(OID, grid)
+    a, created = submit_job(ledger, spec, idempotency_key="key-1")
+    b, created2 = submit_job(ledger, spec, idempotency_key="key-1")
     assert created and not created2 and a.job_id == b.job_id
-    plan = GridPlan.build(ledger.get_object(OID)["bounds"], spec)  # the grid's own counts: tests/graspgrid
+    plan = GridPlan.build(ledger.get_object(OID)["bounds"], grid)  # the grid's own counts: tests/graspgrid
     assert a.total_poses == plan.total > 0 and a.num_chunks == plan.num_chunks == -(-plan.total // 256)
     with pytest.raises(IdempotencyConflictError):
-        submit_job(ledger, OID, GridSpec(step=0.03, so3_level=0, chunk_size=256), idempotency_key="key-1")
+        submit_job(ledger, GridJobSpec(OID, GridSpec(step=0.03, so3_level=0, chunk_size=256)), idempotency_key="key-1")
     with pytest.raises(UnknownObjectError):
-        submit_job(ledger, "ffffffffffffffff", spec)
+        submit_job(ledger, GridJobSpec("ffffffffffffffff", grid))
 
 
 def test_gated_job_holds_its_last_chunk_until_the_others_commit(ledger):
