@@ -39,9 +39,9 @@ sys.path.insert(0, str(ROOT))
 from graspgrid.catalog import resolve_object  # noqa: E402
 from graspgrid.grid import GridPlan, GridSpec  # noqa: E402
 from graspgrid.job_spec import GridJobSpec  # noqa: E402
+from graspgrid.results_store import ResultsStore  # noqa: E402
 from scheduler.jobs import register_object  # noqa: E402
 from scheduler.ledger import Ledger  # noqa: E402
-from scheduler.store import ResultsStore  # noqa: E402
 
 TOKEN = "bench-token-0123456789abcdef"
 GOAL_P99_MS = 100.0

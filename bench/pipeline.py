@@ -72,11 +72,11 @@ def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
     from ray.cluster_utils import Cluster
 
     from graspgrid.job_spec import GridJobSpec
+    from graspgrid.results_store import ResultsStore
     from scheduler.dispatch import Scheduler
     from scheduler.jobs import register_object, submit_job
     from scheduler.ledger import Ledger
     from scheduler.raycluster import LOOPBACK, loopback_only
-    from scheduler.store import ResultsStore
 
     os.environ.setdefault("RAY_memory_monitor_refresh_ms", "0")
     loopback_only()  # every Ray port on 127.0.0.1

@@ -83,8 +83,8 @@ def load_reference_of(args):
 
     if args.job is not None:
         from graspgrid.reference import reference_from_chunks
+        from graspgrid.results_store import ResultsStore
         from graspgrid.selection import manifest_chunks
-        from scheduler.store import ResultsStore
 
         from .cmd_export import job_manifest
 

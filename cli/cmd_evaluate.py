@@ -58,9 +58,9 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from graspgrid.results_store import ResultsStore
     from scheduler.evaluations import submit_evaluation
     from scheduler.ledger import Ledger
-    from scheduler.store import ResultsStore
 
     from .scheduled import run_scheduled
 

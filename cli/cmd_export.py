@@ -108,8 +108,8 @@ def options_from_args(args) -> ExportOptions:
 
 def run(args: argparse.Namespace) -> int:
     from graspgrid.export import ExportObject, chunk_dataset, export_grasps
+    from graspgrid.results_store import ResultsStore
     from graspgrid.store import load_stored_object
-    from scheduler.store import ResultsStore
 
     options = options_from_args(args)
     store = ResultsStore(args.store)

@@ -52,7 +52,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from scheduler.store import ResultsStore
+    from graspgrid.results_store import ResultsStore
 
     console = stderr_console(args.quiet)
     obj = object_from_args(args)

@@ -46,9 +46,9 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from graspgrid.grid import GridSpec
     from graspgrid.metrics import omega_value
+    from graspgrid.results_store import ResultsStore
     from graspgrid.selection import SelectionSpec, job_grasps, manifest_chunks, select_grasps, write_selection
     from graspgrid.store import load_stored_object
-    from scheduler.store import ResultsStore
 
     from .cmd_export import job_manifest
 

@@ -62,7 +62,7 @@ def ui_asset(relpath: str) -> str:
 
 
 def _store(args):
-    from scheduler.store import ResultsStore
+    from graspgrid.results_store import ResultsStore
 
     return ResultsStore(args.store)
 

@@ -5,7 +5,7 @@ store such as ``s3://bucket/prefix`` (query parameters as ``pyarrow.fs.FileSyste
 takes them, e.g. ``s3://bucket/prefix?endpoint_override=127.0.0.1:9000&scheme=http&region=us-east-1``;
 credentials from the usual AWS environment variables, or ``s3://KEY:SECRET@bucket``).
 
-Layout under the root (this module's part; the job layout is ``scheduler.store``'s)::
+Layout under the root (this module's part; the job layout is :mod:`graspgrid.results_store`'s)::
 
     objects/<object id>.ply      processed object geometry (binary PLY, float64 vertices, metres)
     grippers/<gripper id>.json   uploaded grippers' normalized descriptions (graspgrid.grippers.stored)

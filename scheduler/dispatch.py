@@ -38,7 +38,7 @@ from ray.exceptions import RayTaskError, TaskCancelledError
 from graspgrid.errors import DeterministicError, RetryableError, SpecError
 from graspgrid.evaluation_spec import EvaluationJobSpec
 from graspgrid.job_spec import GridJobSpec
-from scheduler.store import ResultsStore
+from graspgrid.results_store import ResultsStore
 
 from .ledger import Ledger
 from .ledger_rows import JobRow

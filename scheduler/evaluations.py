@@ -27,8 +27,8 @@ from dataclasses import replace
 from graspgrid.errors import RetryableError, SpecError
 from graspgrid.evaluation_spec import MAX_SAMPLES, EvaluationJobSpec, EvaluationSpec
 from graspgrid.grid import GridSpec
+from graspgrid.results_store import ResultsStore
 from graspgrid.simulation.spec import build_sim_spec
-from scheduler.store import ResultsStore
 
 from .jobs import IdempotencyConflictError, UnknownObjectError
 from .ledger import Ledger

@@ -20,7 +20,7 @@ from graspgrid.errors import SpecError
 from graspgrid.grid import GridPlan, GridSpec, pose_count_bounds
 from graspgrid.job_spec import GridJobSpec
 from graspgrid.objects import GraspObject
-from scheduler.store import ResultsStore
+from graspgrid.results_store import ResultsStore
 
 from .ledger import Ledger
 from .ledger_rows import JobRow

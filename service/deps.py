@@ -12,9 +12,9 @@ from typing import Annotated
 from fastapi import Depends, Header, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from graspgrid.results_store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
-from scheduler.store import ResultsStore
 
 from .cpu_slots import CpuSlots
 from .runtime import Controller

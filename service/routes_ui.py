@@ -34,8 +34,8 @@ from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from graspgrid import viewer
+from graspgrid.results_store import ResultsStore
 from scheduler.ledger import Ledger
-from scheduler.store import ResultsStore
 
 from .deps import Authorized, LedgerDep, StoreDep
 

@@ -7,10 +7,10 @@ import os
 import signal
 import threading
 
+from graspgrid.results_store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
 from scheduler.raycluster import connect_ray
-from scheduler.store import ResultsStore
 
 from .cpu_slots import CpuSlots
 from .settings import Settings

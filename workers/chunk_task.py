@@ -25,22 +25,15 @@ import ray
 
 from graspgrid.job_spec import GridJobSpec
 from graspgrid.pipeline import ChunkProcessor
+from graspgrid.results_store import ResultsStore, open_results_store
 from graspgrid.store import load_stored_object
-from scheduler.store import ResultsStore
 
 from .cache import ProcessCache
 
 CACHE_SIZE = 4  # processors per worker process (each holds one object's BVH + grid plan)
 
 PROCESSORS: ProcessCache[ChunkProcessor] = ProcessCache(CACHE_SIZE, close=lambda p: p.close())
-_stores: dict[str, ResultsStore] = {}
 _scratch: str | None = None
-
-
-def _store(uri: str) -> ResultsStore:
-    if uri not in _stores:
-        _stores[uri] = ResultsStore(uri)
-    return _stores[uri]
 
 
 def get_processor(store: ResultsStore, spec: GridJobSpec) -> ChunkProcessor:
@@ -65,7 +58,7 @@ def run_chunk(store_uri: str, job_id: str, spec: GridJobSpec, k: int) -> dict:
     """
     global _scratch
     t0 = time.perf_counter()
-    store = _store(store_uri)
+    store = open_results_store(store_uri)
     attempt = store.mark_attempt(job_id, k)
     proc = get_processor(store, GridJobSpec.from_dict(spec))
     if _scratch is None or not os.path.isdir(_scratch):

@@ -39,10 +39,10 @@ from graspgrid.errors import ChunkFileError
 from graspgrid.evaluation import SampleChunk
 from graspgrid.evaluation_spec import EvaluationJobSpec
 from graspgrid.poses_io import sample_table, table_poses
+from graspgrid.results_store import open_results_store
 from graspgrid.store import load_stored_object
 
 from .cache import ProcessCache
-from .chunk_task import _store
 
 CONTEXTS: ProcessCache[dict] = ProcessCache(2, close=lambda ctx: ctx["simulator"].close() if ctx["simulator"] is not None else None)
 
@@ -79,7 +79,7 @@ def run_sample_chunk(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict
     from graspgrid.evaluation import draw_sample_chunk
 
     t0 = time.perf_counter()
-    store = _store(store_uri)  # first: an uploaded gripper in the spec resolves from this store
+    store = open_results_store(store_uri)  # first: an uploaded gripper in the spec resolves from this store
     job = EvaluationJobSpec.from_dict(spec)
     ev = job.evaluation
     if not 0 <= k < job.num_sample_chunks:
@@ -150,7 +150,7 @@ def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: in
     from graspgrid.evaluation import coverage_curves, json_safe, plot_curves, sampler_label
 
     t0, c0 = time.perf_counter(), time.process_time()
-    store = _store(store_uri)  # first: an uploaded gripper in the spec resolves from this store
+    store = open_results_store(store_uri)  # first: an uploaded gripper in the spec resolves from this store
     job = EvaluationJobSpec.from_dict(spec)
     attempt = store.mark_attempt(job_id, k)
     parts = sorted((m for m in committed if m["chunk"] != k), key=lambda m: m["chunk"])

@@ -23,11 +23,11 @@ from graspgrid.evaluation import default_eps
 from graspgrid.grid import GridSpec
 from graspgrid.job_spec import GridJobSpec
 from graspgrid.metrics import omega_value
+from graspgrid.results_store import ResultsStore
 from graspgrid.simulation.spec import SimulationSpec
 from scheduler.dispatch import write_manifest
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger
-from scheduler.store import ResultsStore
 
 GRID = GridSpec(step=0.03, so3_level=0, chunk_size=1024)  # builtin box: a few hundred feasible poses in 5 chunks
 

@@ -16,11 +16,11 @@ from graspgrid.catalog import resolve_object
 from graspgrid.export import MOTION_FIELDS
 from graspgrid.grid import GridSpec
 from graspgrid.job_spec import GridJobSpec
+from graspgrid.results_store import ResultsStore
 from graspgrid.simulation.spec import SimulationSpec
 from scheduler.dispatch import write_manifest
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger
-from scheduler.store import ResultsStore
 
 GRID = GridSpec(step=0.03, so3_level=0, chunk_size=1024)  # builtin box: a few hundred feasible poses in 5 chunks
 CUSTOM_SIM = {**SimulationSpec().to_dict(), "grasp_force": 40.0, "friction": 0.8}

@@ -15,11 +15,11 @@ from graspgrid.catalog import resolve_object
 from graspgrid.grid import GridSpec
 from graspgrid.job_spec import GridJobSpec
 from graspgrid.metrics import mm_deg, rho_matrix
+from graspgrid.results_store import ResultsStore
 from graspgrid.simulation.spec import SimulationSpec
 from scheduler.dispatch import write_manifest
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger
-from scheduler.store import ResultsStore
 
 GRID = GridSpec(step=0.02, so3_level=0, chunk_size=4096)  # builtin box: ~180 successful grasps
 

@@ -20,10 +20,10 @@ import pytest
 from graspgrid.catalog import resolve_object
 from graspgrid.grid import GridSpec
 from graspgrid.job_spec import GridJobSpec
+from graspgrid.results_store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger
-from scheduler.store import ResultsStore
 from tests.ray_helpers import ControllerProcess, cluster_raylet_pids, expected_feasible
 
 pytestmark = [pytest.mark.chaos, pytest.mark.cluster]

@@ -10,10 +10,10 @@ import pytest
 from graspgrid.catalog import resolve_object
 from graspgrid.grid import GridPlan, GridSpec
 from graspgrid.job_spec import GridJobSpec
+from graspgrid.results_store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger
-from scheduler.store import ResultsStore
 from tests.ray_helpers import TINY, MotoServer, expected_feasible
 
 pytestmark = pytest.mark.cluster

@@ -18,12 +18,12 @@ from graspgrid.grid import GridSpec
 from graspgrid.job_spec import GridJobSpec
 from graspgrid.poses_io import load_pose_set
 from graspgrid.reference import load_reference
+from graspgrid.results_store import ResultsStore
 from graspgrid.simulation.spec import SimulationSpec
 from scheduler.dispatch import Scheduler
 from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError, bind_to_reference, submit_evaluation
 from scheduler.jobs import IdempotencyConflictError, register_object, submit_job
 from scheduler.ledger import Ledger
-from scheduler.store import ResultsStore
 
 pytestmark = pytest.mark.cluster
 REF_GRID = GridSpec(step=0.02, so3_level=0, chunk_size=4096)  # builtin box: 15,312 poses, 1,152 feasible

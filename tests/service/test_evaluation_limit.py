@@ -5,8 +5,8 @@ from __future__ import annotations
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
+from graspgrid.results_store import ResultsStore
 from scheduler.ledger import ActiveJobLimitError, Ledger
-from scheduler.store import ResultsStore
 from service.models import EvaluationRequest
 from service.routes_evaluations import _submit
 from service.settings import Settings

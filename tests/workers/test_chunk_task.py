@@ -13,9 +13,9 @@ from graspgrid.catalog import resolve_object
 from graspgrid.errors import ChunkFileError, DeterministicError
 from graspgrid.grid import GridSpec
 from graspgrid.job_spec import GridJobSpec
+from graspgrid.results_store import ResultsStore
 from scheduler.jobs import register_object
 from scheduler.ledger import Ledger
-from scheduler.store import ResultsStore
 from tests.ray_helpers import TINY
 from workers import chunk_task
 from workers.chunk_task import process_chunk, run_chunk

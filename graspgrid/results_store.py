@@ -27,6 +27,7 @@ the writing process exits abruptly (``os._exit(86)``) at that point of a chunk w
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -39,9 +40,9 @@ import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
-from graspgrid.chunkio import ChunkMeta, chunk_relpath
-from graspgrid.errors import ChunkFileError, StoreUnavailableError
-from graspgrid.store import WRITE_POINTS, ObjectStore, check_id, redact_uri
+from .chunkio import ChunkMeta, chunk_relpath
+from .errors import ChunkFileError, StoreUnavailableError
+from .store import WRITE_POINTS, ObjectStore, check_id, redact_uri
 
 __all__ = ["FAULT_EXIT_CODE", "FAULT_POINTS", "ResultsStore", "StoredChunk", "redact_uri"]
 
@@ -180,6 +181,12 @@ class ResultsStore(ObjectStore):
             if self.is_local:  # a local file; an upload stream has nothing to fsync
                 os.fsync(out.fileno())
         os._exit(FAULT_EXIT_CODE)
+
+
+@functools.lru_cache(maxsize=16)
+def open_results_store(uri: str) -> ResultsStore:
+    """One :class:`ResultsStore` per URI in this process (worker tasks open the store they are given once)."""
+    return ResultsStore(uri)
 
 
 def _fault_armed(point: str, chunk: int | None) -> bool:
