@@ -53,37 +53,13 @@ from .metrics import (
 )
 from .reference import ReferenceSet
 
-if TYPE_CHECKING:  # evaluation_spec imports default_eps from here
+if TYPE_CHECKING:
     from .evaluation_spec import EvaluationSpec
 
-DEFAULT_EPS_MULTIPLES = (1.0, 2.0)  # default cov1 radii, in units of the reference's resolution
-
-
-def reference_resolution(step: float, so3_level: int, omega: float = OMEGA) -> float:
-    """ρ [rad] of one cell of a grid reference: ω·step + half the SO(3) level's nominal angle (60°/2^L)/2.
-
-    The ρ between a grid pose and a neighbour one lattice step [m] and one orientation
-    step of level L away (the arccos term is half the rotation angle). A cov1 radius
-    below it asks whether samples land near the lattice points rather than in the cells.
-    """
-    from .so3 import nominal_resolution
-
-    return float(omega) * float(step) + nominal_resolution(int(so3_level)) / 2.0
-
-
-def default_eps(step: float, so3_level: int, omega: float = OMEGA) -> tuple[tuple[float, ...], str]:
-    """The cov1 radii of an evaluation that names none: 1× and 2× :func:`reference_resolution`, with their source.
-
-    Returns (radii [rad], a one-line statement of how they were derived, for outputs).
-    """
-    r = reference_resolution(step, so3_level, omega)
-    eps = tuple(m * r for m in DEFAULT_EPS_MULTIPLES)
-    source = (
-        f"reference resolution ({', '.join(f'{m:g}x' for m in DEFAULT_EPS_MULTIPLES)} of "
-        f"omega*step + (60deg/2^L)/2 = {r:.6g} rad = {float(to_mm_deg(r, omega)):.4g} mm-deg; "
-        f"step {float(step) * 1e3:g} mm, so3_level {int(so3_level)})"
-    )
-    return eps, source
+# The default radii live with the spec that resolves them (no import circle); re-exported here for callers.
+from .evaluation_spec import DEFAULT_EPS_MULTIPLES as DEFAULT_EPS_MULTIPLES
+from .evaluation_spec import default_eps as default_eps
+from .evaluation_spec import reference_resolution as reference_resolution
 
 
 def log_checkpoints(n: int, count: int = 12, first: int = 10) -> list[int]:

@@ -40,10 +40,9 @@ from dataclasses import dataclass, field, fields, replace
 from typing import cast
 
 from .errors import ChunkRangeError, SpecError
-from .evaluation import default_eps
 from .grid import GridSpec
 from .gripper import DEFAULT_GRIPPER, GripperDescription, get_gripper
-from .metrics import OMEGA, OMEGA_GRASPGRID_V1, omega_value
+from .metrics import OMEGA, OMEGA_GRASPGRID_V1, omega_value, to_mm_deg
 from .simulation.spec import SimulationSpec, build_sim_spec
 
 EVAL_SPEC_VERSION = 2  # version 1: no omega field, omega = OMEGA_GRASPGRID_V1
@@ -67,6 +66,36 @@ class FrozenParams(dict):
 
     def __reduce__(self):
         return (FrozenParams, (dict(self),))
+
+
+DEFAULT_EPS_MULTIPLES = (1.0, 2.0)  # default cov1 radii, in units of the reference's resolution
+
+
+def reference_resolution(step: float, so3_level: int, omega: float = OMEGA) -> float:
+    """ρ [rad] of one cell of a grid reference: ω·step + half the SO(3) level's nominal angle (60°/2^L)/2.
+
+    The ρ between a grid pose and a neighbour one lattice step [m] and one orientation
+    step of level L away (the arccos term is half the rotation angle). A cov1 radius
+    below it asks whether samples land near the lattice points rather than in the cells.
+    """
+    from .so3 import nominal_resolution
+
+    return float(omega) * float(step) + nominal_resolution(int(so3_level)) / 2.0
+
+
+def default_eps(step: float, so3_level: int, omega: float = OMEGA) -> tuple[tuple[float, ...], str]:
+    """The cov1 radii of an evaluation that names none: 1× and 2× :func:`reference_resolution`, with their source.
+
+    Returns (radii [rad], a one-line statement of how they were derived, for outputs).
+    """
+    r = reference_resolution(step, so3_level, omega)
+    eps = tuple(m * r for m in DEFAULT_EPS_MULTIPLES)
+    source = (
+        f"reference resolution ({', '.join(f'{m:g}x' for m in DEFAULT_EPS_MULTIPLES)} of "
+        f"omega*step + (60deg/2^L)/2 = {r:.6g} rad = {float(to_mm_deg(r, omega)):.4g} mm-deg; "
+        f"step {float(step) * 1e3:g} mm, so3_level {int(so3_level)})"
+    )
+    return eps, source
 
 
 @dataclass(frozen=True)
@@ -247,7 +276,7 @@ class EvaluationSpec:
             if "omega" in d:
                 raise SpecError("a version-1 evaluation spec has no field omega (its omega is graspgrid-v1)")
             d["omega"] = OMEGA_GRASPGRID_V1
-        d.pop("gripper_hash", None)  # derived from the gripper's name
+        stored_hash = d.pop("gripper_hash", None)  # derived from the gripper's name: checked below, as SimulationSpec does
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
@@ -255,7 +284,13 @@ class EvaluationSpec:
         missing = sorted(k for k in ("sampler", "n") if k not in d)
         if missing:
             raise SpecError(f"evaluation spec lacks {missing}")
-        return cls(**d)
+        spec = cls(**d)
+        if stored_hash is not None and stored_hash != spec.gripper_description().content_hash():
+            raise SpecError(
+                f"gripper_hash: the spec was made for {spec.gripper!r} with geometry {stored_hash}, but {spec.gripper!r} "
+                f"here is {spec.gripper_description().content_hash()} (another gripper file): refusing to score with another gripper"
+            )
+        return spec
 
     def content_hash(self) -> str:
         """Stable 16-hex-digit hash of every field but the display ones (and the gripper's geometry)."""

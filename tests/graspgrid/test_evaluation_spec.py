@@ -258,3 +258,12 @@ def _hash_of(d: dict) -> str:
     import hashlib
 
     return hashlib.sha256(json.dumps(d, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
+
+
+def test_a_stored_gripper_hash_is_checked_not_dropped():
+    from graspgrid.evaluation_spec import EvaluationSpec
+
+    d = EvaluationSpec(sampler="uniform", n=10).to_dict()
+    assert EvaluationSpec.from_dict(d).to_dict() == d  # its own hash reads back
+    with pytest.raises(SpecError, match="gripper_hash"):
+        EvaluationSpec.from_dict({**d, "gripper_hash": "0" * 16})
