@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup run test test-all lint bench clean experiment ui-deps screenshots
+.PHONY: setup run test test-slow test-all lint bench clean experiment ui-deps screenshots
 
 $(STAMP): pyproject.toml constraints.txt
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) (Python 3.11) on PATH, or run make PYTHON=/path/to/python3.11"; exit 1; }
@@ -19,11 +19,19 @@ run: $(STAMP)
 	$(VENV)/bin/graspgrid run
 
 # pytest exits 5 when it collected no tests: that is a failure here, not a pass.
-test: $(STAMP)
-	$(PY) -m pytest -q; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
+# `make test` runs the default selection (not slow, not chaos) on TEST_WORKERS pytest-xdist workers, a test
+# file per worker at a time (its module fixtures, a controller or a cluster, are built once); `make test-slow`
+# runs the slow and chaos tests in one process (chaos tests count retries: no neighbours); `make test-all` both.
+TEST_WORKERS ?= 2
+PYTEST_RC = rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
-test-all: $(STAMP)
-	$(PY) -m pytest -q -m ''
+test: $(STAMP)
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile; $(PYTEST_RC)
+
+test-slow: $(STAMP)
+	$(PY) -m pytest -q -m "slow or chaos"; $(PYTEST_RC)
+
+test-all: test test-slow
 
 # Settings in pyproject.toml ([tool.ruff], [tool.mypy]). All three run; any failure fails the target.
 lint: $(STAMP)

@@ -3,7 +3,9 @@ entrypoint + command runs as a plain process (Docker engines do not run here).
 
 The process test starts what compose would start — a Ray head (``ray start --block --head``),
 a Ray worker joining it and the controller (``graspgrid serve``) — with the compose file's
-own commands and environment, only host names mapped to loopback addresses, ports to free
+own commands and environment, only host names mapped to loopback addresses (127.0.0.4 and .5: ``ray start
+--address`` joins no node on 127.0.0.1 in Ray's single-machine mode, so these nodes listen on every interface, as
+a compose node does on its network, fenced by the token authentication the compose file turns on), ports to free
 ones and volumes to temporary directories; Ray token authentication on, as in compose. It
 runs the containers' healthcheck commands, a job over HTTP, and stops every process by PID.
 """
@@ -20,6 +22,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 import yaml
 
 from tests.ray_helpers import PROJECT_ROOT, VENV_BIN, free_port, stop_pid, wait_http
@@ -159,6 +162,7 @@ def _env(service: dict, values: dict[str, str], subs: dict[str, str]) -> dict:
     return env
 
 
+@pytest.mark.slow  # two minutes: a Ray head, a worker node and the controller started as the containers would
 def test_entrypoints_run_as_plain_processes(tmp_path):
     svcs = compose()["services"]
     gcs, port = free_port(), free_port()

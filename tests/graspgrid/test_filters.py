@@ -53,19 +53,24 @@ def _compare(obj, p, q, min_decided=0.85):
     return fast, decided
 
 
-def test_builtin_box_agrees_with_independent_check():
+# The independent check is plain Python (~65 ms a pose): the default suite compares a few hundred poses,
+# `make test-slow` thousands.
+@pytest.mark.parametrize("n", [400, pytest.param(3000, marks=pytest.mark.slow)])
+def test_builtin_box_agrees_with_independent_check(n):
     obj = resolve_object("builtin:box")
-    p, q = _poses_near_surface(obj.mesh, 3000, seed=1)
+    p, q = _poses_near_surface(obj.mesh, n, seed=1)
     fast, _ = _compare(obj, p, q)
     counts = outcome_counts(fast)
-    assert min(counts.values()) > 50, counts  # every outcome well represented
+    assert min(counts.values()) > n // 60, counts  # every outcome well represented
 
 
 @pytest.mark.parametrize(
     "name,n",
     [
-        ("025_mug", 1500),
-        ("037_scissors", 1500),
+        ("025_mug", 300),
+        ("037_scissors", 300),
+        pytest.param("025_mug", 1500, marks=pytest.mark.slow),
+        pytest.param("037_scissors", 1500, marks=pytest.mark.slow),
         pytest.param("025_mug", 10_000, marks=pytest.mark.slow),
         pytest.param("037_scissors", 10_000, marks=pytest.mark.slow),
     ],
@@ -75,7 +80,7 @@ def test_ycb_agrees_with_independent_check(ycb_object, name, n):
     p, q = _poses_near_surface(obj.mesh, n, seed=2)
     fast, _ = _compare(obj, p, q)
     counts = outcome_counts(fast)
-    least = {1500: 10, 10_000: 100}[n]  # every outcome well represented
+    least = {300: 2, 1500: 10, 10_000: 100}[n]  # every outcome well represented
     assert counts["feasible"] > least and counts["collision"] > 10 * least and counts["empty"] > least, counts
 
 

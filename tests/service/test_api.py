@@ -79,7 +79,7 @@ def test_upload_returns_content_hash_id(api, object_id):
 
 
 def test_end_to_end_exact_results(api, controller, object_id):
-    r = api.post("/v1/jobs", json=_job_body(object_id))
+    r = api.post("/v1/jobs", json=_job_body(object_id, chunk_size=1024))  # 15 chunks: both nodes, pages, every file checked
     assert r.status_code == 201, r.text
     job_id = r.json()["job_id"]
     j, seen = _poll(api, job_id)
@@ -87,7 +87,7 @@ def test_end_to_end_exact_results(api, controller, object_id):
     assert seen == sorted(seen)  # progress never goes backwards
     want = expected_feasible()
     assert j["rows"] == j["poses"]["feasible"] == want
-    plan = GridPlan.build(resolve_object("builtin:box").bounds, GridSpec(**TINY))
+    plan = GridPlan.build(resolve_object("builtin:box").bounds, GridSpec(**{**TINY, "chunk_size": 1024}))
     n = plan.num_chunks
     assert j["chunks"] == {"total": n, "done": n, "failed": 0} and j["poses"]["enumerated"] == plan.total
     assert j["throughput"] > 0 and j["eta_s"] is None
@@ -108,8 +108,8 @@ def test_end_to_end_exact_results(api, controller, object_id):
         d = api.get(f"/v1/jobs/{job_id}/chunks/{c['chunk']}")
         assert d.status_code == 200 and hashlib.sha256(d.content).hexdigest() == c["sha256"]
         assert d.headers["content-type"] == "application/vnd.apache.parquet"
-    page = api.get(f"/v1/jobs/{job_id}/results", params={"limit": 5, "offset": 10}).json()
-    assert [c["chunk"] for c in page["chunks"]] == list(range(10, 15)) and page["rows"] == want
+    page = api.get(f"/v1/jobs/{job_id}/results", params={"limit": 3, "offset": 10}).json()
+    assert [c["chunk"] for c in page["chunks"]] == list(range(10, 13)) and page["rows"] == want
     listed = api.get("/v1/jobs", params={"state": "succeeded"}).json()["jobs"]
     assert job_id in {x["job_id"] for x in listed}
     stored = (controller.tmp / "store" / "jobs" / job_id / "manifest.json").read_text()
