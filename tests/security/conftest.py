@@ -7,9 +7,9 @@ import http.client
 import json
 
 import pytest
-import trimesh
 
 from tests.ray_helpers import TOKEN, ControllerProcess, ray_cluster, shutdown_cluster  # noqa: F401
+from tests.service.test_api import box_ply  # the 5 x 5 x 10 cm box as PLY bytes
 
 BODY_TIMEOUT_S = 2.0
 CONFIRM_POSES = 200_000
@@ -40,10 +40,6 @@ def controller(ray_cluster, tmp_path_factory):
 def api(controller):
     with controller.client() as client:
         yield client
-
-
-def box_ply() -> bytes:
-    return trimesh.exchange.ply.export_ply(trimesh.creation.box(extents=(0.05, 0.05, 0.10)), encoding="binary")
 
 
 @pytest.fixture(scope="package")
