@@ -20,8 +20,10 @@ run: $(STAMP)
 
 # pytest exits 5 when it collected no tests: that is a failure here, not a pass.
 # `make test` runs the default selection (not slow, not chaos) on TEST_WORKERS pytest-xdist workers, a test
-# file per worker at a time (its module fixtures, a controller or a cluster, are built once); `make test-slow`
-# runs the slow and chaos tests in one process (chaos tests count retries: no neighbours); `make test-all` both.
+# file per worker at a time (its module fixtures, a controller or a cluster, are built once). `make test-slow`
+# runs the slow tests on TEST_WORKERS workers test by test (tests sharing an expensive module fixture carry one
+# xdist_group and stay on one worker), then the chaos tests in one process (they count retries: no
+# neighbours). `make test-all` runs both targets.
 TEST_WORKERS ?= 2
 PYTEST_RC = rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
@@ -29,7 +31,8 @@ test: $(STAMP)
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile; $(PYTEST_RC)
 
 test-slow: $(STAMP)
-	$(PY) -m pytest -q -m "slow or chaos"; $(PYTEST_RC)
+	$(PY) -m pytest -q -m "slow and not chaos" -n $(TEST_WORKERS) --dist loadgroup; $(PYTEST_RC)
+	$(PY) -m pytest -q -m chaos; $(PYTEST_RC)
 
 test-all: test test-slow
 

@@ -23,7 +23,7 @@ SCRIPT = ROOT / "bench" / "compare_samplers.py"
 SMALL = ["--objects", "builtin:box", "--fine-objects", "", "--step", "0.03", "--level", "1", "--n-large", "1500", "--n-small", "1000"]
 SMALL += ["--batch", "600", "--sim-n", "40", "--eps", "20", "30", "50", "--headline-eps", "30"]
 
-pytestmark = pytest.mark.slow  # ~2 min: a reference and three runs of seven parts
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("compare_samplers")]  # ~2 min: one module fixture
 
 
 def _run(tmp: Path, name: str, *extra: str, jobs: str = "1") -> subprocess.CompletedProcess:

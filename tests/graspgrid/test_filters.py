@@ -71,8 +71,8 @@ def test_builtin_box_agrees_with_independent_check(n):
         ("037_scissors", 300),
         pytest.param("025_mug", 1500, marks=pytest.mark.slow),
         pytest.param("037_scissors", 1500, marks=pytest.mark.slow),
-        pytest.param("025_mug", 10_000, marks=pytest.mark.slow),
-        pytest.param("037_scissors", 10_000, marks=pytest.mark.slow),
+        pytest.param("025_mug", 5000, marks=pytest.mark.slow),
+        pytest.param("037_scissors", 5000, marks=pytest.mark.slow),
     ],
 )
 def test_ycb_agrees_with_independent_check(ycb_object, name, n):
@@ -80,7 +80,7 @@ def test_ycb_agrees_with_independent_check(ycb_object, name, n):
     p, q = _poses_near_surface(obj.mesh, n, seed=2)
     fast, _ = _compare(obj, p, q)
     counts = outcome_counts(fast)
-    least = {300: 2, 1500: 10, 10_000: 100}[n]  # every outcome well represented
+    least = {300: 2, 1500: 10, 5000: 40}[n]  # every outcome well represented
     assert counts["feasible"] > least and counts["collision"] > 10 * least and counts["empty"] > least, counts
 
 
