@@ -8,7 +8,6 @@ import json
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.evaluation_spec import EvaluationJobSpec
 from graspgrid.grid import GridSpec
 from graspgrid.job_spec import GridJobSpec, job_spec_from_dict
 from graspgrid.simulation.spec import SimulationSpec, build_sim_spec
@@ -61,6 +60,5 @@ def test_bad_specs_name_the_field():
 
 def test_job_spec_from_dict_reads_both_kinds():
     assert isinstance(job_spec_from_dict(legacy_dict(OID, GridSpec(), None, False)), GridJobSpec)
-    with pytest.raises(SpecError):
-        job_spec_from_dict({"kind": "evaluation"})  # an evaluation spec is read as one (and this one is incomplete)
-    assert EvaluationJobSpec.from_dict  # the evaluation reader is the one job_spec_from_dict delegates to
+    with pytest.raises(SpecError, match="evaluation"):  # read by EvaluationJobSpec, which names what is missing
+        job_spec_from_dict({"kind": "evaluation"})
