@@ -36,10 +36,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from graspgrid.catalog import resolve_object  # noqa: E402
-from graspgrid.grid import GridPlan, GridSpec  # noqa: E402
+from graspgrid.geometry.grid import GridPlan, GridSpec  # noqa: E402
+from graspgrid.io.results_store import ResultsStore  # noqa: E402
 from graspgrid.job_spec import GridJobSpec  # noqa: E402
-from graspgrid.results_store import ResultsStore  # noqa: E402
+from graspgrid.objects.catalog import resolve_object  # noqa: E402
 from scheduler.jobs import register_object  # noqa: E402
 from scheduler.ledger import Ledger  # noqa: E402
 

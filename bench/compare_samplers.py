@@ -105,8 +105,8 @@ def object_name(ref: str) -> str:
 
 def check_objects(refs: list[str]) -> None:
     """Exit 2 with a clear message when a YCB mesh or a mesh file is missing."""
-    from graspgrid.catalog import SHARED_YCB, ycb_dirs, ycb_mesh_path
     from graspgrid.errors import UnreadableMeshError
+    from graspgrid.objects.catalog import SHARED_YCB, ycb_dirs, ycb_mesh_path
 
     missing = []
     for ref in refs:
@@ -236,7 +236,7 @@ def run_parts(args, tasks: list[dict]) -> dict:
         if args.stop_after_parts and finished >= args.stop_after_parts and len(results) < len(tasks):
             os._exit(75)  # test hook: stop like a killed run
 
-    from graspgrid.metrics import mm_deg, omega_value
+    from graspgrid.scoring.metrics import mm_deg, omega_value
 
     eps_rad_paper = {f"{e:g}": mm_deg(e, omega_value("paper")) for e in args.eps}
     if args.jobs <= 1:
@@ -255,7 +255,7 @@ def main(argv=None) -> None:
     t_start, c_start = time.perf_counter(), time.process_time()
     objects = object_plan(args)
     check_objects([o["ref"] for o in objects])
-    from graspgrid.metrics import mm_deg, omega_value
+    from graspgrid.scoring.metrics import mm_deg, omega_value
 
     omegas = {w: omega_value(w) for w in OMEGAS}
     eps = {w: [mm_deg(e, om) for e in args.eps] for w, om in omegas.items()}

@@ -33,8 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from graspgrid.acronym import acronym_mesh_path, read_acronym  # noqa: E402
-from graspgrid.catalog import resolve_object  # noqa: E402
+from graspgrid.io.acronym import acronym_mesh_path, read_acronym  # noqa: E402
+from graspgrid.objects.catalog import resolve_object  # noqa: E402
 from graspgrid.simulation import GraspSimulator, SimulationSpec  # noqa: E402
 
 DEFAULT_H5 = ROOT.parent / "shared" / "data" / "acronym" / "Table_99cf659ae2fe4b87b72437fd995483b_0.009700376721042367.h5"
@@ -78,7 +78,7 @@ def subset(n_total: int, n: int | None, seed: int = 0) -> np.ndarray:
 
 def pad_width(obj, T: np.ndarray) -> np.ndarray:
     """(N,) extent [m] along the closing axis of the object's part between the pads (surface samples in the pad box)."""
-    from graspgrid.gripper import get_gripper
+    from graspgrid.grippers.description import get_gripper
 
     g = get_gripper("franka_panda")
     cr = g.closing_region
@@ -190,7 +190,7 @@ def run_extra(ref: str, spec: SimulationSpec, n: int, threads: int) -> dict:
     sys.path.insert(0, str(ROOT / "bench"))
     from sim import feasible_grid_grasps  # bench/sim.py
 
-    from graspgrid.grid import GridSpec
+    from graspgrid.geometry.grid import GridSpec
 
     obj = resolve_object(ref, density=spec.density)
     _, T = feasible_grid_grasps(obj, GridSpec(step=0.005, so3_level=3), n, 0)
@@ -229,7 +229,7 @@ def main() -> int:
     if args.translate is not None:
         import trimesh
 
-        from graspgrid.objects import load_object
+        from graspgrid.objects.mesh import load_object
 
         d = np.asarray(args.translate, float)
         m = obj.mesh.copy()

@@ -38,11 +38,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import numpy as np
 
-from graspgrid.catalog import YCB_VIDEO_OBJECTS, resolve_object, ycb_mesh_path
 from graspgrid.errors import UnreadableMeshError
 from graspgrid.filtering.exact import FeasibilityFilter
 from graspgrid.filtering.fast import FastFeasibilityFilter
-from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.objects.catalog import YCB_VIDEO_OBJECTS, resolve_object, ycb_mesh_path
 
 
 class _NoPrepassTree:

@@ -12,10 +12,10 @@ import json
 
 import numpy as np
 
-from graspgrid.catalog import YCB_VIDEO_OBJECTS, resolve_object, ycb_mesh_path
 from graspgrid.errors import UnreadableMeshError
-from graspgrid.grid import GridPlan, GridSpec
-from graspgrid.gripper import franka_panda
+from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.grippers.description import franka_panda
+from graspgrid.objects.catalog import YCB_VIDEO_OBJECTS, resolve_object, ycb_mesh_path
 
 PAPER_TOTAL = 317e9  # Eppner et al. 2019: "about 317 billion grasps" for the 21 objects
 

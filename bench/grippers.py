@@ -45,10 +45,10 @@ sys.path.insert(0, str(ROOT))
 import pyarrow.compute as pc  # noqa: E402
 import pyarrow.dataset as ds  # noqa: E402
 
-from graspgrid.catalog import ycb_mesh_path  # noqa: E402
 from graspgrid.errors import SpecError, UnreadableMeshError  # noqa: E402
-from graspgrid.gripper import get_gripper  # noqa: E402
 from graspgrid.grippers import builtin_names  # noqa: E402
+from graspgrid.grippers.description import get_gripper  # noqa: E402
+from graspgrid.objects.catalog import ycb_mesh_path  # noqa: E402
 
 UNSUPPORTED = "LinkageSimulationUnsupported"
 COLUMNS = ("outcome", "sim_status", "object_in_gripper")

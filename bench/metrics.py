@@ -43,10 +43,12 @@ def main() -> None:
     ap.add_argument("--omega", default="paper", help="ρ's weight: paper, graspgrid-v1 or rad/m")
     args = ap.parse_args()
 
-    from graspgrid.catalog import resolve_object
     from graspgrid.errors import UnreadableMeshError
-    from graspgrid.gripper import franka_panda
-    from graspgrid.metrics import (
+    from graspgrid.geometry.so3 import so3_grid
+    from graspgrid.grippers.description import franka_panda
+    from graspgrid.objects.catalog import resolve_object
+    from graspgrid.samplers import make_sampler
+    from graspgrid.scoring.metrics import (
         GridCells,
         PoseIndex,
         cell_coverage,
@@ -59,8 +61,6 @@ def main() -> None:
         rho,
         within,
     )
-    from graspgrid.samplers import make_sampler
-    from graspgrid.so3 import so3_grid
 
     try:
         obj = resolve_object(args.object)

@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from graspgrid.catalog import resolve_object, ycb_mesh_path
 from graspgrid.errors import UnreadableMeshError
-from graspgrid.grid import GridSpec
-from graspgrid.gripper import franka_panda
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.grippers.description import franka_panda
+from graspgrid.objects.catalog import resolve_object, ycb_mesh_path
 from graspgrid.pipeline import ChunkProcessor
 
 

@@ -35,8 +35,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from graspgrid.catalog import resolve_object
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.objects.catalog import resolve_object
 from graspgrid.pipeline import ChunkProcessor
 from graspgrid.simulation.spec import build_sim_spec
 
@@ -71,8 +71,8 @@ def on_cluster(spec: GridSpec, sim: dict | None, root: Path) -> dict:
     import ray
     from ray.cluster_utils import Cluster
 
+    from graspgrid.io.results_store import ResultsStore
     from graspgrid.job_spec import GridJobSpec
-    from graspgrid.results_store import ResultsStore
     from scheduler.dispatch import Scheduler
     from scheduler.jobs import register_object, submit_job
     from scheduler.ledger import Ledger

@@ -39,10 +39,10 @@ def main() -> None:
     ap.add_argument("--objects", nargs="+", default=list(OBJECTS), help="YCB object names")
     args = ap.parse_args()
 
-    from graspgrid.catalog import resolve_object, ycb_mesh_path
     from graspgrid.errors import UnreadableMeshError
     from graspgrid.filtering import make_filter
-    from graspgrid.gripper import franka_panda
+    from graspgrid.grippers.description import franka_panda
+    from graspgrid.objects.catalog import resolve_object, ycb_mesh_path
     from graspgrid.samplers import CONFIGURATIONS, draw_feasible, make_sampler
 
     g = franka_panda()

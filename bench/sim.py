@@ -36,11 +36,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from graspgrid.catalog import resolve_object
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome
-from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.geometry.transforms import poses_to_matrices
+from graspgrid.objects.catalog import resolve_object
 from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model
-from graspgrid.transforms import poses_to_matrices
 
 DEFAULT_OBJECTS = ("025_mug", "004_sugar_box", "037_scissors", "011_banana")
 

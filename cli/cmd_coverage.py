@@ -16,7 +16,7 @@ The reference R is ``--reference PATH`` — a results directory or chunk file, o
 ``--samples`` is a ``.npy`` (N,4,4), a Parquet pose table or an export file
 (:mod:`cli.grasp_files`). Without ``--eps`` the radii come from the reference as in
 ``graspgrid evaluate``: 1× and 2× its resolution ω·step + (60°/2^L)/2
-(:func:`graspgrid.evaluation.default_eps`); ``eps_source`` says so.
+(:func:`graspgrid.scoring.evaluation.default_eps`); ``eps_source`` says so.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from graspgrid.errors import SpecError
-from graspgrid.evaluation import json_safe
+from graspgrid.scoring.evaluation import json_safe
 
 from .common import add_job_arg, add_ledger_arg, add_store_arg, print_json
 from .progress import QUIET_NOOP_HELP, add_quiet_arg
@@ -77,14 +77,14 @@ def register(sub) -> None:
 
 def load_reference_of(args):
     """The reference set of ``--reference PATH`` or ``--job ID`` (see the module docstring)."""
-    from graspgrid.reference import load_reference
+    from graspgrid.scoring.reference import load_reference
 
     from .grasp_files import export_reference, is_export_file, read_export
 
     if args.job is not None:
-        from graspgrid.reference import reference_from_chunks
-        from graspgrid.results_store import ResultsStore
-        from graspgrid.selection import manifest_chunks
+        from graspgrid.io.results_store import ResultsStore
+        from graspgrid.scoring.reference import reference_from_chunks
+        from graspgrid.scoring.selection import manifest_chunks
 
         from .cmd_export import job_manifest
 
@@ -98,7 +98,7 @@ def load_reference_of(args):
 
 def load_samples(path: Path):
     """(positions (N,3), quats (N,4), success (N,) bool or None) of a pose file or an export file."""
-    from graspgrid.poses_io import load_pose_set
+    from graspgrid.io.poses_io import load_pose_set
 
     from .grasp_files import is_export_file, read_export
 
@@ -109,8 +109,8 @@ def load_samples(path: Path):
 
 
 def reference_eps(ref, omega: float) -> tuple[list[float], str]:
-    """The default cov1 radii of a reference and how they were derived: :func:`graspgrid.evaluation.default_eps`."""
-    from graspgrid.evaluation import default_eps
+    """The default cov1 radii of a reference and how they were derived: :func:`graspgrid.scoring.evaluation.default_eps`."""
+    from graspgrid.scoring.evaluation import default_eps
 
     eps, source = default_eps(ref.spec.step, ref.spec.so3_level, omega)
     return list(eps), source
@@ -118,7 +118,7 @@ def reference_eps(ref, omega: float) -> tuple[list[float], str]:
 
 def parse_eps(text: str, omega: float | None = None) -> float:
     """ε [rad] from 'rad', '<x>mm' or '<x>deg' (the ρ of x mm of translation under ``omega``, default the paper's)."""
-    from graspgrid.metrics import OMEGA, mm_deg
+    from graspgrid.scoring.metrics import OMEGA, mm_deg
 
     w = OMEGA if omega is None else omega
     t = str(text).strip().lower()
@@ -139,7 +139,7 @@ def parse_eps(text: str, omega: float | None = None) -> float:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from graspgrid.metrics import GridCells, PoseIndex, cov1, cov2_from_distances, cov3_from_distances, coverage_report, omega_value
+    from graspgrid.scoring.metrics import GridCells, PoseIndex, cov1, cov2_from_distances, cov3_from_distances, coverage_report, omega_value
 
     omega = omega_value(args.omega)
     eps = [parse_eps(e, omega) for e in args.eps] if args.eps else None  # None: from the reference
@@ -162,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
         }
     )
     if args.robust_eps is not None:
-        from graspgrid.robustness import robust_reference
+        from graspgrid.scoring.robustness import robust_reference
 
         re = parse_eps(args.robust_eps, omega)
         rp, rq, _, _ = robust_reference(ref.spec.step, ref.spec.orientations(), ref.orientation, ref.ijk, re, args.gamma, omega=omega)

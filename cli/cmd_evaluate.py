@@ -11,7 +11,7 @@ on an embedded two-worker Ray or ``--ray-address``, and writes under
 ``--omega`` (``paper`` by default, ``graspgrid-v1``, or rad/m) is ρ's weight, part of the
 evaluation spec; ``<x>mm`` ε values are converted under it (:mod:`cli.cmd_coverage`);
 without ``--eps`` the radii are 1× and 2× the reference's resolution
-(:func:`graspgrid.evaluation.default_eps`, as ``graspgrid coverage``). ``POST /v1/evaluations``
+(:func:`graspgrid.scoring.evaluation.default_eps`, as ``graspgrid coverage``). ``POST /v1/evaluations``
 is the same over REST. Deprecated spellings: ``--reference-job`` (``--job``), ``--out``
 (``--store``).
 """
@@ -23,9 +23,9 @@ import json
 from pathlib import Path
 
 from graspgrid.errors import SpecError
-from graspgrid.evaluation import sampler_label
-from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
-from graspgrid.metrics import omega_value, to_mm_deg
+from graspgrid.scoring.evaluation import sampler_label
+from graspgrid.scoring.evaluation_spec import EvaluationJobSpec, EvaluationSpec
+from graspgrid.scoring.metrics import omega_value, to_mm_deg
 
 from .cmd_coverage import EPS_FROM_REFERENCE, add_metric_args, parse_eps
 from .cmd_sample import add_sampler_args, parse_params
@@ -58,7 +58,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from graspgrid.results_store import ResultsStore
+    from graspgrid.io.results_store import ResultsStore
     from scheduler.evaluations import submit_evaluation
     from scheduler.ledger import Ledger
 

@@ -8,7 +8,7 @@ shaking), ``--include-unsimulated`` (also feasible poses with no simulation, lab
 ``--max N --seed S`` (a deterministic subsample). Progress over the chunk files on stderr
 (:mod:`cli.progress`: a bar on a terminal, else a line per ~5 %; ``-q/--quiet``: none); a JSON
 summary on stdout. The ledger (default ``<store>/ledger.sqlite``) is read only to tell an
-unfinished job from an unknown one. Formats: :mod:`graspgrid.export`; ``graspgrid coverage``
+unfinished job from an unknown one. Formats: :mod:`graspgrid.io.export`; ``graspgrid coverage``
 reads every one of them back. ``export JOB`` (the job id as a positional) is the deprecated
 spelling of ``--job JOB``.
 """
@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from graspgrid.errors import SpecError
-from graspgrid.export import FORMATS, QUALITY_SOURCE, ExportOptions
+from graspgrid.io.export import FORMATS, QUALITY_SOURCE, ExportOptions
 
 from .common import add_job_arg, add_ledger_arg, add_legacy_positional, add_store_arg, default_ledger, print_json
 from .progress import add_quiet_arg
@@ -60,7 +60,7 @@ def job_manifest(store, job_id: str, ledger: str | None = None) -> dict:
 
     ``ledger``: the ledger to ask about a job with no manifest yet (default the store's, ``<store>/ledger.sqlite``)."""
     from graspgrid.errors import ChunkFileError
-    from graspgrid.store import check_id
+    from graspgrid.io.object_store import check_id
 
     try:
         check_id("job id", job_id)
@@ -107,9 +107,9 @@ def options_from_args(args) -> ExportOptions:
 
 
 def run(args: argparse.Namespace) -> int:
-    from graspgrid.export import ExportObject, chunk_dataset, export_grasps
-    from graspgrid.results_store import ResultsStore
-    from graspgrid.store import load_stored_object
+    from graspgrid.io.export import ExportObject, chunk_dataset, export_grasps
+    from graspgrid.io.object_store import load_stored_object
+    from graspgrid.io.results_store import ResultsStore
 
     options = options_from_args(args)
     store = ResultsStore(args.store)

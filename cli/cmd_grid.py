@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from graspgrid.grid import GridPlan
-from graspgrid.so3 import CONVENTIONS, YERSHOVA, nominal_resolution, so3_grid
+from graspgrid.geometry.grid import GridPlan
+from graspgrid.geometry.so3 import CONVENTIONS, YERSHOVA, nominal_resolution, so3_grid
 
 from .common import add_grid_args, add_no_effect_option, add_object_args, object_from_args, print_json, spec_from_args
 from .progress import QUIET_NOOP_HELP, add_quiet_arg

@@ -14,8 +14,8 @@ import argparse
 from pathlib import Path
 
 from graspgrid.errors import SpecError
-from graspgrid.gripper import GripperDescription, get_gripper
 from graspgrid.grippers import builtin_names, gripper_from_text, load_gripper
+from graspgrid.grippers.description import GripperDescription, get_gripper
 
 from .common import DEFAULT_GRIPPER, print_json
 from .progress import QUIET_NOOP_HELP, add_quiet_arg

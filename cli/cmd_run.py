@@ -22,8 +22,8 @@ from pathlib import Path
 
 from rich.console import Console
 
-from graspgrid.catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
 from graspgrid.job_spec import GridJobSpec
+from graspgrid.objects.catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
 from graspgrid.simulation.spec import SimulationSpec
 
 from .common import add_grid_args, add_ledger_arg, add_object_args, add_store_arg, ledger_path, object_from_args, print_json, spec_from_args
@@ -52,7 +52,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from graspgrid.results_store import ResultsStore
+    from graspgrid.io.results_store import ResultsStore
 
     console = stderr_console(args.quiet)
     obj = object_from_args(args)
@@ -165,7 +165,7 @@ def _run_in_process(console: Console, obj, spec, out: Path, simulation: dict | N
 
 
 def run_fetch(args: argparse.Namespace) -> int:
-    from graspgrid.ycb import fetch_ycb
+    from graspgrid.objects.ycb import fetch_ycb
 
     for name in args.names or YCB_VIDEO_OBJECTS:
         print(fetch_ycb(name, args.dest))

@@ -43,7 +43,7 @@ def add_sampler_args(p) -> None:
 
 
 def parse_params(items: list[str], sampler: str) -> dict[str, float | str]:
-    """--param KEY=VALUE items -> parsed parameters of ``sampler`` (graspgrid.params grammar); SpecError if bad."""
+    """--param KEY=VALUE items -> parsed parameters of ``sampler`` (graspgrid.samplers.params grammar); SpecError if bad."""
     from graspgrid.samplers import sampler_params
 
     out = {}
@@ -57,8 +57,8 @@ def parse_params(items: list[str], sampler: str) -> dict[str, float | str]:
 
 def run(args: argparse.Namespace) -> int:
     from graspgrid.filtering import make_filter
-    from graspgrid.gripper import get_gripper
-    from graspgrid.poses_io import write_samples
+    from graspgrid.grippers.description import get_gripper
+    from graspgrid.io.poses_io import write_samples
     from graspgrid.samplers import draw_feasible, make_sampler
 
     params = parse_params(args.param, args.sampler)  # before loading the object

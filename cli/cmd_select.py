@@ -4,7 +4,7 @@
 [--omega paper] [--store DIR] [--ledger PATH] --out DIR`` reads the job's manifest and successful grasps from the results
 store, takes robust_{ε,γ}(R), spreads ``n`` of them by farthest-point sampling under ρ, removes those whose
 open gripper reaches below the table when the object rests in its most probable stable pose, and chooses
-``k`` diverse survivors (:mod:`graspgrid.selection`). Writes ``selection.parquet`` (chunk-schema rows +
+``k`` diverse survivors (:mod:`graspgrid.scoring.selection`). Writes ``selection.parquet`` (chunk-schema rows +
 ``rank``, ``robustness``, ``rho_to_nearest_chosen``), ``selection.h5`` (ACRONYM layout) and
 ``selection.png`` into ``--out``; prints a JSON summary. ε as in ``graspgrid coverage`` (rad, or
 ``<x>mm`` under ``--omega``).
@@ -44,11 +44,11 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from graspgrid.grid import GridSpec
-    from graspgrid.metrics import omega_value
-    from graspgrid.results_store import ResultsStore
-    from graspgrid.selection import SelectionSpec, job_grasps, manifest_chunks, select_grasps, write_selection
-    from graspgrid.store import load_stored_object
+    from graspgrid.geometry.grid import GridSpec
+    from graspgrid.io.object_store import load_stored_object
+    from graspgrid.io.results_store import ResultsStore
+    from graspgrid.scoring.metrics import omega_value
+    from graspgrid.scoring.selection import SelectionSpec, job_grasps, manifest_chunks, select_grasps, write_selection
 
     from .cmd_export import job_manifest
 

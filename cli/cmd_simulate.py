@@ -3,11 +3,11 @@
 Two forms:
 
 * ``graspgrid simulate --object REF --poses FILE.npy|FILE.parquet --out FILE.parquet`` — arbitrary
-  grasps: (N,4,4) hand poses (or a Parquet pose table, see :mod:`graspgrid.poses_io`) in the object frame (metres, the ACRONYM hand frame). The
+  grasps: (N,4,4) hand poses (or a Parquet pose table, see :mod:`graspgrid.io.poses_io`) in the object frame (metres, the ACRONYM hand frame). The
   output has one row per pose (``pose_index``, position, quaternion w,x,y,z, and the
   simulation columns of the chunk schema); its metadata carries the simulation spec.
 * ``graspgrid simulate [--object REF] --poses FILE.h5 --out FILE.parquet`` — an ACRONYM grasp
-  file (:mod:`graspgrid.acronym`): its ``grasps/transforms``, with the density and friction of
+  file (:mod:`graspgrid.io.acronym`): its ``grasps/transforms``, with the density and friction of
   its ``object/`` group unless ``--density`` / ``--friction`` are given. Without ``--object``
   the mesh is the file's ``object/file`` (found beside the h5) scaled by ``object/scale``.
 * ``graspgrid simulate --object REF --chunks PATH [PATH ...]`` — fill the simulation
@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from graspgrid.atomicfile import write_parquet_atomic
 from graspgrid.errors import ChunkFileError, SpecError
+from graspgrid.io.atomicfile import write_parquet_atomic
 
 from .common import add_gripper_arg, add_object_args, print_json
 from .progress import CommandProgress, add_quiet_arg
@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
         raise SpecError("--threads and --batch-size must be >= 1")
     acronym = None
     if args.poses is not None:
-        from graspgrid.acronym import is_acronym_file, read_acronym
+        from graspgrid.io.acronym import is_acronym_file, read_acronym
 
         acronym = read_acronym(args.poses) if is_acronym_file(args.poses) else None
     spec = sim_spec_from_args(args, acronym)
@@ -138,13 +138,13 @@ def run(args: argparse.Namespace) -> int:
 
 def _object(args, acronym, density: float):
     """--object (with --scale), else the ACRONYM file's own mesh at its scale."""
-    from graspgrid.catalog import resolve_object
+    from graspgrid.objects.catalog import resolve_object
 
     if args.object is not None:
         return resolve_object(args.object, scale=args.scale, density=density)
     if acronym is None:
         raise SpecError("--object is required (it may be left out only with an ACRONYM .h5 --poses file)")
-    from graspgrid.acronym import acronym_mesh_path
+    from graspgrid.io.acronym import acronym_mesh_path
 
     scale = args.scale if args.scale is not None else acronym.scale
     return resolve_object(str(acronym_mesh_path(acronym)), scale=scale, density=density)
@@ -152,7 +152,7 @@ def _object(args, acronym, density: float):
 
 def _load_poses(path: Path) -> np.ndarray:
     """(N,4,4) poses from a .npy array or a .parquet pose table (e.g. `graspgrid sample` output)."""
-    from graspgrid.poses_io import load_poses
+    from graspgrid.io.poses_io import load_poses
 
     return load_poses(path)
 
@@ -174,8 +174,8 @@ def _chunk_files(paths: list[Path]) -> list[Path]:
 def _write_poses_result(out: Path, obj, spec, T: np.ndarray, res) -> None:
     import pyarrow as pa
 
-    from graspgrid.chunkio import CHUNK_SCHEMA, SIM_COLUMNS
-    from graspgrid.transforms import matrices_to_poses
+    from graspgrid.geometry.transforms import matrices_to_poses
+    from graspgrid.io.chunkio import CHUNK_SCHEMA, SIM_COLUMNS
 
     pos, quat = matrices_to_poses(T) if len(T) else (np.zeros((0, 3)), np.zeros((0, 4)))
     cols = res.columns()

@@ -22,8 +22,8 @@ import re
 from importlib import resources
 from pathlib import Path
 
-from graspgrid import viewer
 from graspgrid.errors import ChunkFileError, SpecError
+from graspgrid.io import viewer
 
 from .common import add_no_effect_option, add_object_args, add_store_arg, object_from_args, print_json
 from .progress import QUIET_NOOP_HELP, add_quiet_arg
@@ -62,7 +62,7 @@ def ui_asset(relpath: str) -> str:
 
 
 def _store(args):
-    from graspgrid.results_store import ResultsStore
+    from graspgrid.io.results_store import ResultsStore
 
     return ResultsStore(args.store)
 
@@ -116,19 +116,19 @@ def build_payload(args) -> tuple[dict, str]:
         mesh = _mesh(args, object_id) if args.object else _stored_mesh(store, object_id)
         return {"mesh": mesh, "grasps": grasps}, title
     if args.chunk:
-        from graspgrid.poses_io import read_pose_table
+        from graspgrid.io.poses_io import read_pose_table
 
         table = read_pose_table(args.chunk)
         stored_id = (table.schema.metadata or {}).get(b"graspgrid.object_id")  # chunkio's metadata, JSON-encoded
         grasps = viewer.table_payload(table, max_n=args.max, successes_only=args.successes_only)
         mesh = _mesh(args, json.loads(stored_id) if stored_id else None)
         return {"mesh": mesh, "grasps": grasps}, f"chunk {args.chunk.name}"
-    from graspgrid.poses_io import load_pose_set
+    from graspgrid.io.poses_io import load_pose_set
 
     if not args.object:
         raise SpecError("--poses needs --object REF (the object the poses are in the frame of)")
     if args.poses.suffix.lower() in (".parquet", ".pq"):
-        from graspgrid.poses_io import read_pose_table
+        from graspgrid.io.poses_io import read_pose_table
 
         grasps = viewer.table_payload(read_pose_table(args.poses), max_n=args.max, successes_only=args.successes_only)
     else:
@@ -143,7 +143,7 @@ def build_payload(args) -> tuple[dict, str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from graspgrid.atomicfile import write_atomic
+    from graspgrid.io.atomicfile import write_atomic
 
     payload, title = build_payload(args)
     if args.glb:

@@ -21,10 +21,10 @@ from dataclasses import fields
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
-from graspgrid.catalog import resolve_object
 from graspgrid.errors import ChunkRangeError, SpecError
-from graspgrid.grid import DEFAULT_CHUNK_SIZE, DEFAULT_LEVEL, DEFAULT_STEP, GridSpec
-from graspgrid.objects import DEFAULT_DENSITY, GraspObject
+from graspgrid.geometry.grid import DEFAULT_CHUNK_SIZE, DEFAULT_LEVEL, DEFAULT_STEP, GridSpec
+from graspgrid.objects.catalog import resolve_object
+from graspgrid.objects.mesh import DEFAULT_DENSITY, GraspObject
 
 DEFAULT_GRIPPER: str = next(f.default for f in fields(GridSpec) if f.name == "gripper")  # the core's default gripper
 DEFAULT_STORE = "results"  # the results store every command defaults to: ./results
@@ -195,7 +195,7 @@ def ledger_path(args) -> Path:
         return Path(args.ledger)
     path = default_ledger(args.store)
     if path is None:
-        from graspgrid.store import redact_uri
+        from graspgrid.io.object_store import redact_uri
 
         raise SpecError(f"the results store {redact_uri(args.store)} is not a local directory: name the ledger with --ledger PATH")
     return path

@@ -1,11 +1,11 @@
 """The grasp files ``graspgrid coverage`` reads: its own outputs, whatever the command that wrote them.
 
 * chunk files and directories of them (``graspgrid filter`` / ``run`` output):
-  :func:`graspgrid.reference.load_reference`;
+  :func:`graspgrid.scoring.reference.load_reference`;
 * pose files, ``.npy`` (N,4,4) and Parquet pose tables (``graspgrid sample`` / ``simulate``,
-  ``selection.parquet``): :func:`graspgrid.poses_io.load_pose_set`;
-* every format ``graspgrid export`` writes (:data:`graspgrid.export.FORMATS`): ACRONYM ``.h5``
-  (read with :func:`graspgrid.acronym.read_acronym`, also any ACRONYM data-set file),
+  ``selection.parquet``): :func:`graspgrid.io.poses_io.load_pose_set`;
+* every format ``graspgrid export`` writes (:data:`graspgrid.io.export.FORMATS`): ACRONYM ``.h5``
+  (read with :func:`graspgrid.io.acronym.read_acronym`, also any ACRONYM data-set file),
   GraspGen ``.json`` and ``.npz``: :func:`read_export`.
 
 An export carries its job's grid spec (``grid_spec``), so it can serve as a *reference*
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from graspgrid.errors import SpecError
-from graspgrid.export import FORMATS
+from graspgrid.io.export import FORMATS
 
 EXPORT_SUFFIXES = {".h5": "acronym", ".hdf5": "acronym", FORMATS["graspgen"]: "graspgen", FORMATS["npz"]: "npz"}
 
@@ -49,7 +49,7 @@ class ExportedGrasps:
 
     def poses(self) -> tuple[np.ndarray, np.ndarray]:
         """(positions (N,3) [m], quats (N,4) w,x,y,z)."""
-        from graspgrid.transforms import matrices_to_poses
+        from graspgrid.geometry.transforms import matrices_to_poses
 
         if not len(self.transforms):
             return np.zeros((0, 3)), np.zeros((0, 4))
@@ -59,7 +59,7 @@ class ExportedGrasps:
             raise SpecError(f"{self.path}: {e}") from None
 
     def success(self) -> np.ndarray | None:
-        """(N,) bool simulation labels where every grasp has one (as :func:`~graspgrid.poses_io.load_pose_set`), else None."""
+        """(N,) bool simulation labels where every grasp has one (as :func:`~graspgrid.io.poses_io.load_pose_set`), else None."""
         if self.labels is None or not len(self.labels) or (self.labels < 0).any():
             return None
         return self.labels == 1
@@ -70,7 +70,7 @@ def is_export_file(path: str | Path) -> bool:
 
 
 def read_export(path: str | Path) -> ExportedGrasps:
-    """Read an export file of any :data:`graspgrid.export.FORMATS` format (by its suffix); SpecError if unreadable."""
+    """Read an export file of any :data:`graspgrid.io.export.FORMATS` format (by its suffix); SpecError if unreadable."""
     path = Path(path)
     fmt = EXPORT_SUFFIXES.get(path.suffix.lower())
     if fmt is None:
@@ -96,7 +96,7 @@ def _json_attr(v):
 def _read_acronym(path: Path) -> ExportedGrasps:
     import h5py
 
-    from graspgrid.acronym import read_acronym
+    from graspgrid.io.acronym import read_acronym
 
     rec = read_acronym(path)  # transforms (checked), FleX labels of a data-set file
     labels = None if rec.success is None else rec.success.astype(np.int8)
@@ -139,11 +139,11 @@ def _read_npz(path: Path) -> ExportedGrasps:
 
 
 def export_reference(ex: ExportedGrasps):
-    """The :class:`~graspgrid.reference.ReferenceSet` of an export: see the module docstring."""
+    """The :class:`~graspgrid.scoring.reference.ReferenceSet` of an export: see the module docstring."""
     from scipy.spatial import cKDTree
 
-    from graspgrid.grid import GridSpec
-    from graspgrid.reference import ReferenceSet
+    from graspgrid.geometry.grid import GridSpec
+    from graspgrid.scoring.reference import ReferenceSet
 
     grid_d = ex.meta.get("grid_spec")
     if not isinstance(grid_d, dict):

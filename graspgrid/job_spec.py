@@ -1,7 +1,7 @@
 """The typed spec of a grid job, built once at the edge and passed whole to the worker.
 
 A grid job is (object, grid, simulation, include_rejected). :class:`GridJobSpec` holds the
-three typed parts — a :class:`~graspgrid.grid.GridSpec`, a
+three typed parts — a :class:`~graspgrid.geometry.grid.GridSpec`, a
 :class:`~graspgrid.simulation.spec.SimulationSpec` or None (filter only) — validated when it is
 built, so a route, the CLI and the benchmarks share one constructor
 (:meth:`GridJobSpec.from_request`) and the ledger stores :meth:`GridJobSpec.to_dict` once; the
@@ -13,7 +13,7 @@ and their grid and simulation hashes are the same)::
     {"object_id": str, "grid": GridSpec.to_dict(), "simulation": SimulationSpec.to_dict() | None,
      "include_rejected": bool}
 
-An evaluation job's spec is :class:`~graspgrid.evaluation_spec.EvaluationJobSpec` (``"kind":
+An evaluation job's spec is :class:`~graspgrid.scoring.evaluation_spec.EvaluationJobSpec` (``"kind":
 "evaluation"`` in its stored form); :func:`job_spec_from_dict` reads either.
 """
 
@@ -25,10 +25,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from .errors import SpecError
-from .evaluation_spec import EvaluationJobSpec
-from .grid import DEFAULT_CHUNK_SIZE, GridSpec
-from .simulation.spec import SimulationSpec, build_sim_spec
+from graspgrid.errors import SpecError
+from graspgrid.geometry.grid import DEFAULT_CHUNK_SIZE, GridSpec
+from graspgrid.scoring.evaluation_spec import EvaluationJobSpec
+from graspgrid.simulation.spec import SimulationSpec, build_sim_spec
 
 OBJECT_ID_LENGTH = 16
 

@@ -21,15 +21,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .chunkio import ChunkMeta, read_chunk, with_sim_columns, write_chunk, write_table_atomic
-from .errors import ChunkFileError
-from .filtering import Outcome, make_filter, outcome_counts
-from .grid import GridPlan, GridSpec
-from .objects import GraspObject
-from .transforms import poses_to_matrices
+from graspgrid.errors import ChunkFileError
+from graspgrid.filtering import Outcome, make_filter, outcome_counts
+from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.geometry.transforms import poses_to_matrices
+from graspgrid.io.chunkio import ChunkMeta, read_chunk, with_sim_columns, write_chunk, write_table_atomic
+from graspgrid.objects.mesh import GraspObject
 
 if TYPE_CHECKING:  # the simulation imports MuJoCo; keep it out of filter-only workers
-    from .simulation.spec import SimulationSpec
+    from graspgrid.simulation.spec import SimulationSpec
 
 
 @dataclass(frozen=True)
@@ -87,10 +87,10 @@ class ChunkProcessor:
         self.sim_spec = sim_spec
         self.simulator = None
         if sim_spec is not None:
-            from .simulation.rollout import GraspSimulator
+            from graspgrid.simulation.rollout import GraspSimulator
 
             if sim_spec.gripper != spec.gripper:
-                from .errors import SpecError
+                from graspgrid.errors import SpecError
 
                 raise SpecError(f"simulation gripper {sim_spec.gripper!r} != grid gripper {spec.gripper!r}")
             self.simulator = GraspSimulator(obj, sim_spec, nthread=sim_threads, batch_size=sim_batch_size, cache_dir=sim_cache_dir)

@@ -36,9 +36,9 @@ import ray
 from ray.exceptions import RayTaskError, TaskCancelledError
 
 from graspgrid.errors import DeterministicError, RetryableError, SpecError
-from graspgrid.evaluation_spec import EvaluationJobSpec
+from graspgrid.io.results_store import ResultsStore
 from graspgrid.job_spec import GridJobSpec
-from graspgrid.results_store import ResultsStore
+from graspgrid.scoring.evaluation_spec import EvaluationJobSpec
 
 from .ledger import Ledger
 from .ledger_rows import JobRow

@@ -1,6 +1,6 @@
 """Planning sampler-evaluation jobs (no Ray here).
 
-An evaluation runs the sampler of an :class:`~graspgrid.evaluation_spec.EvaluationSpec`
+An evaluation runs the sampler of an :class:`~graspgrid.scoring.evaluation_spec.EvaluationSpec`
 up to its budget of ``n`` feasible samples for the object of a *finished* grid job (the
 dense reference), in chunks of ``chunk_samples`` on the same workers, simulates them with
 the reference's simulation spec (unless the spec says not to), and scores them against
@@ -8,13 +8,13 @@ the reference's successful grasps. In the ledger it is a job of kind ``evaluatio
 *gated*: chunks 0 … num_sample_chunks−1 draw samples; the last chunk (number
 ``num_sample_chunks``) computes the curves and runs only once all sample chunks are
 committed. Its stored spec is :meth:`EvaluationJobSpec.to_dict()
-<graspgrid.evaluation_spec.EvaluationJobSpec.to_dict>`::
+<graspgrid.scoring.evaluation_spec.EvaluationJobSpec.to_dict>`::
 
     {"kind": "evaluation", "version": 2, "object_id", "reference_job_id", "grid": the reference's GridSpec dict,
      "simulation": the reference's SimulationSpec dict | None, "evaluation": EvaluationSpec dict (canonical params,
      simulate and eps resolved)}
 
-Chunk k's samples come from random stream (seed, k) (:mod:`graspgrid.evaluation`),
+Chunk k's samples come from random stream (seed, k) (:mod:`graspgrid.scoring.evaluation`),
 so the job's results do not depend on scheduling, retries or the number of workers.
 """
 
@@ -25,9 +25,9 @@ import json
 from dataclasses import replace
 
 from graspgrid.errors import RetryableError, SpecError
-from graspgrid.evaluation_spec import MAX_SAMPLES, EvaluationJobSpec, EvaluationSpec
-from graspgrid.grid import GridSpec
-from graspgrid.results_store import ResultsStore
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.io.results_store import ResultsStore
+from graspgrid.scoring.evaluation_spec import MAX_SAMPLES, EvaluationJobSpec, EvaluationSpec
 from graspgrid.simulation.spec import build_sim_spec
 
 from .jobs import IdempotencyConflictError, UnknownObjectError
@@ -82,7 +82,7 @@ def submit_evaluation(
     :class:`~scheduler.ledger.ActiveJobLimitError` while ``max_active`` jobs (grid jobs and evaluations)
     are queued or running: checked in the insert's transaction, as for grid jobs.
     """
-    from graspgrid.store import load_stored_object
+    from graspgrid.io.object_store import load_stored_object
 
     if not isinstance(spec, EvaluationSpec):
         raise SpecError(f"an evaluation is submitted as an EvaluationSpec, got {type(spec).__name__}")

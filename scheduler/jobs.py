@@ -6,9 +6,9 @@ CLI, a benchmark); the ledger stores its :meth:`~graspgrid.job_spec.GridJobSpec.
 spec whole to the worker.
 
 Planning counts poses and chunks (``total`` and ``num_chunks``). Limits come first: the
-arithmetic bounds of :func:`graspgrid.grid.pose_count_bounds` refuse a grid whose *lower*
+arithmetic bounds of :func:`graspgrid.geometry.grid.pose_count_bounds` refuse a grid whose *lower*
 bound is over the pose limit before any orientation is generated, so an absurd request
-costs microseconds; only a grid that may fit is built as a :class:`graspgrid.grid.GridPlan`
+costs microseconds; only a grid that may fit is built as a :class:`graspgrid.geometry.grid.GridPlan`
 to count it exactly. Chunk k is the id range
 ``[k * chunk_size, min((k + 1) * chunk_size, total))`` and each worker decodes its
 own poses, so nothing per chunk is materialised here.
@@ -17,10 +17,10 @@ own poses, so nothing per chunk is materialised here.
 from __future__ import annotations
 
 from graspgrid.errors import SpecError
-from graspgrid.grid import GridPlan, GridSpec, pose_count_bounds
+from graspgrid.geometry.grid import GridPlan, GridSpec, pose_count_bounds
+from graspgrid.io.results_store import ResultsStore
 from graspgrid.job_spec import GridJobSpec
-from graspgrid.objects import GraspObject
-from graspgrid.results_store import ResultsStore
+from graspgrid.objects.mesh import GraspObject
 
 from .ledger import Ledger
 from .ledger_rows import JobRow

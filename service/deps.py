@@ -12,7 +12,7 @@ from typing import Annotated
 from fastapi import Depends, Header, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from graspgrid.results_store import ResultsStore
+from graspgrid.io.results_store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
 

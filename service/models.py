@@ -7,13 +7,13 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, ValidationInfo, field_validator, model_validator
 
 from graspgrid.errors import SpecError
-from graspgrid.grid import MAX_CHUNK, MAX_STEP, MIN_CHUNK, MIN_STEP
-from graspgrid.gripper import DEFAULT_GRIPPER
-from graspgrid.metrics import MAX_OMEGA, OMEGA_PAPER
-from graspgrid.params import MAX_TEXT
+from graspgrid.geometry.grid import MAX_CHUNK, MAX_STEP, MIN_CHUNK, MIN_STEP
+from graspgrid.geometry.so3 import so3_grid_size
+from graspgrid.grippers.description import DEFAULT_GRIPPER
 from graspgrid.samplers import PARAM_NAMES, sampler_params
+from graspgrid.samplers.params import MAX_TEXT
+from graspgrid.scoring.metrics import MAX_OMEGA, OMEGA_PAPER
 from graspgrid.simulation.spec import SimulationSpec
-from graspgrid.so3 import so3_grid_size
 
 OBJECT_ID = r"^[0-9a-f]{16}$"
 GRIPPER_REF = r"^[A-Za-z0-9_-]{1,64}$"  # a built-in's name or an uploaded gripper's id: never a path
@@ -39,7 +39,7 @@ class ObjectInfo(Strict):
 # The largest SO(3) level a REST job may ask for. A plan holds 88 bytes per orientation in the controller
 # and in every worker: L = 4 (294,912 orientations, 3.75°, half the paper's 7.5°) is 26 MB; L = 5 would be
 # 208 MB and L = 7 13 GB, while the pose limit cannot bound them (at a 0.1 m step a small object has ~1
-# pose per orientation). The CLI, on the user's own machine, allows up to graspgrid.so3.MAX_LEVEL.
+# pose per orientation). The CLI, on the user's own machine, allows up to graspgrid.geometry.so3.MAX_LEVEL.
 MAX_JOB_LEVEL = 4
 REST_STEP, REST_LEVEL = 0.02, 1  # an omitted grid is `graspgrid run`'s coarse one, never the paper's 10^9 poses
 
@@ -226,7 +226,7 @@ class Health(Strict):
 
 SamplerName = Literal["uniform", "zhou", "approach", "antipodal"]
 ParamName = Literal[PARAM_NAMES]  # the paper's names, every sampler's together
-ParamText = Annotated[str, StringConstraints(max_length=MAX_TEXT)]  # 'pi/6' (graspgrid.params grammar) or a qmc kind
+ParamText = Annotated[str, StringConstraints(max_length=MAX_TEXT)]  # 'pi/6' (graspgrid.samplers.params grammar) or a qmc kind
 
 
 class RobustRequest(Strict):
@@ -280,7 +280,7 @@ class EvaluationRequest(Strict):
     @field_validator("params")
     @classmethod
     def _parsed_params(cls, v, info: ValidationInfo):
-        """Parse the values here (bounded grammar, graspgrid.params), before any reference lookup.
+        """Parse the values here (bounded grammar, graspgrid.samplers.params), before any reference lookup.
 
         The values stay as written: the spec parses them again and keeps the texts ('pi/6') as labels.
         """

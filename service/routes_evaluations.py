@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Path, Query, Response
 from fastapi.concurrency import run_in_threadpool
 
-from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
+from graspgrid.scoring.evaluation_spec import EvaluationJobSpec, EvaluationSpec
 from scheduler.evaluations import submit_evaluation
 from scheduler.ledger import Ledger
 from scheduler.ledger_rows import ChunkSummary, JobRow

@@ -1,6 +1,6 @@
 """``GET /v1/jobs/{id}/export``: a finished job's grasps as one ACRONYM h5, GraspGen JSON or npz file.
 
-The file (:mod:`graspgrid.export`) is written to a private temporary directory on a worker
+The file (:mod:`graspgrid.io.export`) is written to a private temporary directory on a worker
 thread (never on the event loop; at most :data:`MAX_CONCURRENT_EXPORTS` at once), then
 sent as a download and deleted. Unknown job 404, job still queued or running 409 (with
 ``Retry-After``), a bad format or selection 422.
@@ -19,8 +19,8 @@ from fastapi import APIRouter, HTTPException, Path, Query
 from fastapi.responses import FileResponse
 from starlette.background import BackgroundTask
 
-from graspgrid.export import FORMATS, MEDIA_TYPES, ExportObject, ExportOptions, chunk_dataset, export_grasps
-from graspgrid.store import load_stored_object
+from graspgrid.io.export import FORMATS, MEDIA_TYPES, ExportObject, ExportOptions, chunk_dataset, export_grasps
+from graspgrid.io.object_store import load_stored_object
 from scheduler.ledger_rows import JobRow
 
 from .deps import Authorized, LedgerDep, StoreDep
@@ -65,7 +65,7 @@ async def export_job(
     seed: Annotated[int, Query(ge=0, le=2**63 - 1, description="seed of the max subsample")] = 0,
     flex_alias: Annotated[bool, Query(description="ACRONYM: also link the labels as grasps/qualities/flex")] = True,
 ) -> FileResponse:
-    """Download the job's grasps in one file (formats and fields: graspgrid.export); the file is built on request."""
+    """Download the job's grasps in one file (formats and fields: graspgrid.io.export); the file is built on request."""
     global _limiter
     job = ledger.get_job(job_id)
     if job is None or job.kind == "evaluation":

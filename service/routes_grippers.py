@@ -16,8 +16,8 @@ from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
 from graspgrid.errors import SpecError
-from graspgrid.gripper import DEFAULT_GRIPPER, GRIPPERS, GripperDescription, get_gripper
 from graspgrid.grippers import GRIPPER_ID, gripper_from_upload, register_gripper
+from graspgrid.grippers.description import DEFAULT_GRIPPER, GRIPPERS, GripperDescription, get_gripper
 from graspgrid.grippers.stored import gripper_summary
 
 from .deps import Authorized, CpuSlotsDep, SettingsDep, StoreDep

@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Path, Query, Request
 
 from graspgrid.errors import EmptyMeshError
-from graspgrid.objects import load_object
+from graspgrid.objects.mesh import load_object
 from scheduler.jobs import register_object
 
 from .deps import Authorized, CpuSlotsDep, LedgerDep, StoreDep

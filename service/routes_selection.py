@@ -1,6 +1,6 @@
 """``POST /v1/jobs/{id}/selection``: k diverse, robust grasps of a finished job for a real robot.
 
-The work (:mod:`graspgrid.selection`: robust set, farthest-point spread under ρ, the support
+The work (:mod:`graspgrid.scoring.selection`: robust set, farthest-point spread under ρ, the support
 plane, the k survivors) runs on a worker thread under the controller's CPU slots, never on
 the event loop. ``format=json`` (default) answers the chosen grasps and the figures;
 ``acronym`` / ``parquet`` / ``png`` send that file of the selection as a download. Unknown
@@ -21,8 +21,8 @@ from pydantic import Field
 from starlette.background import BackgroundTask
 
 from graspgrid.errors import SpecError
-from graspgrid.metrics import MAX_OMEGA, OMEGA_PAPER
-from graspgrid.selection import ACRONYM_FILE, MAX_SELECT, PLOT_FILE, POSES_FILE
+from graspgrid.scoring.metrics import MAX_OMEGA, OMEGA_PAPER
+from graspgrid.scoring.selection import ACRONYM_FILE, MAX_SELECT, PLOT_FILE, POSES_FILE
 from scheduler.ledger_rows import JobRow
 
 from .deps import Authorized, CpuSlotsDep, LedgerDep, StoreDep
@@ -80,9 +80,9 @@ def _select(tmpdir: str, store, job: JobRow, committed: list[dict], req: Selecti
     import numpy as np
     import pyarrow.parquet as pq
 
-    from graspgrid.grid import GridSpec
-    from graspgrid.selection import SelectionSpec, job_grasps, manifest_chunks, select_grasps, write_selection
-    from graspgrid.store import load_stored_object
+    from graspgrid.geometry.grid import GridSpec
+    from graspgrid.io.object_store import load_stored_object
+    from graspgrid.scoring.selection import SelectionSpec, job_grasps, manifest_chunks, select_grasps, write_selection
 
     spec = SelectionSpec(robust_eps=req.robust_eps, gamma=req.gamma, n=req.n, k=req.k, support=req.support, omega=req.omega)
     job_spec, job_id = job.spec, job.job_id

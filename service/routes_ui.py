@@ -7,7 +7,7 @@ UI responses carry a strict Content-Security-Policy (no inline scripts, no third
 origins, not frameable) and ``X-Content-Type-Options: nosniff``.
 
 Viewer data (bearer token required, like every ``/v1`` route; payloads as
-:mod:`graspgrid.viewer` describes them):
+:mod:`graspgrid.io.viewer` describes them):
 
 * ``GET /v1/objects/{id}/mesh`` — the object's processed geometry as JSON (vertices [m], faces).
 * ``GET /v1/jobs/{id}/grasps?limit=&successes_only=`` — the committed chunks' grasps: counts over
@@ -33,8 +33,8 @@ from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from graspgrid import viewer
-from graspgrid.results_store import ResultsStore
+from graspgrid.io import viewer
+from graspgrid.io.results_store import ResultsStore
 from scheduler.ledger import Ledger
 
 from .deps import Authorized, LedgerDep, StoreDep

@@ -7,7 +7,7 @@ import os
 import signal
 import threading
 
-from graspgrid.results_store import ResultsStore
+from graspgrid.io.results_store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
 from scheduler.raycluster import connect_ray

@@ -36,7 +36,7 @@ def ycb_path():
 @pytest.fixture(scope="session")
 def ycb_object(ycb_path):
     """Callable name -> GraspObject (cached per session)."""
-    from graspgrid.objects import load_object
+    from graspgrid.objects.mesh import load_object
 
     cache: dict = {}
 

@@ -203,9 +203,9 @@ class MotoServer:
 
 def expected_feasible(grid: dict | None = None) -> int:
     """Feasible poses of the builtin box on a grid, computed in-process (no Ray)."""
-    from graspgrid.catalog import resolve_object
     from graspgrid.filtering.exact import FeasibilityFilter, Outcome
-    from graspgrid.grid import GridPlan, GridSpec
+    from graspgrid.geometry.grid import GridPlan, GridSpec
+    from graspgrid.objects.catalog import resolve_object
 
     g = grid or TINY
     obj = resolve_object("builtin:box")

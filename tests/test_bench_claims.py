@@ -14,7 +14,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 
 from experiment.claims import PAPER_CONFIGS, judge_claims, write_claims
 
-from graspgrid.metrics import OMEGA_READINGS as OM
+from graspgrid.scoring.metrics import OMEGA_READINGS as OM
 
 EPS_MM = [10.0, 20.0]
 LARGE = [10_000 * k for k in range(1, 11)] + [300_000, 1_000_000]

@@ -81,9 +81,9 @@ def test_streamed_state_is_exact(runs):
     from experiment.settings import read_json
     from experiment.stream import _object
 
-    from graspgrid.evaluation import draw_sample_chunk
-    from graspgrid.evaluation_spec import EvaluationSpec
-    from graspgrid.metrics import rho_matrix, within
+    from graspgrid.scoring.evaluation import draw_sample_chunk
+    from graspgrid.scoring.evaluation_spec import EvaluationSpec
+    from graspgrid.scoring.metrics import rho_matrix, within
 
     tmp, a, _ = runs
     ref = next(iter(a["references"]))

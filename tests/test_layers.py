@@ -61,7 +61,7 @@ def test_scheduler_uses_no_worker_helpers_and_no_service(path):
 
 @pytest.mark.parametrize("path", _sources("workers"), ids=lambda p: str(p.relative_to(ROOT)))
 def test_workers_import_nothing_above_them(path):
-    """Workers run the core on one chunk: the results store they write is the core's (graspgrid.results_store),
+    """Workers run the core on one chunk: the results store they write is the core's (graspgrid.io.results_store),
     and nothing of the scheduler, the service or the CLI is theirs to import."""
     bad = [(line, m) for line, m in imported_modules(path) if m.split(".")[0] in ("scheduler", "service", "cli")]
     assert not bad, f"{path.relative_to(ROOT)} imports {bad}"

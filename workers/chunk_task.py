@@ -23,10 +23,10 @@ from pathlib import Path
 
 import ray
 
+from graspgrid.io.object_store import load_stored_object
+from graspgrid.io.results_store import ResultsStore, open_results_store
 from graspgrid.job_spec import GridJobSpec
 from graspgrid.pipeline import ChunkProcessor
-from graspgrid.results_store import ResultsStore, open_results_store
-from graspgrid.store import load_stored_object
 
 from .cache import ProcessCache
 

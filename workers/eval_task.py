@@ -3,20 +3,20 @@
 An evaluation job (see :mod:`scheduler.evaluations`) has ``num_sample_chunks`` sample
 chunks and one final chunk, which the ledger holds back until every sample chunk is
 committed (a *gated* job). Both tasks are thin adapters around
-:mod:`graspgrid.evaluation`:
+:mod:`graspgrid.scoring.evaluation`:
 
-* :func:`run_sample_chunk` — chunk k: :func:`graspgrid.evaluation.draw_sample_chunk`
+* :func:`run_sample_chunk` — chunk k: :func:`graspgrid.scoring.evaluation.draw_sample_chunk`
   from stream (seed, k), simulated with the reference's simulation spec when asked,
   stored as ``jobs/<id>/dataset/object_id=<id>/chunk-<k>.parquet`` (the chunk schema
   with ``grasp_id = -1``; the simulation columns filled when simulated). Same chunk,
   same file: a rerun replaces it byte for byte.
 * :func:`run_final` — reads the reference job's chunks (through its manifest) and the
   committed sample chunks (the list the controller passes, from its ledger), computes
-  :func:`graspgrid.evaluation.coverage_curves` and stores ``evaluation/curves.json``,
+  :func:`graspgrid.scoring.evaluation.coverage_curves` and stores ``evaluation/curves.json``,
   ``evaluation/coverage.png`` (Fig. 4 style) and ``evaluation/missed.parquet`` (the
   reference grasps farthest from the samples, a pose table with their distance ρ [rad]).
 
-Both take the job's :class:`~graspgrid.evaluation_spec.EvaluationJobSpec` (or the ledger's
+Both take the job's :class:`~graspgrid.scoring.evaluation_spec.EvaluationJobSpec` (or the ledger's
 stored dict of it); the sampler, its parameters and the gripper come from its evaluation
 spec. Each worker process caches the object, its feasibility filter and simulator per
 (object, gripper, simulation spec), like :mod:`workers.chunk_task`.
@@ -34,13 +34,13 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import ray
 
-from graspgrid.chunkio import read_chunk
 from graspgrid.errors import ChunkFileError
-from graspgrid.evaluation import SampleChunk
-from graspgrid.evaluation_spec import EvaluationJobSpec
-from graspgrid.poses_io import sample_table, table_poses
-from graspgrid.results_store import open_results_store
-from graspgrid.store import load_stored_object
+from graspgrid.io.chunkio import read_chunk
+from graspgrid.io.object_store import load_stored_object
+from graspgrid.io.poses_io import sample_table, table_poses
+from graspgrid.io.results_store import open_results_store
+from graspgrid.scoring.evaluation import SampleChunk
+from graspgrid.scoring.evaluation_spec import EvaluationJobSpec
 
 from .cache import ProcessCache
 
@@ -76,7 +76,7 @@ def run_sample_chunk(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict
 
     ``spec`` : the job's spec (an EvaluationJobSpec, or the ledger's stored dict of it).
     """
-    from graspgrid.evaluation import draw_sample_chunk
+    from graspgrid.scoring.evaluation import draw_sample_chunk
 
     t0 = time.perf_counter()
     store = open_results_store(store_uri)  # first: an uploaded gripper in the spec resolves from this store
@@ -129,7 +129,7 @@ def run_sample_chunk(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict
 
 def load_reference_from_store(store, reference_job_id: str):
     """The successful grid grasps of a finished grid job, read through its manifest from the store."""
-    from graspgrid.reference import reference_from_chunks
+    from graspgrid.scoring.reference import reference_from_chunks
 
     try:
         manifest = store.read_manifest(reference_job_id)
@@ -147,7 +147,7 @@ def load_reference_from_store(store, reference_job_id: str):
 
 def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: int, committed: list[dict]) -> dict:
     """Score the committed sample chunks against the reference; store curves, plot and missed grasps."""
-    from graspgrid.evaluation import coverage_curves, json_safe, plot_curves, sampler_label
+    from graspgrid.scoring.evaluation import coverage_curves, json_safe, plot_curves, sampler_label
 
     t0, c0 = time.perf_counter(), time.process_time()
     store = open_results_store(store_uri)  # first: an uploaded gripper in the spec resolves from this store

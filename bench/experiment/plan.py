@@ -2,7 +2,7 @@
 
 Per object, at its reference resolution (all CPU-seconds are this process's, one thread):
 
-* reference: the grid's pose count (exact, :class:`graspgrid.grid.GridPlan`); ``PLAN_CHUNKS``
+* reference: the grid's pose count (exact, :class:`graspgrid.geometry.grid.GridPlan`); ``PLAN_CHUNKS``
   random grid chunks through the fast grid filter (poses / CPU-s and the feasible share);
   ``PLAN_SIMS`` of their feasible poses simulated with the default SimulationSpec (grasps /
   CPU-s and the held share, hence |R| ≈ poses · feasible share · held share);
@@ -11,7 +11,7 @@ Per object, at its reference resolution (all CPU-seconds are this process's, one
   ``PLAN_NN_SEGMENT`` samples folded into a :class:`~.stream.CoverageState` (both ω): the cost
   per reference grasp of a cold (first) and a warm segment update, scaled to |R| and to the
   part's number of segments (checkpoints + batch ends);
-* robust set: :class:`graspgrid.robustness.GridRobustness` on the proxy R, scaled to |R|.
+* robust set: :class:`graspgrid.scoring.robustness.GridRobustness` on the proxy R, scaled to |R|.
 
 Prediction: reference wall = CPU / ``--jobs``; parts are scheduled longest first on ``--jobs``
 processes (each part's CPU = n / sampler rate + coverage updates + sim_n / simulation rate).
@@ -43,14 +43,14 @@ def _cpu(fn):
 
 
 def measure_object(o: dict, args, omegas: dict, eps: dict) -> dict:
-    from graspgrid.catalog import resolve_object
     from graspgrid.filtering import Outcome, make_filter
-    from graspgrid.grid import GridPlan
-    from graspgrid.gripper import get_gripper
-    from graspgrid.robustness import GridRobustness
+    from graspgrid.geometry.grid import GridPlan
+    from graspgrid.geometry.transforms import poses_to_matrices
+    from graspgrid.grippers.description import get_gripper
+    from graspgrid.objects.catalog import resolve_object
     from graspgrid.samplers import draw_feasible, make_sampler
+    from graspgrid.scoring.robustness import GridRobustness
     from graspgrid.simulation.rollout import GraspSimulator
-    from graspgrid.transforms import poses_to_matrices
 
     from .reference import grid_spec
     from .stream import CoverageState
@@ -89,7 +89,7 @@ def measure_object(o: dict, args, omegas: dict, eps: dict) -> dict:
     _, cold = _cpu(lambda: state.update(segs.positions[:PLAN_NN_SEGMENT], segs.quats[:PLAN_NN_SEGMENT]))
     _, warm = _cpu(lambda: state.update(segs.positions[PLAN_NN_SEGMENT:], segs.quats[PLAN_NN_SEGMENT:]))
     ijk = np.rint(P / spec.step).astype(np.int64)
-    from graspgrid.metrics import mm_deg
+    from graspgrid.scoring.metrics import mm_deg
 
     def robust():
         for om in omegas.values():

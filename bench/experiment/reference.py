@@ -1,6 +1,6 @@
 """The dense reference of one object, computed chunk by chunk and resumable.
 
-Every chunk of the grid (step [m], SO(3) level L, :class:`graspgrid.grid.GridSpec`) is
+Every chunk of the grid (step [m], SO(3) level L, :class:`graspgrid.geometry.grid.GridSpec`) is
 filtered and its feasible poses simulated with the default
 :class:`~graspgrid.simulation.SimulationSpec` by :class:`graspgrid.pipeline.ChunkProcessor`
 — the code a Ray worker runs per chunk — in ``jobs`` processes of one thread each. The
@@ -10,8 +10,8 @@ most the chunks in flight (chunk outcomes are deterministic, so a redone chunk g
 same file).
 
 :func:`prepare_reference` then reads R (the feasible grid grasps held after shaking,
-:func:`graspgrid.reference.load_reference`), computes robust_{ε,γ}(R) per ω
-(:class:`graspgrid.robustness.GridRobustness`) and caches both in ``prepared.npz``.
+:func:`graspgrid.scoring.reference.load_reference`), computes robust_{ε,γ}(R) per ω
+(:class:`graspgrid.scoring.robustness.GridRobustness`) and caches both in ``prepared.npz``.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ _PROC: dict = {}
 
 
 def grid_spec(step: float, level: int):
-    from graspgrid.grid import GridSpec
+    from graspgrid.geometry.grid import GridSpec
 
     return GridSpec(step=float(step), so3_level=int(level), chunk_size=REFERENCE_CHUNK)
 
@@ -49,7 +49,7 @@ def sim_spec_for(spec):
 
 
 def _init(ref: str, step: float, level: int) -> None:
-    from graspgrid.catalog import resolve_object
+    from graspgrid.objects.catalog import resolve_object
     from graspgrid.pipeline import ChunkProcessor
 
     obj = resolve_object(ref)
@@ -75,8 +75,8 @@ def _process(k: int, out: str) -> dict:
 
 def ensure_reference(ref: str, work: Path, name: str, step: float, level: int, jobs: int, log=print) -> dict:
     """Filter + simulate every chunk not done yet; returns the reference's summary (counts, wall/CPU seconds)."""
-    from graspgrid.catalog import resolve_object
-    from graspgrid.grid import GridPlan
+    from graspgrid.geometry.grid import GridPlan
+    from graspgrid.objects.catalog import resolve_object
 
     obj = resolve_object(ref)
     spec = grid_spec(step, level)
@@ -124,9 +124,9 @@ def ensure_reference(ref: str, work: Path, name: str, step: float, level: int, j
 
 def prepare_reference(summary: dict, omegas: dict[str, float], robust_eps_mm: float, gamma: float, log=print) -> tuple[Path, dict]:
     """Cache R and robust_{ε,γ}(R) (indices into R, per ω) in ``prepared.npz``; returns (path, stats)."""
-    from graspgrid.metrics import mm_deg
-    from graspgrid.reference import load_reference
-    from graspgrid.robustness import GridRobustness
+    from graspgrid.scoring.metrics import mm_deg
+    from graspgrid.scoring.reference import load_reference
+    from graspgrid.scoring.robustness import GridRobustness
 
     d = Path(summary["dataset"]).parent
     key = settings_hash(

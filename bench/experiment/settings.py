@@ -1,6 +1,6 @@
 """Configurations, budgets, checkpoints and the atomic-write helpers of the sampler comparison.
 
-Units: ε in mm-deg under each ω (:func:`graspgrid.metrics.mm_deg`), ρ in rad; lengths in m.
+Units: ε in mm-deg under each ω (:func:`graspgrid.scoring.metrics.mm_deg`), ρ in rad; lengths in m.
 """
 
 from __future__ import annotations

@@ -1,13 +1,13 @@
 """One part of the experiment: one sampler on one object, streamed in batches and checkpointed.
 
 Batch k holds feasible samples [k·B, (k+1)·B) of the part (B = ``batch``), drawn by
-:func:`graspgrid.evaluation.draw_sample_chunk` from random stream SeedSequence([seed, k])
+:func:`graspgrid.scoring.evaluation.draw_sample_chunk` from random stream SeedSequence([seed, k])
 — so batch k depends only on (object, sampler, params, seed, k, B), and a resumed part
 draws exactly the batches an uninterrupted one would. No sample is kept after its batch;
 the coverage state is, per ω:
 
 * ``covered`` (|E|, |R|) bool: reference grasp g is within ε of some sample so far. Updated
-  per segment by exact threshold decisions (:meth:`graspgrid.metrics.PoseIndex.nearest`
+  per segment by exact threshold decisions (:meth:`graspgrid.scoring.metrics.PoseIndex.nearest`
   with ``thresholds``) of the grasps not yet covered at every ε. cov1_ε = mean(covered[ε]).
 * ``d`` (|R|,) float64: the exact ρ-nearest-sample distance of every reference grasp.
   Updated per segment by exact nearest-neighbour queries against an index of the
@@ -45,9 +45,9 @@ _CACHE: dict = {}
 
 
 def _object(ref: str):
-    from graspgrid.catalog import resolve_object
     from graspgrid.filtering import make_filter
-    from graspgrid.gripper import get_gripper
+    from graspgrid.grippers.description import get_gripper
+    from graspgrid.objects.catalog import resolve_object
 
     if _CACHE.get("ref") != ref:
         _CACHE.clear()
@@ -80,7 +80,7 @@ class CoverageState:
 
     def update(self, t: np.ndarray, q: np.ndarray) -> None:
         """Fold samples (n,3) / (n,4) into the state, exactly."""
-        from graspgrid.metrics import PoseIndex, within
+        from graspgrid.scoring.metrics import PoseIndex, within
 
         if len(t) == 0 or len(self.Rt) == 0:
             return
@@ -121,9 +121,9 @@ def run_part(task: dict) -> dict:
     omegas {ω: rad/m}, prepared (npz path), state_dir, key (settings hash),
     stop_after_batches (test hook: exit the process abruptly after that many batches).
     """
-    from graspgrid.evaluation import draw_sample_chunk
-    from graspgrid.evaluation_spec import EvaluationSpec
-    from graspgrid.transforms import poses_to_matrices
+    from graspgrid.geometry.transforms import poses_to_matrices
+    from graspgrid.scoring.evaluation import draw_sample_chunk
+    from graspgrid.scoring.evaluation_spec import EvaluationSpec
 
     t_start = time.perf_counter()
     state_dir = Path(task["state_dir"])

@@ -14,14 +14,14 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Literal
 
-from ..errors import SpecError
-from ..gripper import GripperDescription
-from ..objects import GraspObject
-from .exact import OUTCOME_NAMES, Classifier, FeasibilityFilter, ObjectScene, Outcome, outcome_counts
+from graspgrid.errors import SpecError
+from graspgrid.filtering.exact import OUTCOME_NAMES, Classifier, FeasibilityFilter, ObjectScene, Outcome, outcome_counts
+from graspgrid.grippers.description import GripperDescription
+from graspgrid.objects.mesh import GraspObject
 
 if TYPE_CHECKING:
-    from .fast import FastFeasibilityFilter
-    from .prefilter import CertifiedFilter
+    from graspgrid.filtering.fast import FastFeasibilityFilter
+    from graspgrid.filtering.prefilter import CertifiedFilter
 
 FILTER_KINDS = ("fast", "exact")
 PoseLayout = Literal["grid", "scattered"]
@@ -56,11 +56,11 @@ def make_filter(
     if kind == "exact":
         inner = FeasibilityFilter(obj, gripper)
     else:
-        from .fast import FastFeasibilityFilter
+        from graspgrid.filtering.fast import FastFeasibilityFilter
 
         inner = FastFeasibilityFilter(obj, gripper)
     if poses == "grid":
         return inner
-    from .prefilter import CertifiedFilter
+    from graspgrid.filtering.prefilter import CertifiedFilter
 
     return CertifiedFilter(inner, obj, gripper)

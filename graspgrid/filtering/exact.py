@@ -36,9 +36,9 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from ..gripper import Box, GripperDescription, Part
-from ..objects import GraspObject
-from ..transforms import quat_to_matrix
+from graspgrid.geometry.transforms import quat_to_matrix
+from graspgrid.grippers.description import Box, GripperDescription, Part
+from graspgrid.objects.mesh import GraspObject
 
 
 class Outcome(IntEnum):
@@ -157,7 +157,7 @@ class FeasibilityFilter:
 
     def classify_matrices(self, T: np.ndarray) -> np.ndarray:
         """Like :meth:`classify` for (N,4,4) hand poses in the object frame."""
-        from ..transforms import matrices_to_poses
+        from graspgrid.geometry.transforms import matrices_to_poses
 
         p, q = matrices_to_poses(np.asarray(T))
         return self.classify(p, q)

@@ -74,12 +74,12 @@ import numpy as np
 import trimesh
 from scipy import ndimage
 
-from ..gripper import Box, ConvexPart, GripperDescription, Part
-from ..objects import GraspObject
-from ..transforms import quat_to_matrix
-from .exact import FeasibilityFilter, Outcome
-from .polytope import ConvexBandCertifier
-from .sat import SummedAreaTable as _SummedAreaTable
+from graspgrid.filtering.exact import FeasibilityFilter, Outcome
+from graspgrid.filtering.polytope import ConvexBandCertifier
+from graspgrid.filtering.sat import SummedAreaTable as _SummedAreaTable
+from graspgrid.geometry.transforms import quat_to_matrix
+from graspgrid.grippers.description import Box, ConvexPart, GripperDescription, Part
+from graspgrid.objects.mesh import GraspObject
 
 DELTA = 2e-5  # m, margin kept from every grazing contact (>> FCL's ~1e-6 m tolerance)
 DEFAULT_CELL = 0.0015  # m, summed-area-table cell edge a
@@ -190,7 +190,7 @@ class FastFeasibilityFilter:
 
     def classify_matrices(self, T: np.ndarray) -> np.ndarray:
         """Like :meth:`classify` for (N,4,4) hand poses in the object frame."""
-        from ..transforms import matrices_to_poses
+        from graspgrid.geometry.transforms import matrices_to_poses
 
         p, q = matrices_to_poses(np.asarray(T))
         return self.classify(p, q)

@@ -35,7 +35,7 @@ import numpy as np
 import trimesh
 from numba import njit
 
-from ..gripper import Part
+from graspgrid.grippers.description import Part
 
 DELTA = 2e-5  # m, margin from grazing contact (the fast filter's)
 PATCH_EDGE = 0.005  # m, object-frame cubes that group triangles by centroid

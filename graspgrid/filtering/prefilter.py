@@ -4,7 +4,7 @@ Sampler poses are all different, so the per-orientation bulk certificates of
 :mod:`graspgrid.filtering.fast` do not apply and every near-surface box goes to FCL.
 :class:`CertifiedFilter` proves many *collisions* first, vectorised: each solid part
 (palm, fingers) is covered by a few balls inscribed in its inner boxes (the box itself, or
-boxes inside a convex part: :meth:`~graspgrid.gripper.ConvexPart.inner_boxes`) shrunk by ``DELTA``; if a
+boxes inside a convex part: :meth:`~graspgrid.grippers.description.ConvexPart.inner_boxes`) shrunk by ``DELTA``; if a
 surface sample (a vertex of a midpoint subdivision of the mesh: a point of the surface)
 lies in such a ball, it lies in the part at depth >= DELTA, so the triangle through it
 meets the part and FCL — hence the reference filter — reports contact: the outcome is
@@ -26,10 +26,10 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from ..gripper import GripperDescription
-from ..objects import GraspObject
-from ..transforms import quat_to_matrix
-from .exact import Classifier, Outcome
+from graspgrid.filtering.exact import Classifier, Outcome
+from graspgrid.geometry.transforms import quat_to_matrix
+from graspgrid.grippers.description import GripperDescription
+from graspgrid.objects.mesh import GraspObject
 
 DELTA = 2e-5  # m, same margin as graspgrid.filtering.fast keeps from grazing contacts
 SAMPLE_EDGE = 0.003  # m, subdivision edge of the surface samples

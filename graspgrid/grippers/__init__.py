@@ -1,13 +1,13 @@
 """Grippers as data: gripper files (YAML, :mod:`.schema`), the built-ins shipped here, and lookup by name.
 
 A gripper is named in specs by a string that :func:`resolve_gripper` turns into a
-:class:`~graspgrid.gripper.GripperDescription`:
+:class:`~graspgrid.grippers.description.GripperDescription`:
 
 * a built-in name (:data:`BUILTIN_FILES`, plus ``franka_panda_boxes`` defined in code);
 * the path of a gripper file (``.yaml`` / ``.yml``), mesh paths relative to it;
 * the content-hash id of a gripper registered in this process (:func:`register_gripper`),
   or of one uploaded to a results store that this process has open (:func:`add_gripper_store`:
-  every :class:`graspgrid.store.ObjectStore` adds itself, so workers find uploaded grippers by id).
+  every :class:`graspgrid.io.object_store.ObjectStore` adds itself, so workers find uploaded grippers by id).
 
 Descriptions are frozen, so loaded ones are cached and shared.
 """
@@ -22,9 +22,9 @@ from pathlib import Path
 
 import yaml
 
-from ..errors import SpecError
-from ..gripper import GripperDescription
-from .schema import FORMAT, GripperFile, build_description, parse_gripper_file
+from graspgrid.errors import SpecError
+from graspgrid.grippers.description import GripperDescription
+from graspgrid.grippers.schema import FORMAT, GripperFile, build_description, parse_gripper_file
 
 DATA_DIR = Path(__file__).resolve().parent
 BUILTIN_FILES = {
@@ -65,7 +65,7 @@ __all__ = [
 
 
 def builtin_names() -> list[str]:
-    from ..gripper import GRIPPERS
+    from graspgrid.grippers.description import GRIPPERS
 
     return sorted(GRIPPERS)
 
@@ -140,8 +140,8 @@ def gripper_from_upload(text: bytes, meshes: dict[str, bytes]) -> GripperDescrip
         by_path[same_base[0]] = data
     desc = build_description(f, None, by_path)
     if desc.simulation_mjcf:
-        from ..simulation.linkage import linkage_hand
-        from ..simulation.spec import SimulationSpec
+        from graspgrid.simulation.linkage import linkage_hand
+        from graspgrid.simulation.spec import SimulationSpec
 
         linkage_hand(desc, SimulationSpec())  # fail at upload, not in a worker: the MJCF must load and fit the parts
     return desc
@@ -193,7 +193,7 @@ def _from_stores(gid: str) -> GripperDescription | None:
 
 def resolve_gripper(ref: str) -> GripperDescription:
     """Built-in name, registered or stored content-hash id, or gripper file path -> description."""
-    from ..gripper import GRIPPERS
+    from graspgrid.grippers.description import GRIPPERS
 
     if not isinstance(ref, str) or not ref:
         raise SpecError(f"gripper must be a non-empty name or path, got {ref!r}")

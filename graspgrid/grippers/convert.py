@@ -23,7 +23,7 @@ from typing import cast
 
 import numpy as np
 
-from ..gripper import ConvexPart
+from graspgrid.grippers.description import ConvexPart
 
 ROUND = 7
 

@@ -22,8 +22,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import FancyArrowPatch, Patch, Polygon, Rectangle
 
-from ..gripper import Box, GripperDescription, Part
-from .summary import parts_by_body, tcp
+from graspgrid.grippers.description import Box, GripperDescription, Part
+from graspgrid.grippers.summary import parts_by_body, tcp
 
 BODY_COLOURS = {"palm": "#8c8c8c", "left_finger": "#4c78a8", "right_finger": "#f58518"}
 PAD_COLOUR = "#d62728"

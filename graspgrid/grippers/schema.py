@@ -47,9 +47,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError, model_validator
 from pydantic_core import PydanticCustomError
 
-from ..errors import MeshError, SpecError
-from ..gripper import Box, ConvexPart, GripperDescription, Part
-from ..mesh_limits import check_gltf
+from graspgrid.errors import MeshError, SpecError
+from graspgrid.grippers.description import Box, ConvexPart, GripperDescription, Part
+from graspgrid.objects.limits import check_gltf
 
 FORMAT = "graspgrid-gripper/1"
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]

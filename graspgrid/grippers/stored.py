@@ -1,9 +1,9 @@
 """The stored form of a gripper: its normalized description as JSON, self-contained and exact.
 
 A gripper uploaded to the controller is kept in the results store (``grippers/<id>.json``,
-:class:`graspgrid.store.ObjectStore`) under its content hash, so that workers on any node
+:class:`graspgrid.io.object_store.ObjectStore`) under its content hash, so that workers on any node
 rebuild the very description the upload validated. The stored form is the
-:class:`~graspgrid.gripper.GripperDescription` itself, not the uploaded YAML: every part's
+:class:`~graspgrid.grippers.description.GripperDescription` itself, not the uploaded YAML: every part's
 hull vertices and faces in the hand frame [m] (meshes already resolved, the frame and
 scale already applied), the pads, kinematics and limits. JSON floats round-trip exactly,
 so the rebuilt description has the same content hash, which :func:`description_from_stored`
@@ -18,8 +18,8 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 
-from ..errors import ChunkFileError
-from ..gripper import Box, ConvexPart, GripperDescription, Part
+from graspgrid.errors import ChunkFileError
+from graspgrid.grippers.description import Box, ConvexPart, GripperDescription, Part
 
 STORED_FORMAT = "graspgrid-gripper-description/1"
 

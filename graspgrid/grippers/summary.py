@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..gripper import Box, GripperDescription, Part
+from graspgrid.grippers.description import Box, GripperDescription, Part
 
 BODIES = ("palm", "left_finger", "right_finger")
 

@@ -18,13 +18,13 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SpecError
-from ..params import check_number, parse_number
-from .antipodal import AntipodalSampler
-from .approach import ApproachSampler
-from .base import DrawResult, draw_feasible
-from .uniform import UniformSampler
-from .zhou import ZhouSampler
+from graspgrid.errors import SpecError
+from graspgrid.samplers.antipodal import AntipodalSampler
+from graspgrid.samplers.approach import ApproachSampler
+from graspgrid.samplers.base import DrawResult, draw_feasible
+from graspgrid.samplers.params import check_number, parse_number
+from graspgrid.samplers.uniform import UniformSampler
+from graspgrid.samplers.zhou import ZhouSampler
 
 SAMPLERS: dict[str, type[UniformSampler] | type[ZhouSampler] | type[ApproachSampler] | type[AntipodalSampler]] = {
     "uniform": UniformSampler,
@@ -54,7 +54,7 @@ def parse_param(name: str, value) -> float | str:
     """One parameter value -> float (numeric parameters) or str (``qmc``).
 
     Numeric parameters take a number or a string of the bounded grammar of
-    :func:`graspgrid.params.parse_number` ('pi/6', '-pi/4', '0.5'); raises SpecError naming
+    :func:`graspgrid.samplers.params.parse_number` ('pi/6', '-pi/4', '0.5'); raises SpecError naming
     the parameter and the reason. Ranges are the sampler's to check.
     """
     if name in TEXT_PARAMS:

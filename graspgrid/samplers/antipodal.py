@@ -24,14 +24,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import SpecError
-from ..transforms import matrix_to_quat
-from .base import UniformStream, check_angle, cone_directions, frame_from_xz, orthonormal_perp
-from .surface import SurfacePoints
+from graspgrid.errors import SpecError
+from graspgrid.geometry.transforms import matrix_to_quat
+from graspgrid.samplers.base import UniformStream, check_angle, cone_directions, frame_from_xz, orthonormal_perp
+from graspgrid.samplers.surface import SurfacePoints
 
 if TYPE_CHECKING:
-    from ..gripper import GripperDescription
-    from ..objects import GraspObject
+    from graspgrid.grippers.description import GripperDescription
+    from graspgrid.objects.mesh import GraspObject
 
 MIN_WIDTH = 1e-6  # m, a second hit closer than this is the ray's own start
 

@@ -25,13 +25,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..transforms import matrix_to_quat
-from .base import UniformStream, check_angle, cone_directions, frame_from_z
-from .surface import SurfacePoints
+from graspgrid.geometry.transforms import matrix_to_quat
+from graspgrid.samplers.base import UniformStream, check_angle, cone_directions, frame_from_z
+from graspgrid.samplers.surface import SurfacePoints
 
 if TYPE_CHECKING:
-    from ..gripper import GripperDescription
-    from ..objects import GraspObject
+    from graspgrid.grippers.description import GripperDescription
+    from graspgrid.objects.mesh import GraspObject
 
 
 class ApproachSampler:

@@ -23,10 +23,10 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 from scipy.stats import qmc
 
-from ..errors import SpecError
+from graspgrid.errors import SpecError
 
 if TYPE_CHECKING:
-    from ..filtering.exact import Classifier
+    from graspgrid.filtering.exact import Classifier
 
 QMC_KINDS = ("none", "sobol", "halton")
 
@@ -121,7 +121,7 @@ class DrawResult:
     cpu_seconds: float  # process CPU seconds of sampling + filtering
 
     def matrices(self) -> np.ndarray:
-        from ..transforms import poses_to_matrices
+        from graspgrid.geometry.transforms import poses_to_matrices
 
         return poses_to_matrices(self.positions, self.quats)
 
@@ -142,7 +142,7 @@ def draw_feasible(
     first n feasible ones, so the result depends only on the sampler's seed. ``progress(have)``,
     if given, is called with the feasible samples found so far (at most n) after each batch.
     """
-    from ..filtering.exact import Outcome
+    from graspgrid.filtering.exact import Outcome
 
     if n < 0:
         raise SpecError(f"n must be >= 0, got {n}")

@@ -1,6 +1,6 @@
 """``uniform``: uniform positions over the bounded region × uniformly random rotations.
 
-The bounded region is the orientation-free bound of :mod:`graspgrid.grid`: the object's
+The bounded region is the orientation-free bound of :mod:`graspgrid.geometry.grid`: the object's
 axis-aligned box grown on every side by the closing region's reach from the hand origin
 (the largest |c| over its corners, 0.1195 m for the Panda), so every pose whose closing
 region can meet the object lies in it. A candidate whose position is outside the exact
@@ -17,12 +17,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..grid import position_bounds
-from .base import UniformStream, quat_from_uniform
+from graspgrid.geometry.grid import position_bounds
+from graspgrid.samplers.base import UniformStream, quat_from_uniform
 
 if TYPE_CHECKING:
-    from ..gripper import GripperDescription
-    from ..objects import GraspObject
+    from graspgrid.grippers.description import GripperDescription
+    from graspgrid.objects.mesh import GraspObject
 
 
 class UniformSampler:

@@ -19,13 +19,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import SpecError
-from ..grid import position_bounds
-from .base import UniformStream, quat_from_uniform
+from graspgrid.errors import SpecError
+from graspgrid.geometry.grid import position_bounds
+from graspgrid.samplers.base import UniformStream, quat_from_uniform
 
 if TYPE_CHECKING:
-    from ..gripper import GripperDescription
-    from ..objects import GraspObject
+    from graspgrid.grippers.description import GripperDescription
+    from graspgrid.objects.mesh import GraspObject
 
 
 class ZhouSampler:

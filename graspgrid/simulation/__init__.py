@@ -6,10 +6,10 @@
 * :mod:`.rollout` — batched multi-threaded rollouts, the divergence choke point, labels.
 """
 
-from .decomposition import Decomposition, decompose
-from .model import GraspModel, build_model
-from .rollout import GraspSimulator, SimulationResult, check_trajectory, simulate_grasps
-from .spec import DecompositionSpec, SimulationSpec
+from graspgrid.simulation.decomposition import Decomposition, decompose
+from graspgrid.simulation.model import GraspModel, build_model
+from graspgrid.simulation.rollout import GraspSimulator, SimulationResult, check_trajectory, simulate_grasps
+from graspgrid.simulation.spec import DecompositionSpec, SimulationSpec
 
 __all__ = [
     "Decomposition",

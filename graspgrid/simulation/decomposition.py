@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from ..errors import MeshError
-from .spec import DecompositionSpec
+from graspgrid.errors import MeshError
+from graspgrid.simulation.spec import DecompositionSpec
 
 log = logging.getLogger(__name__)
 

@@ -41,7 +41,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from .model import STATE_SPEC
+from graspgrid.simulation.model import STATE_SPEC
 
 CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL.value
 

@@ -42,11 +42,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..errors import SpecError
-from ..gripper import Box, ConvexPart, GripperDescription, LinkageSimulationUnsupported, Part
-from ..transforms import matrix_to_quat
-from .mjcf_allowlist import check_linkage_mjcf
-from .spec import SimulationSpec
+from graspgrid.errors import SpecError
+from graspgrid.geometry.transforms import matrix_to_quat
+from graspgrid.grippers.description import Box, ConvexPart, GripperDescription, LinkageSimulationUnsupported, Part
+from graspgrid.simulation.mjcf_allowlist import check_linkage_mjcf
+from graspgrid.simulation.spec import SimulationSpec
 
 
 @dataclass

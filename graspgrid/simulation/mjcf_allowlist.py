@@ -47,7 +47,7 @@ from __future__ import annotations
 import re
 import xml.etree.ElementTree as ET
 
-from ..errors import SpecError
+from graspgrid.errors import SpecError
 
 MAX_BYTES = 1_000_000
 MAX_ELEMENTS = 2_000

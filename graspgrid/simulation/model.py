@@ -22,7 +22,7 @@ mesh's origin is.
 
 Bodies, joints and actuators
 ----------------------------
-* ``hand`` — the palm boxes of :class:`~graspgrid.gripper.GripperDescription`, mass
+* ``hand`` — the palm boxes of :class:`~graspgrid.grippers.description.GripperDescription`, mass
   ``hand_mass``; joints ``hand_z`` (slide along the approach axis) and ``hand_rx``
   (hinge about the closing axis through the TCP, z = ``tcp_z``). Each is driven by a
   critically damped position servo (natural frequency ``hand_servo_frequency``) on a
@@ -69,12 +69,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..errors import MeshError
-from ..gripper import ConvexPart, GripperDescription, Part, get_gripper
-from ..objects import GraspObject
-from ..transforms import matrix_to_quat
-from .decomposition import Decomposition, decompose
-from .spec import SimulationSpec
+from graspgrid.errors import MeshError
+from graspgrid.geometry.transforms import matrix_to_quat
+from graspgrid.grippers.description import ConvexPart, GripperDescription, Part, get_gripper
+from graspgrid.objects.mesh import GraspObject
+from graspgrid.simulation.decomposition import Decomposition, decompose
+from graspgrid.simulation.spec import SimulationSpec
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 SENSOR_LAYOUT = {"clock": (0, 1), "pos": (1, 4), "quat": (4, 8), "fingers": (8, 10), "touch": (10, 12), "pads": (12, 18)}
@@ -306,7 +306,7 @@ def _prismatic_hand(spec: SimulationSpec, gripper: GripperDescription, solref: s
 
 def _linkage_hand_parts(spec: SimulationSpec, gripper: GripperDescription) -> _Hand:
     """The gripper's own linkage (:mod:`~graspgrid.simulation.linkage`) inside a massless hand body."""
-    from .linkage import linkage_hand
+    from graspgrid.simulation.linkage import linkage_hand
 
     lk = linkage_hand(gripper, spec)
     return _Hand(

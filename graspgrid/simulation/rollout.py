@@ -63,11 +63,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import SimulationDivergedError, SpecError
-from ..objects import GraspObject
-from .episode import EpisodeRunner
-from .model import SENSOR_LAYOUT, GraspModel, PadOpening, build_model
-from .spec import SimulationSpec
+from graspgrid.errors import SimulationDivergedError, SpecError
+from graspgrid.objects.mesh import GraspObject
+from graspgrid.simulation.episode import EpisodeRunner
+from graspgrid.simulation.model import SENSOR_LAYOUT, GraspModel, PadOpening, build_model
+from graspgrid.simulation.spec import SimulationSpec
 
 STATUS_OK, STATUS_UNSTABLE = "ok", "unstable"
 DEFAULT_BATCH = 64

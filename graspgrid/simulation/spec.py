@@ -35,8 +35,8 @@ import json
 import math
 from dataclasses import asdict, dataclass, field, fields
 
-from ..errors import SpecError
-from ..gripper import DEFAULT_GRIPPER
+from graspgrid.errors import SpecError
+from graspgrid.grippers.description import DEFAULT_GRIPPER
 
 SIM_SPEC_VERSION = 3
 # Fields added in version 2, with the values that reproduce version 1's model. A version-1
@@ -133,7 +133,7 @@ class SimulationSpec:
     hand_servo_frequency : natural frequency [Hz] of the hand's position servos
         (critically damped).
     gripper : the gripper description: a built-in name or an uploaded gripper's id
-        (:func:`graspgrid.gripper.get_gripper`).
+        (:func:`graspgrid.grippers.description.get_gripper`).
     gripper_hash : that description's content hash (version 3). Left empty it is filled in
         from the gripper; given, it must match it (SpecError otherwise: the gripper's geometry
         is not the one the spec was made for). Copying a spec to another gripper means
@@ -243,7 +243,7 @@ class SimulationSpec:
             if self.gripper_hash:
                 raise SpecError(f"a version-{self.version} simulation spec has no gripper_hash")
             return
-        from ..gripper import get_gripper
+        from graspgrid.grippers.description import get_gripper
 
         actual = get_gripper(self.gripper).content_hash()  # SpecError for an unknown gripper
         if not self.gripper_hash:

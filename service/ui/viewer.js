@@ -1,5 +1,5 @@
 // The grasp viewer shared by the dashboard (/ui) and `graspgrid view`: an object mesh and its
-// grasps drawn as line gripper markers, coloured by label. Payloads are graspgrid.viewer's
+// grasps drawn as line gripper markers, coloured by label. Payloads are graspgrid.io.viewer's
 // (mesh: flat vertices [m] + faces; grasps: flat positions [m], quaternions w,x,y,z, label codes,
 // the marker's segments in the ACRONYM hand frame). THREE is passed in rather than imported, so
 // this module loads the same way from the dashboard, a file or a blob URL.

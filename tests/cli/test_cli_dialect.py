@@ -18,12 +18,12 @@ import pytest
 from cli.cmd_serve import settings_from_args
 from cli.common import LEDGER_NAME, ledger_path
 from cli.main import build_parser, main
-from graspgrid.catalog import resolve_object
-from graspgrid.evaluation import default_eps
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.io.results_store import ResultsStore
 from graspgrid.job_spec import GridJobSpec
-from graspgrid.metrics import omega_value
-from graspgrid.results_store import ResultsStore
+from graspgrid.objects.catalog import resolve_object
+from graspgrid.scoring.evaluation import default_eps
+from graspgrid.scoring.metrics import omega_value
 from graspgrid.simulation.spec import SimulationSpec
 from scheduler.dispatch import write_manifest
 from scheduler.jobs import register_object, submit_job

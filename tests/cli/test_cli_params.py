@@ -1,4 +1,4 @@
-"""--param values go through graspgrid.params: a bad one exits 2 with the reason, before any other work."""
+"""--param values go through graspgrid.samplers.params: a bad one exits 2 with the reason, before any other work."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.poses_io import load_pose_set, load_poses, write_samples
+from graspgrid.io.poses_io import load_pose_set, load_poses, write_samples
 
 GRASPGRID = [sys.executable, "-m", "cli.main"]
 
@@ -122,7 +122,7 @@ def test_coverage_of_the_reference_by_itself_is_complete(tmp_path, capsys):
     ref = tmp_path / "ref"
     r = _main(capsys, "filter", "--object", "builtin:box", "--step", "0.02", "--level", "0", "--all", "--out", str(ref))
     assert r.returncode == 0, r.stderr
-    from graspgrid.reference import load_reference
+    from graspgrid.scoring.reference import load_reference
 
     R = load_reference(ref)
     assert R.labels == "feasible" and len(R) == R.feasible > 0

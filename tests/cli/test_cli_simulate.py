@@ -6,7 +6,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from cli.main import main
-from graspgrid.chunkio import read_chunk
+from graspgrid.io.chunkio import read_chunk
 from graspgrid.simulation.spec import SimulationSpec
 from tests.graspgrid.simulation.conftest import BOX_ACROSS_5CM, TCP_Z, hand_pose, rot_y
 

@@ -12,11 +12,11 @@ import pyarrow.parquet as pq
 import pytest
 
 from cli.main import main
-from graspgrid.catalog import resolve_object
-from graspgrid.export import MOTION_FIELDS
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.io.export import MOTION_FIELDS
+from graspgrid.io.results_store import ResultsStore
 from graspgrid.job_spec import GridJobSpec
-from graspgrid.results_store import ResultsStore
+from graspgrid.objects.catalog import resolve_object
 from graspgrid.simulation.spec import SimulationSpec
 from scheduler.dispatch import write_manifest
 from scheduler.jobs import register_object, submit_job

@@ -11,11 +11,11 @@ import pyarrow.parquet as pq
 import pytest
 
 from cli.main import main
-from graspgrid.catalog import resolve_object
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.io.results_store import ResultsStore
 from graspgrid.job_spec import GridJobSpec
-from graspgrid.metrics import mm_deg, rho_matrix
-from graspgrid.results_store import ResultsStore
+from graspgrid.objects.catalog import resolve_object
+from graspgrid.scoring.metrics import mm_deg, rho_matrix
 from graspgrid.simulation.spec import SimulationSpec
 from scheduler.dispatch import write_manifest
 from scheduler.jobs import register_object, submit_job

@@ -15,7 +15,7 @@ import pytest
 import trimesh
 
 from cli.main import main
-from graspgrid import viewer
+from graspgrid.io import viewer
 from tests.browser_helpers import image_stats, launched_browser, share_near
 
 CHUNK_ARGS = ["--object", "builtin:box", "--step", "0.02", "--level", "0", "--chunk-size", "2048"]

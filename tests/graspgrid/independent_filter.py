@@ -19,8 +19,8 @@ import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from graspgrid.gripper import GripperDescription, Part
-from graspgrid.transforms import quat_to_matrix
+from graspgrid.geometry.transforms import quat_to_matrix
+from graspgrid.grippers.description import GripperDescription, Part
 
 
 class IndependentCheck:

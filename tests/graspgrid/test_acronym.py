@@ -10,10 +10,10 @@ import pytest
 import trimesh
 
 from cli.main import main
-from graspgrid.acronym import acronym_mesh_path, read_acronym
-from graspgrid.catalog import builtin_box
 from graspgrid.errors import SpecError
-from graspgrid.poses_io import load_poses
+from graspgrid.io.acronym import acronym_mesh_path, read_acronym
+from graspgrid.io.poses_io import load_poses
+from graspgrid.objects.catalog import builtin_box
 from tests.graspgrid.simulation.conftest import BOX_ACROSS_5CM, TCP_Z, hand_pose, rot_y
 
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "data" / "acronym"

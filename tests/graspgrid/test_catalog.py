@@ -10,9 +10,9 @@ import threading
 import pytest
 import trimesh
 
-from graspgrid.catalog import resolve_object, ycb_mesh_path
 from graspgrid.errors import RetryableError, UnreadableMeshError
-from graspgrid.ycb import fetch_ycb
+from graspgrid.objects.catalog import resolve_object, ycb_mesh_path
+from graspgrid.objects.ycb import fetch_ycb
 
 
 def _ycb_archive(name: str, mesh: trimesh.Trimesh, extra: dict[str, bytes] | None = None) -> bytes:

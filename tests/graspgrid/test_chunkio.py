@@ -9,11 +9,11 @@ import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 import pytest
 
-from graspgrid.catalog import resolve_object
-from graspgrid.chunkio import CHUNK_SCHEMA, SIM_COLUMNS, chunk_relpath, read_chunk
 from graspgrid.errors import ChunkFileError
 from graspgrid.filtering.exact import Outcome
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.io.chunkio import CHUNK_SCHEMA, SIM_COLUMNS, chunk_relpath, read_chunk
+from graspgrid.objects.catalog import resolve_object
 from graspgrid.pipeline import ChunkProcessor, file_sha256
 
 SPEC = GridSpec(step=0.02, so3_level=1, chunk_size=2000)

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.evaluation import evaluate_sampler, log_checkpoints, plot_curves
-from graspgrid.evaluation_spec import EvaluationSpec, RobustSpec
+from graspgrid.scoring.evaluation import evaluate_sampler, log_checkpoints, plot_curves
+from graspgrid.scoring.evaluation_spec import EvaluationSpec, RobustSpec
 
 
 def test_log_checkpoints():
@@ -21,10 +21,10 @@ def test_log_checkpoints():
 
 @pytest.fixture(scope="module")
 def box_reference(tmp_path_factory):
-    from graspgrid.catalog import resolve_object
-    from graspgrid.grid import GridSpec
+    from graspgrid.geometry.grid import GridSpec
+    from graspgrid.objects.catalog import resolve_object
     from graspgrid.pipeline import ChunkProcessor
-    from graspgrid.reference import load_reference
+    from graspgrid.scoring.reference import load_reference
 
     obj = resolve_object("builtin:box")
     out = tmp_path_factory.mktemp("ref")
@@ -57,7 +57,7 @@ def test_evaluate_sampler_curves(box_reference, tmp_path):
     assert ev.spec_hash == replace(spec.with_canonical_params(obj), simulate=False).content_hash()
     assert len(ev.missed) == 5 and ev.missed[0]["distance"] >= ev.missed[-1]["distance"]
     # the paper's cov2 / cov3 of the final set, from the exact distances (against R and the robust set)
-    from graspgrid.metrics import OMEGA_PAPER, rho_matrix
+    from graspgrid.scoring.metrics import OMEGA_PAPER, rho_matrix
 
     d = rho_matrix(ref.positions, ref.quats, ev.positions, ev.quats).min(axis=1)
     assert ev.omega == OMEGA_PAPER and ev.cov2 == pytest.approx(np.exp(-d.max()), rel=1e-9)

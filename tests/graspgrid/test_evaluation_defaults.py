@@ -8,10 +8,10 @@ import math
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.evaluation import default_eps, evaluate_sampler, plot_curves, reference_resolution, sampler_label
-from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec
-from graspgrid.grid import GridSpec
-from graspgrid.metrics import OMEGA_PAPER, to_mm_deg
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.scoring.evaluation import default_eps, evaluate_sampler, plot_curves, reference_resolution, sampler_label
+from graspgrid.scoring.evaluation_spec import EvaluationJobSpec, EvaluationSpec
+from graspgrid.scoring.metrics import OMEGA_PAPER, to_mm_deg
 from scheduler.evaluations import bind_to_reference
 from scheduler.ledger_rows import JobRow
 
@@ -21,9 +21,9 @@ COARSE = GridSpec(step=0.02, so3_level=1, chunk_size=4096)
 @pytest.fixture(scope="module")
 def box_reference(tmp_path_factory):
     """A coarse feasible-only reference of the built-in box (2 cm, L = 0), computed in this process."""
-    from graspgrid.catalog import resolve_object
+    from graspgrid.objects.catalog import resolve_object
     from graspgrid.pipeline import ChunkProcessor
-    from graspgrid.reference import load_reference
+    from graspgrid.scoring.reference import load_reference
 
     obj = resolve_object("builtin:box")
     out = tmp_path_factory.mktemp("ref")

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from graspgrid.errors import ChunkRangeError, SpecError
-from graspgrid.evaluation_spec import EVAL_JOB_VERSION, EvaluationJobSpec, EvaluationSpec, RobustSpec
-from graspgrid.grid import GridSpec
-from graspgrid.metrics import OMEGA_GRASPGRID_V1, OMEGA_PAPER
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.scoring.evaluation_spec import EVAL_JOB_VERSION, EvaluationJobSpec, EvaluationSpec, RobustSpec
+from graspgrid.scoring.metrics import OMEGA_GRASPGRID_V1, OMEGA_PAPER
 from graspgrid.simulation.spec import SimulationSpec
 
 FULL = EvaluationSpec(
@@ -91,7 +91,7 @@ def test_hash_is_stable_and_every_field_changes_it():
 
 def second_gripper(monkeypatch) -> str:
     """The name of a known gripper other than franka_panda: a built-in, else the Panda registered under a new name."""
-    from graspgrid import gripper as grippers
+    from graspgrid.grippers import description as grippers
 
     for name in ("franka_panda_boxes", "robotiq_2f85"):
         try:
@@ -261,7 +261,7 @@ def _hash_of(d: dict) -> str:
 
 
 def test_a_stored_gripper_hash_is_checked_not_dropped():
-    from graspgrid.evaluation_spec import EvaluationSpec
+    from graspgrid.scoring.evaluation_spec import EvaluationSpec
 
     d = EvaluationSpec(sampler="uniform", n=10).to_dict()
     assert EvaluationSpec.from_dict(d).to_dict() == d  # its own hash reads back

@@ -1,4 +1,4 @@
-"""graspgrid.export: ACRONYM h5 / GraspGen JSON / npz files of simulated chunk files, read back and checked
+"""graspgrid.io.export: ACRONYM h5 / GraspGen JSON / npz files of simulated chunk files, read back and checked
 against the chunk rows; the ACRONYM layout against a real ACRONYM file; selection, streaming, atomicity."""
 
 from __future__ import annotations
@@ -11,15 +11,15 @@ import numpy as np
 import pyarrow.dataset as ds
 import pytest
 
-import graspgrid.export as export_mod
-from graspgrid.acronym import read_acronym
-from graspgrid.catalog import resolve_object
+import graspgrid.io.export as export_mod
 from graspgrid.errors import SpecError
-from graspgrid.export import MOTION_FIELDS, ExportExistsError, ExportObject, ExportOptions, export_grasps
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.geometry.transforms import poses_to_matrices
+from graspgrid.io.acronym import read_acronym
+from graspgrid.io.export import MOTION_FIELDS, ExportExistsError, ExportObject, ExportOptions, export_grasps
+from graspgrid.objects.catalog import resolve_object
 from graspgrid.pipeline import ChunkProcessor
 from graspgrid.simulation.spec import SimulationSpec
-from graspgrid.transforms import poses_to_matrices
 
 GRID = GridSpec(step=0.02, so3_level=0, chunk_size=500)
 SIM = SimulationSpec().to_dict()

@@ -12,13 +12,13 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from graspgrid.catalog import resolve_object
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome, outcome_counts
 from graspgrid.filtering.fast import COVER_FACTOR, MIN_GROUP, FastFeasibilityFilter
-from graspgrid.grid import GridPlan, GridSpec
-from graspgrid.gripper import get_gripper
-from graspgrid.objects import load_object
-from graspgrid.transforms import xyzw_to_wxyz
+from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.geometry.transforms import xyzw_to_wxyz
+from graspgrid.grippers.description import get_gripper
+from graspgrid.objects.catalog import resolve_object
+from graspgrid.objects.mesh import load_object
 
 # The contact constructions below place object faces exactly on the faces of box parts (grazing to
 # the last bit), so they use the box Panda; convex parts are covered pose for pose per gripper.
@@ -149,7 +149,7 @@ def test_grazing_contacts_on_a_box_at_exact_distances():
 def test_grazing_contacts_on_the_lattice():
     """Every 5 mm lattice position of a box whose faces sit exactly where pads, finger sides and
     fingertips land at lattice positions: thousands of touching (to the last bit or so) contacts."""
-    from graspgrid.grid import position_bounds
+    from graspgrid.geometry.grid import position_bounds
 
     # faces where, at lattice positions, the pads (|x| = 0.0399), finger sides (|y| = 0.0105) and
     # fingertips (z = 0.1122) land: x = ±(0.0399 - 0.015), y = ±(0.03 - 0.0105), z = -0.15 + 0.1122

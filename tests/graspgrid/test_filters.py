@@ -7,11 +7,11 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from graspgrid.catalog import resolve_object
 from graspgrid.filtering.exact import OUTCOME_NAMES, FeasibilityFilter, Outcome, outcome_counts
-from graspgrid.gripper import franka_panda
-from graspgrid.objects import load_object
-from graspgrid.transforms import quat_to_matrix, xyzw_to_wxyz
+from graspgrid.geometry.transforms import quat_to_matrix, xyzw_to_wxyz
+from graspgrid.grippers.description import franka_panda
+from graspgrid.objects.catalog import resolve_object
+from graspgrid.objects.mesh import load_object
 
 from .independent_filter import IndependentCheck
 

@@ -9,13 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from graspgrid.catalog import resolve_object
 from graspgrid.errors import ChunkRangeError, SpecError
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome
-from graspgrid.grid import GridPlan, GridSpec, position_bounds
-from graspgrid.gripper import franka_panda
-from graspgrid.so3 import so3_grid
-from graspgrid.transforms import quat_to_matrix
+from graspgrid.geometry.grid import GridPlan, GridSpec, position_bounds
+from graspgrid.geometry.so3 import so3_grid
+from graspgrid.geometry.transforms import quat_to_matrix
+from graspgrid.grippers.description import franka_panda
+from graspgrid.objects.catalog import resolve_object
 
 BOX_BOUNDS = np.array([[-0.025, -0.025, -0.05], [0.025, 0.025, 0.05]])
 
@@ -127,7 +127,7 @@ def test_chunk_poses_match_grid_definition(plan):
 def _chunk_digest_code(level: int, step: float, chunk_size: int, k: int) -> str:
     return (
         "import hashlib, numpy as np\n"
-        "from graspgrid.grid import GridPlan, GridSpec\n"
+        "from graspgrid.geometry.grid import GridPlan, GridSpec\n"
         f"b = np.array({BOX_BOUNDS.tolist()})\n"
         f"p = GridPlan.build(b, GridSpec(step={step}, so3_level={level}, chunk_size={chunk_size}))\n"
         f"c = p.chunk({k})\n"

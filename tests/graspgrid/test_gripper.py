@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.gripper import Box, franka_panda, franka_panda_boxes, get_gripper
+from graspgrid.grippers.description import Box, franka_panda, franka_panda_boxes, get_gripper
 
 
 @pytest.mark.parametrize("make", [franka_panda, franka_panda_boxes], ids=["real", "boxes"])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from graspgrid.gripper import get_gripper
 from graspgrid.grippers import builtin_names
+from graspgrid.grippers.description import get_gripper
 from graspgrid.grippers.figure import gripper_figure, write_gripper_figure
 from graspgrid.grippers.summary import gripper_summary, parts_by_body
 

@@ -10,8 +10,8 @@ import trimesh
 import yaml
 
 from graspgrid.errors import SpecError
-from graspgrid.gripper import Box, ConvexPart, franka_panda_boxes, get_gripper
 from graspgrid.grippers import gripper_from_text, load_gripper
+from graspgrid.grippers.description import Box, ConvexPart, franka_panda_boxes, get_gripper
 
 BOXES = {
     "format": "graspgrid-gripper/1",
@@ -152,9 +152,9 @@ def test_unknown_gripper_reference():
 def test_box_panda_outcomes_are_unchanged():
     """franka_panda_boxes on the default job's grid (builtin box, 2 cm / L = 1, all 125,440 poses): the counts
     the box Panda gave before grippers became data (measured then with the same filter)."""
-    from graspgrid.catalog import resolve_object
     from graspgrid.filtering import make_filter, outcome_counts
-    from graspgrid.grid import GridPlan, GridSpec
+    from graspgrid.geometry.grid import GridPlan, GridSpec
+    from graspgrid.objects.catalog import resolve_object
 
     obj = resolve_object("builtin:box")
     spec = GridSpec(step=0.02, so3_level=1, gripper="franka_panda_boxes")

@@ -11,10 +11,10 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from graspgrid.catalog import resolve_object
 from graspgrid.filtering import OUTCOME_NAMES, FeasibilityFilter, outcome_counts
-from graspgrid.gripper import get_gripper
-from graspgrid.transforms import quat_to_matrix, xyzw_to_wxyz
+from graspgrid.geometry.transforms import quat_to_matrix, xyzw_to_wxyz
+from graspgrid.grippers.description import get_gripper
+from graspgrid.objects.catalog import resolve_object
 
 from .independent_filter import IndependentCheck
 

@@ -10,11 +10,11 @@ import pytest
 
 from graspgrid import grippers
 from graspgrid.errors import ChunkFileError, SpecError
-from graspgrid.grid import GridSpec
-from graspgrid.gripper import franka_panda, franka_panda_boxes, get_gripper
+from graspgrid.geometry.grid import GridSpec
 from graspgrid.grippers import gripper_from_upload
+from graspgrid.grippers.description import franka_panda, franka_panda_boxes, get_gripper
 from graspgrid.grippers.stored import description_from_stored, description_to_stored
-from graspgrid.store import ObjectStore
+from graspgrid.io.object_store import ObjectStore
 from tests.gripper_files import LEFT_BOUNDS, box_stl, boxes_yaml, mesh_part
 
 

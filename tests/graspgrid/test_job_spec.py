@@ -8,7 +8,7 @@ import json
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
 from graspgrid.job_spec import GridJobSpec, job_spec_from_dict
 from graspgrid.simulation.spec import SimulationSpec, build_sim_spec
 

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.evaluation import json_safe
-from graspgrid.metrics import (
+from graspgrid.geometry.so3 import so3_grid
+from graspgrid.scoring.evaluation import json_safe
+from graspgrid.scoring.metrics import (
     OMEGA,
     OMEGA_GRASPGRID_V1,
     OMEGA_PAPER,
@@ -35,7 +36,6 @@ from graspgrid.metrics import (
     to_mm_deg,
     within,
 )
-from graspgrid.so3 import so3_grid
 
 I = np.array([1.0, 0, 0, 0])
 

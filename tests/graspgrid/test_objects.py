@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import trimesh
 
-from graspgrid.catalog import resolve_object
 from graspgrid.errors import (
     AbsurdSizeError,
     DegenerateMeshError,
@@ -15,7 +14,8 @@ from graspgrid.errors import (
     NonClosedMeshError,
     UnreadableMeshError,
 )
-from graspgrid.objects import load_object
+from graspgrid.objects.catalog import resolve_object
+from graspgrid.objects.mesh import load_object
 
 
 def _export(mesh: trimesh.Trimesh, fmt: str) -> bytes:

@@ -1,4 +1,4 @@
-"""graspgrid.params: the bounded arithmetic grammar of sampler parameter strings (property-based, hypothesis).
+"""graspgrid.samplers.params: the bounded arithmetic grammar of sampler parameter strings (property-based, hypothesis).
 
 Properties: expression trees of the grammar evaluate to what Python computes for the same
 text, or raise SpecError exactly when a bound is broken; any string at all gives a float or
@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from graspgrid.errors import SpecError
-from graspgrid.params import MAX_ABS, MAX_DEPTH, MAX_TEXT, check_number, parse_number
+from graspgrid.samplers.params import MAX_ABS, MAX_DEPTH, MAX_TEXT, check_number, parse_number
 
 # deadline: a value that took long to parse fails the example; database=None: no .hypothesis/ in the checkout
 FAST = settings(deadline=timedelta(milliseconds=500), max_examples=300, database=None, suppress_health_check=[HealthCheck.too_slow])

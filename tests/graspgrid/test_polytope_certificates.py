@@ -14,8 +14,8 @@ from scipy.spatial.transform import Rotation
 
 from graspgrid.filtering.exact import FeasibilityFilter
 from graspgrid.filtering.polytope import ConvexBandCertifier
-from graspgrid.gripper import ConvexPart, get_gripper
-from graspgrid.objects import load_object
+from graspgrid.grippers.description import ConvexPart, get_gripper
+from graspgrid.objects.mesh import load_object
 
 
 def _cup():

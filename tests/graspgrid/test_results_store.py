@@ -13,12 +13,12 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from graspgrid.catalog import resolve_object
-from graspgrid.chunkio import ChunkMeta, chunk_table, read_chunk
 from graspgrid.errors import ChunkFileError
 from graspgrid.filtering.exact import FeasibilityFilter, outcome_counts
-from graspgrid.grid import GridPlan, GridSpec
-from graspgrid.results_store import FAULT_EXIT_CODE, FAULT_POINTS, ResultsStore, redact_uri
+from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.io.chunkio import ChunkMeta, chunk_table, read_chunk
+from graspgrid.io.results_store import FAULT_EXIT_CODE, FAULT_POINTS, ResultsStore, redact_uri
+from graspgrid.objects.catalog import resolve_object
 from tests.ray_helpers import PROJECT_ROOT, TINY, MotoServer
 
 JOB = "0123456789abcdef0123456789abcdef"
@@ -102,7 +102,7 @@ def test_redact_uri():
 
 _WRITER = """
 import pickle, sys
-from graspgrid.results_store import ResultsStore
+from graspgrid.io.results_store import ResultsStore
 table, meta, uri, job = pickle.load(open(sys.argv[1], "rb"))
 ResultsStore(uri).write_chunk_table(job, table, meta)
 """

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.metrics import OMEGA, OMEGA_GRASPGRID_V1, mm_deg, rho, within
-from graspgrid.robustness import GridRobustness, robust_reference
-from graspgrid.so3 import so3_grid
+from graspgrid.geometry.so3 import so3_grid
+from graspgrid.scoring.metrics import OMEGA, OMEGA_GRASPGRID_V1, mm_deg, rho, within
+from graspgrid.scoring.robustness import GridRobustness, robust_reference
 
 STEP = 0.005
 

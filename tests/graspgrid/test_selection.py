@@ -13,12 +13,13 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from graspgrid.chunkio import read_chunk
 from graspgrid.errors import SpecError
-from graspgrid.gripper import get_gripper
-from graspgrid.metrics import OMEGA_GRASPGRID_V1, rho_matrix
-from graspgrid.robustness import robust_reference
-from graspgrid.selection import (
+from graspgrid.geometry.transforms import poses_to_matrices
+from graspgrid.grippers.description import get_gripper
+from graspgrid.io.chunkio import read_chunk
+from graspgrid.scoring.metrics import OMEGA_GRASPGRID_V1, rho_matrix
+from graspgrid.scoring.robustness import robust_reference
+from graspgrid.scoring.selection import (
     JobGrasps,
     SelectionSpec,
     farthest_point_sampling,
@@ -30,15 +31,14 @@ from graspgrid.selection import (
     stable_pose,
     write_selection,
 )
-from graspgrid.transforms import poses_to_matrices
 
 EPS, GAMMA = 0.3, 0.05  # rad of ρ (paper ω: ~34 mm-deg; a lattice step is 0.17, a rotation step 0.52), share
 
 
 @pytest.fixture(scope="module")
 def box_job(tmp_path_factory):
-    from graspgrid.catalog import resolve_object
-    from graspgrid.grid import GridSpec
+    from graspgrid.geometry.grid import GridSpec
+    from graspgrid.objects.catalog import resolve_object
     from graspgrid.pipeline import ChunkProcessor
     from graspgrid.simulation.spec import SimulationSpec
 
@@ -165,7 +165,7 @@ def test_selection_is_diverse_robust_and_clear_of_the_plane(box_job, tmp_path):
     assert t.num_rows == 5 and t.column("rank").to_pylist() == [0, 1, 2, 3, 4]
     np.testing.assert_allclose(t.column("rho_to_nearest_chosen").to_numpy(), sel.nearest_chosen)
     np.testing.assert_allclose(t.column("robustness").to_numpy(), sel.robustness)
-    assert json.loads(t.schema.metadata[b"graspgrid.selection"])["chosen"] == 5
+    assert json.loads(t.schema.metadata[b"graspgrid.scoring.selection"])["chosen"] == 5
     with h5py.File(paths["acronym"]) as f:
         T = f["grasps/transforms"][()]
         assert T.shape == (5, 4, 4) and np.all(f["grasps/qualities/flex/object_in_gripper"][()] == 1)
@@ -198,8 +198,8 @@ def test_bad_input(box_job, tmp_path):
     with pytest.raises(SpecError, match="fewer than k = 5"):
         select_grasps(g, obj.mesh, gripper, SelectionSpec(robust_eps=EPS, gamma=GAMMA, n=5, k=5))
     # a job without simulation labels
-    from graspgrid.catalog import resolve_object
-    from graspgrid.grid import GridSpec
+    from graspgrid.geometry.grid import GridSpec
+    from graspgrid.objects.catalog import resolve_object
     from graspgrid.pipeline import ChunkProcessor
 
     out = tmp_path / "filtered"

@@ -11,8 +11,8 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from graspgrid.errors import SpecError
-from graspgrid.so3 import _so3_grid_cached, hopf_to_quat, nominal_resolution, so3_grid, so3_grid_size
-from graspgrid.transforms import quat_to_matrix, xyzw_to_wxyz
+from graspgrid.geometry.so3 import _so3_grid_cached, hopf_to_quat, nominal_resolution, so3_grid, so3_grid_size
+from graspgrid.geometry.transforms import quat_to_matrix, xyzw_to_wxyz
 
 
 def _rotation_angles_to_nearest(grid: np.ndarray, queries: np.ndarray, k: int = 1) -> np.ndarray:
@@ -142,7 +142,7 @@ def test_legacy_convention_is_a_different_set_of_the_same_size():
 
 
 def test_grid_spec_convention_and_hash_compatibility():
-    from graspgrid.grid import GridSpec
+    from graspgrid.geometry.grid import GridSpec
 
     legacy = GridSpec(step=0.01, so3_level=1, chunk_size=4096, so3_convention="legacy")
     assert "so3_convention" not in legacy.to_dict()  # legacy specs keep their old dict, hence their old hash

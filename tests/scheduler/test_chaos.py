@@ -17,10 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from graspgrid.catalog import resolve_object
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.io.results_store import ResultsStore
 from graspgrid.job_spec import GridJobSpec
-from graspgrid.results_store import ResultsStore
+from graspgrid.objects.catalog import resolve_object
 from scheduler.dispatch import Scheduler
 from scheduler.jobs import register_object, submit_job
 from scheduler.ledger import Ledger

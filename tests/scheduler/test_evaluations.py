@@ -10,15 +10,15 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from graspgrid.catalog import resolve_object
 from graspgrid.errors import SpecError
-from graspgrid.evaluation import evaluate_sampler
-from graspgrid.evaluation_spec import EvaluationJobSpec, EvaluationSpec, RobustSpec
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.io.poses_io import load_pose_set
+from graspgrid.io.results_store import ResultsStore
 from graspgrid.job_spec import GridJobSpec
-from graspgrid.poses_io import load_pose_set
-from graspgrid.reference import load_reference
-from graspgrid.results_store import ResultsStore
+from graspgrid.objects.catalog import resolve_object
+from graspgrid.scoring.evaluation import evaluate_sampler
+from graspgrid.scoring.evaluation_spec import EvaluationJobSpec, EvaluationSpec, RobustSpec
+from graspgrid.scoring.reference import load_reference
 from graspgrid.simulation.spec import SimulationSpec
 from scheduler.dispatch import Scheduler
 from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError, bind_to_reference, submit_evaluation

@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.geometry.grid import GridPlan, GridSpec
 from graspgrid.job_spec import GridJobSpec
 from scheduler.jobs import IdempotencyConflictError, UnknownObjectError, submit_job
 from scheduler.ledger import Ledger

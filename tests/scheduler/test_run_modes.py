@@ -12,8 +12,8 @@ import sys
 import pyarrow.dataset as ds
 import pytest
 
-from graspgrid.catalog import resolve_object
-from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.objects.catalog import resolve_object
 from tests.ray_helpers import PROJECT_ROOT, expected_feasible, free_port, stop_pid, wait_http
 
 pytestmark = pytest.mark.cluster

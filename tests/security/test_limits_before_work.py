@@ -14,7 +14,7 @@ import time
 import psutil
 import pytest
 
-from graspgrid.grid import GridPlan, GridSpec, pose_count_bounds
+from graspgrid.geometry.grid import GridPlan, GridSpec, pose_count_bounds
 from service.models import MAX_JOB_LEVEL
 from tests.ray_helpers import TOKEN, ControllerProcess
 

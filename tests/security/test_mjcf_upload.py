@@ -18,8 +18,8 @@ import pytest
 
 from graspgrid import grippers
 from graspgrid.errors import SpecError
-from graspgrid.gripper import get_gripper
 from graspgrid.grippers import gripper_from_upload
+from graspgrid.grippers.description import get_gripper
 from graspgrid.grippers.stored import description_from_stored, description_to_stored
 from graspgrid.simulation import linkage
 from graspgrid.simulation.mjcf_allowlist import check_linkage_mjcf

@@ -11,7 +11,7 @@ from __future__ import annotations
 import pytest
 import trimesh
 
-from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.geometry.grid import GridPlan, GridSpec
 
 from .conftest import CONFIRM_POSES
 

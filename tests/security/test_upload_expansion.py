@@ -2,7 +2,7 @@
 
 * A GLB whose scene-graph nodes form a cycle gave HTTP 500 (trimesh's ``Scene.dump`` raised
   "Iteration limit exceeded" outside ``load_object``'s ``try``); one with 200,000 nodes instancing
-  one box took minutes and gigabytes before its 422. Now :mod:`graspgrid.mesh_limits` reads the GLB
+  one box took minutes and gigabytes before its 422. Now :mod:`graspgrid.objects.limits` reads the GLB
   container and JSON first and refuses cycles, shared children, too many nodes and too many
   vertices / instances after instancing, in milliseconds, with a typed MeshError naming the reason.
 * A gripper YAML nested 50,000 deep gave 500 (RecursionError); an alias bomb expanded. Now the
@@ -22,12 +22,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from graspgrid import mesh_limits
 from graspgrid.errors import DeterministicError, MeshError, SpecError, UnreadableMeshError
-from graspgrid.gripper import GRIPPERS
 from graspgrid.grippers import MAX_YAML_DEPTH, gripper_from_text, gripper_from_upload
-from graspgrid.mesh_limits import MAX_GLTF_INSTANCES, MAX_GLTF_NODES, MAX_GLTF_VERTICES, check_gltf
-from graspgrid.objects import load_object
+from graspgrid.grippers.description import GRIPPERS
+from graspgrid.objects import limits as mesh_limits
+from graspgrid.objects.limits import MAX_GLTF_INSTANCES, MAX_GLTF_NODES, MAX_GLTF_VERTICES, check_gltf
+from graspgrid.objects.mesh import load_object
 from tests.gripper_files import LEFT, PALM, boxes_yaml
 
 # ----------------------------------------------------------------------------- GLB builders

@@ -16,8 +16,8 @@ import pyarrow.dataset as ds
 import pytest
 import trimesh
 
-from graspgrid.catalog import resolve_object
-from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.objects.catalog import resolve_object
 from tests.ray_helpers import TINY, ControllerProcess, expected_feasible
 
 pytestmark = pytest.mark.cluster

@@ -5,7 +5,7 @@ from __future__ import annotations
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
-from graspgrid.results_store import ResultsStore
+from graspgrid.io.results_store import ResultsStore
 from scheduler.ledger import ActiveJobLimitError, Ledger
 from service.models import EvaluationRequest
 from service.routes_evaluations import _submit

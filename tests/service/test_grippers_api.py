@@ -13,9 +13,9 @@ import time
 import pyarrow.dataset as ds
 import pytest
 
-from graspgrid.chunkio import read_chunk
-from graspgrid.gripper import franka_panda_boxes
 from graspgrid.grippers import gripper_from_upload
+from graspgrid.grippers.description import franka_panda_boxes
+from graspgrid.io.chunkio import read_chunk
 from tests.gripper_files import LEFT_BOUNDS, box_stl, boxes_yaml, mesh_part, two_boxes_stl
 from tests.ray_helpers import ControllerProcess, submit_and_finish
 from tests.service.test_api import box_ply

@@ -12,11 +12,11 @@ import pyarrow.parquet as pq
 import pytest
 import trimesh
 
-from graspgrid.gripper import get_gripper
-from graspgrid.metrics import rho_matrix
-from graspgrid.selection import plane_collisions, stable_pose
+from graspgrid.geometry.transforms import poses_to_matrices
+from graspgrid.grippers.description import get_gripper
+from graspgrid.scoring.metrics import rho_matrix
+from graspgrid.scoring.selection import plane_collisions, stable_pose
 from graspgrid.simulation.spec import SimulationSpec
-from graspgrid.transforms import poses_to_matrices
 from tests.ray_helpers import ControllerProcess, submit_and_finish
 
 pytestmark = pytest.mark.cluster

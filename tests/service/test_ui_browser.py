@@ -135,7 +135,7 @@ def test_dashboard_end_to_end(controller, page, tmp_path):
     # The first click uploads and shows the job's size (POST /v1/plans); nothing is submitted yet.
     page.click("#submit-form button[type=submit]")
     page.wait_for_selector("#plan-size:has-text('poses'), #submit-status.alert", timeout=30_000)
-    from graspgrid.grid import GridPlan, GridSpec
+    from graspgrid.geometry.grid import GridPlan, GridSpec
 
     expected = GridPlan.build(trimesh.creation.box(extents=(0.05, 0.05, 0.10)).bounds, GridSpec(step=0.02, so3_level=0, chunk_size=2048))
     assert f"{expected.total:,} poses in {expected.num_chunks:,} chunks" in page.inner_text("#plan-size"), page.inner_text("#submit-status")

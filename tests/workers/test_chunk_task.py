@@ -9,11 +9,11 @@ import pyarrow.parquet as pq
 import pytest
 import ray
 
-from graspgrid.catalog import resolve_object
 from graspgrid.errors import ChunkFileError, DeterministicError
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.io.results_store import ResultsStore
 from graspgrid.job_spec import GridJobSpec
-from graspgrid.results_store import ResultsStore
+from graspgrid.objects.catalog import resolve_object
 from scheduler.jobs import register_object
 from scheduler.ledger import Ledger
 from tests.ray_helpers import TINY

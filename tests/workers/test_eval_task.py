@@ -8,7 +8,7 @@ import json
 import pyarrow.parquet as pq
 import pytest
 
-from graspgrid.metrics import OMEGA_GRASPGRID_V1, OMEGA_PAPER
+from graspgrid.scoring.metrics import OMEGA_GRASPGRID_V1, OMEGA_PAPER
 from workers.eval_task import missed_table_bytes
 
 MISSED = [{"index": 7, "distance": 0.25, "position": [0.01, 0.02, 0.03], "quat": [1.0, 0.0, 0.0, 0.0]}]

@@ -5,14 +5,14 @@ import pytest
 
 @pytest.fixture(scope="module")
 def box():
-    from graspgrid.catalog import resolve_object
+    from graspgrid.objects.catalog import resolve_object
 
     return resolve_object("builtin:box")
 
 
 @pytest.fixture(scope="module")
 def panda():
-    from graspgrid.gripper import franka_panda
+    from graspgrid.grippers.description import franka_panda
 
     return franka_panda()
 

@@ -7,8 +7,8 @@ import pytest
 from scipy import stats
 
 from graspgrid.errors import SpecError
+from graspgrid.geometry.transforms import quat_to_matrix
 from graspgrid.samplers import make_sampler
-from graspgrid.transforms import quat_to_matrix
 
 from .conftest import box_distance_to_surface
 
@@ -40,7 +40,7 @@ def test_contacts_on_surface_and_axis_in_cone(box, panda, alpha):
 def test_farthest_intersection_is_taken(panda):
     import trimesh
 
-    from graspgrid.objects import load_object
+    from graspgrid.objects.mesh import load_object
 
     # two separated slabs: a ray through both must take the far wall of the second slab
     a = trimesh.creation.box(extents=(0.01, 0.05, 0.05))

@@ -7,9 +7,9 @@ import pytest
 from scipy import stats
 
 from graspgrid.errors import SpecError
+from graspgrid.geometry.transforms import quat_to_matrix
 from graspgrid.samplers import make_sampler
 from graspgrid.samplers.base import orthonormal_perp
-from graspgrid.transforms import quat_to_matrix
 
 from .conftest import box_distance_to_surface
 

@@ -6,8 +6,8 @@ import numpy as np
 
 from graspgrid.filtering.exact import FeasibilityFilter
 from graspgrid.filtering.prefilter import DELTA, CertifiedFilter, inscribed_balls
+from graspgrid.geometry.transforms import quat_to_matrix
 from graspgrid.samplers import CONFIGURATIONS, make_sampler
-from graspgrid.transforms import quat_to_matrix
 
 
 def test_inscribed_balls_lie_in_the_shrunk_box(panda):

@@ -1,4 +1,4 @@
-"""sampler_params / make_sampler: parameter names checked first, then values parsed (graspgrid.params grammar)."""
+"""sampler_params / make_sampler: parameter names checked first, then values parsed (graspgrid.samplers.params grammar)."""
 
 from __future__ import annotations
 

@@ -8,9 +8,9 @@ from scipy import stats
 
 from graspgrid.errors import SpecError
 from graspgrid.filtering.exact import Outcome
+from graspgrid.geometry.transforms import quat_to_matrix
 from graspgrid.samplers import CONFIGURATIONS, draw_feasible, make_sampler
 from graspgrid.samplers.base import quat_from_uniform
-from graspgrid.transforms import quat_to_matrix
 
 
 def test_random_rotations_are_uniform():

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from graspgrid.catalog import resolve_object
-from graspgrid.objects import load_object
+from graspgrid.objects.catalog import resolve_object
+from graspgrid.objects.mesh import load_object
 
 TCP_Z = 0.1034  # pad centre on the approach axis [m]
 FINGERTIP_Z = 0.1122

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome
-from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.geometry.transforms import poses_to_matrices
 from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model
 from graspgrid.simulation.episode import EpisodeRunner
 from graspgrid.simulation.rollout import trajectory_labels
-from graspgrid.transforms import poses_to_matrices
 
 from .conftest import BOX_ACROSS_5CM, TCP_Z, hand_pose
 

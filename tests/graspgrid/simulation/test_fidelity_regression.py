@@ -17,8 +17,8 @@ AGREEMENT_FLOOR = 0.77
 @pytest.mark.slow
 @pytest.mark.skipif(not SHARED_H5.is_file(), reason=f"the ACRONYM example is not at {SHARED_H5}")
 def test_agreement_with_flex_on_200_calibration_grasps(sim_cache):
-    from graspgrid.acronym import acronym_mesh_path, read_acronym
-    from graspgrid.catalog import resolve_object
+    from graspgrid.io.acronym import acronym_mesh_path, read_acronym
+    from graspgrid.objects.catalog import resolve_object
 
     rec = read_acronym(SHARED_H5)
     sel = np.sort(np.random.default_rng(0).permutation(len(rec))[:200])  # bench/fidelity.py's --n 200 subset

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from graspgrid.catalog import builtin_box
-from graspgrid.objects import load_object
+from graspgrid.geometry.transforms import quat_to_matrix
+from graspgrid.objects.catalog import builtin_box
+from graspgrid.objects.mesh import load_object
 from graspgrid.simulation import GraspSimulator, SimulationSpec
-from graspgrid.transforms import quat_to_matrix
 
 from .conftest import BOX_ACROSS_5CM, TCP_Z, hand_pose, rot_y
 
@@ -79,8 +79,8 @@ def test_box_labels_do_not_depend_on_the_mesh_frame(M, sim_cache):
 @pytest.mark.skipif(not SHARED_H5.is_file(), reason=f"the ACRONYM example is not at {SHARED_H5}")
 def test_calibration_object_far_from_its_origin(sim_cache):
     """The ACRONYM table's mesh lies 2.7 m from its origin: no grasp is unstable and moving it to the origin changes nothing."""
-    from graspgrid.acronym import acronym_mesh_path, read_acronym
-    from graspgrid.catalog import resolve_object
+    from graspgrid.io.acronym import acronym_mesh_path, read_acronym
+    from graspgrid.objects.catalog import resolve_object
 
     rec = read_acronym(SHARED_H5)
     obj = resolve_object(str(acronym_mesh_path(rec)), scale=rec.scale)

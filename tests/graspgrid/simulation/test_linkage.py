@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.gripper import LinkageSimulationUnsupported, get_gripper
 from graspgrid.grippers import gripper_from_text
+from graspgrid.grippers.description import LinkageSimulationUnsupported, get_gripper
 from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model
 from graspgrid.simulation.model import SENSOR_LAYOUT, STATE_SPEC
 

@@ -1,10 +1,10 @@
 import mujoco
 import numpy as np
 
-from graspgrid.gripper import franka_panda
+from graspgrid.geometry.transforms import matrix_to_quat
+from graspgrid.grippers.description import franka_panda
 from graspgrid.simulation.model import SENSOR_LAYOUT, STATE_SPEC, build_model
 from graspgrid.simulation.spec import SimulationSpec
-from graspgrid.transforms import matrix_to_quat
 
 from .conftest import BOX_ACROSS_5CM, TCP_Z, hand_pose
 

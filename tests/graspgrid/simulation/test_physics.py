@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome
-from graspgrid.gripper import get_gripper
+from graspgrid.grippers.description import get_gripper
 from graspgrid.simulation.rollout import GraspSimulator
 from graspgrid.simulation.spec import SimulationSpec
 

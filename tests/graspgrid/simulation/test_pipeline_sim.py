@@ -3,8 +3,8 @@
 import pyarrow.parquet as pq
 import pytest
 
-from graspgrid.chunkio import SIM_COLUMNS, read_chunk
-from graspgrid.grid import GridSpec
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.io.chunkio import SIM_COLUMNS, read_chunk
 from graspgrid.pipeline import ChunkProcessor, file_sha256, simulate_chunk_file
 from graspgrid.simulation.rollout import GraspSimulator
 from graspgrid.simulation.spec import SimulationSpec

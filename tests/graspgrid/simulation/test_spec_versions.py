@@ -4,8 +4,8 @@ names the gripper's geometry (its content hash), so two grippers of one name nev
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.gripper import franka_panda_boxes
 from graspgrid.grippers import register_gripper
+from graspgrid.grippers.description import franka_panda_boxes
 from graspgrid.simulation.spec import SIM_SPEC_VERSION, V2_FIELDS, SimulationSpec, sim_spec_hash
 
 # The default spec of version 1 exactly as results stored it (ChunkMeta.simulation_spec).

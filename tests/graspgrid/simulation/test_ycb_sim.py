@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome
-from graspgrid.grid import GridPlan, GridSpec
+from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.geometry.transforms import poses_to_matrices
 from graspgrid.simulation import GraspSimulator, SimulationSpec
-from graspgrid.transforms import poses_to_matrices
 
 pytestmark = [pytest.mark.slow, pytest.mark.ycb]
 

@@ -22,14 +22,14 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from .errors import (
+from graspgrid.errors import (
     AbsurdSizeError,
     DegenerateMeshError,
     EmptyMeshError,
     NonClosedMeshError,
     UnreadableMeshError,
 )
-from .mesh_limits import check_gltf
+from graspgrid.objects.limits import check_gltf
 
 SUPPORTED_FORMATS = ("obj", "stl", "ply", "glb", "gltf", "off")
 MAX_EXTENT_M = 1.0  # larger than this without an explicit scale: probably millimetres
@@ -127,7 +127,7 @@ def load_object(
     Raises
     ------
     UnreadableMeshError, EmptyMeshError, DegenerateMeshError, NonClosedMeshError, AbsurdSizeError;
-    MeshError for a GLB/glTF whose scene graph expands past :mod:`graspgrid.mesh_limits`' limits
+    MeshError for a GLB/glTF whose scene graph expands past :mod:`graspgrid.objects.limits`' limits
     """
     data, file_type, default_name = _read_source(source, file_type)
     if not density > 0 or not np.isfinite(density):

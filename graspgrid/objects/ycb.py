@@ -4,7 +4,7 @@ The YCB Object and Model Set (Calli et al., CC BY 4.0) publishes per-object arch
 ``<name>_google_16k.tgz`` holding ``<name>/google_16k/textured.obj``: the 16k-face
 meshes (metres) from which the YCB-Video models of the paper derive. They are
 fetched into ``~/.cache/graspgrid/ycb`` (or ``--dest``), where ``ycb:<name>``
-object references find them (:mod:`graspgrid.catalog`).
+object references find them (:mod:`graspgrid.objects.catalog`).
 
 The base URL can be overridden with ``$GRASPGRID_YCB_BASE_URL`` (a mirror, or a
 local directory served over HTTP). Archives are extracted with tarfile's ``data``
@@ -22,8 +22,8 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
-from .catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
-from .errors import RetryableError, UnreadableMeshError
+from graspgrid.errors import RetryableError, UnreadableMeshError
+from graspgrid.objects.catalog import CACHE_YCB, YCB_VIDEO_OBJECTS
 
 DEFAULT_BASE_URL = "http://ycb-benchmarks.s3-website-us-east-1.amazonaws.com/data/google"
 MAX_ARCHIVE_BYTES = 200 * 1024 * 1024

@@ -17,7 +17,7 @@ from typing import BinaryIO
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .errors import StoreUnavailableError
+from graspgrid.errors import StoreUnavailableError
 
 
 def temp_path_for(path: Path) -> Path:

@@ -5,7 +5,7 @@ store such as ``s3://bucket/prefix`` (query parameters as ``pyarrow.fs.FileSyste
 takes them, e.g. ``s3://bucket/prefix?endpoint_override=127.0.0.1:9000&scheme=http&region=us-east-1``;
 credentials from the usual AWS environment variables, or ``s3://KEY:SECRET@bucket``).
 
-Layout under the root (this module's part; the job layout is :mod:`graspgrid.results_store`'s)::
+Layout under the root (this module's part; the job layout is :mod:`graspgrid.io.results_store`'s)::
 
     objects/<object id>.ply      processed object geometry (binary PLY, float64 vertices, metres)
     grippers/<gripper id>.json   uploaded grippers' normalized descriptions (graspgrid.grippers.stored)
@@ -32,8 +32,8 @@ from urllib.parse import urlsplit, urlunsplit
 import pyarrow as pa
 import pyarrow.fs as pafs
 
-from .atomicfile import fsync_dir
-from .errors import ChunkFileError, StoreUnavailableError
+from graspgrid.errors import ChunkFileError, StoreUnavailableError
+from graspgrid.io.atomicfile import fsync_dir
 
 WRITE_POINTS = ("before_write", "mid_write", "before_rename", "after_rename")
 _ID_RE = re.compile(r"^[A-Za-z0-9]{1,64}$")
@@ -72,7 +72,7 @@ class ObjectStore:
         self.is_local = isinstance(self.fs, pafs.LocalFileSystem)
         if self.is_local:
             os.makedirs(self.root, exist_ok=True)
-        from .grippers import add_gripper_store
+        from graspgrid.grippers import add_gripper_store
 
         add_gripper_store(self)
 
@@ -114,7 +114,7 @@ class ObjectStore:
     def put_gripper(self, desc) -> tuple[str, bool]:
         """Store a GripperDescription's normalized form under its content hash; (id, created). Idempotent:
         a gripper already stored is not written again."""
-        from .grippers.stored import description_to_stored
+        from graspgrid.grippers.stored import description_to_stored
 
         gid = desc.content_hash()
         p = self._gripper_path(gid)
@@ -127,7 +127,7 @@ class ObjectStore:
         """The stored GripperDescription ``gripper_id``, or None if this store has none by that id.
 
         ChunkFileError if the stored copy does not rebuild as that id."""
-        from .grippers.stored import description_from_stored
+        from graspgrid.grippers.stored import description_from_stored
 
         try:
             data = self._read(self._gripper_path(gripper_id))
@@ -208,7 +208,7 @@ def load_stored_object(store: ObjectStore, object_id: str):
     A copy that reloads with another content hash is not that object (ChunkFileError):
     workers refuse to compute on it.
     """
-    from .objects import load_object
+    from graspgrid.objects.mesh import load_object
 
     obj = load_object(store.get_object(object_id), file_type="ply", name=object_id)
     if obj.object_id != object_id:

@@ -50,7 +50,7 @@ With d(g) = min_{x∈X} ρ(x, g) the exact nearest-sample distance of g ∈ R:
   1e-12 relative count as inside, see :func:`within`).
 * ``cov2(X, R)`` = exp(−max_{g∈R} d(g)) — dispersion-based; one outlier of R decides it.
 * ``cov3(X, R)`` = exp(−(1/|R|) Σ_{g∈R} d(g)) — from the mean shortest distance.
-* Robust versions cov_i^{ε,γ}(X, R) = cov_i(X, robust_{ε,γ}(R)) (:mod:`graspgrid.robustness`).
+* Robust versions cov_i^{ε,γ}(X, R) = cov_i(X, robust_{ε,γ}(R)) (:mod:`graspgrid.scoring.robustness`).
 * Empty sets: empty R gives NaN for every coverage (``null`` in JSON output); empty X
   and non-empty R gives d = ∞, so cov1 = cov2 = cov3 = 0.
 * ``precision``: share of samples that succeeded (their simulation labels); without
@@ -76,7 +76,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .errors import SpecError
+from graspgrid.errors import SpecError
 
 OMEGA_PAPER = (math.pi / 360.0) / 1e-3  # 8.72665 rad/m: 1 mm of translation == a pure rotation by 1 degree
 OMEGA_GRASPGRID_V1 = (math.pi / 180.0) / 1e-3  # 17.4533 rad/m: 1 mm == 1 degree of arccos|<q,q'>| (2 deg of rotation)
@@ -527,7 +527,7 @@ def coverage_report(
     simulation labels, if any. One exact, uncapped nearest-sample query per reference
     grasp serves cov1, cov2 and cov3; ``max_nearest_distance`` / ``mean_nearest_distance``
     are its max and mean [rad] (None for an empty R or no samples). NaN (empty R) stays
-    NaN here; :func:`graspgrid.evaluation.json_safe` makes it null.
+    NaN here; :func:`graspgrid.scoring.evaluation.json_safe` makes it null.
     """
     omega = omega_value(omega)
     eps = [float(e) for e in np.atleast_1d(eps)]

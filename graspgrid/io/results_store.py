@@ -1,8 +1,8 @@
-"""The results store: the job layout on top of :class:`graspgrid.store.ObjectStore`.
+"""The results store: the job layout on top of :class:`graspgrid.io.object_store.ObjectStore`.
 
 Layout under the root::
 
-    objects/<object id>.ply                        processed object geometry (graspgrid.store)
+    objects/<object id>.ply                        processed object geometry (graspgrid.io.object_store)
     jobs/<job id>/dataset/object_id=<id>/grid_hash=<hash>/chunk-<k, 8 digits>.parquet
     jobs/<job id>/attempts/chunk-<k>/<uuid>         one empty marker per execution attempt
     jobs/<job id>/manifest.json                    chunks, rows, sha256 of every committed chunk
@@ -10,11 +10,11 @@ Layout under the root::
 
 ``jobs/<job id>/dataset`` is one Hive-partitioned Parquet dataset (partition columns
 ``object_id`` and ``grid_hash``) that ``pyarrow.dataset``, DuckDB and pandas read as is.
-The chunk file format is :mod:`graspgrid.chunkio`'s.
+The chunk file format is :mod:`graspgrid.io.chunkio`'s.
 
 Delivery is *at least once*: a chunk may run twice (a worker dies after writing, a
 controller dies before recording it). Its file path is a function of (job, object, grid,
-chunk), and every write replaces the whole file atomically (see graspgrid.store), so a
+chunk), and every write replaces the whole file atomically (see graspgrid.io.object_store), so a
 rerun replaces the file rather than adding rows. Hidden temporaries left by a crash are
 ignored by dataset readers (names starting with ``.``) and removed by
 :meth:`ResultsStore.sweep_temporaries`.
@@ -40,9 +40,9 @@ import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
-from .chunkio import ChunkMeta, chunk_relpath
-from .errors import ChunkFileError, StoreUnavailableError
-from .store import WRITE_POINTS, ObjectStore, check_id, redact_uri
+from graspgrid.errors import ChunkFileError, StoreUnavailableError
+from graspgrid.io.chunkio import ChunkMeta, chunk_relpath
+from graspgrid.io.object_store import WRITE_POINTS, ObjectStore, check_id, redact_uri
 
 __all__ = ["FAULT_EXIT_CODE", "FAULT_POINTS", "ResultsStore", "StoredChunk", "redact_uri"]
 

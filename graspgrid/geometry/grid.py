@@ -41,10 +41,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ChunkRangeError, SpecError
-from .gripper import DEFAULT_GRIPPER, GripperDescription, get_gripper
-from .so3 import CONVENTIONS, LEGACY, MAX_LEVEL, YERSHOVA, so3_grid, so3_grid_size
-from .transforms import quat_to_matrix
+from graspgrid.errors import ChunkRangeError, SpecError
+from graspgrid.geometry.so3 import CONVENTIONS, LEGACY, MAX_LEVEL, YERSHOVA, so3_grid, so3_grid_size
+from graspgrid.geometry.transforms import quat_to_matrix
+from graspgrid.grippers.description import DEFAULT_GRIPPER, GripperDescription, get_gripper
 
 GRID_SCHEMA_VERSION = 1
 BOUND_MARGIN = 1e-6  # m, added on each side of the analytic bound
@@ -66,7 +66,7 @@ class GridSpec:
     chunk_size : grasp ids per chunk.
     gripper : the gripper description the bound and filters use: a built-in name, an uploaded
         gripper's id (its content hash; the stored dict then adds ``gripper_name``) or a file.
-    so3_convention : component order of the Hopf grid (:mod:`graspgrid.so3`): "yershova"
+    so3_convention : component order of the Hopf grid (:mod:`graspgrid.geometry.so3`): "yershova"
         (default, the paper's rotations) or "legacy" (specs stored without the field; their
         hashes are unchanged, so older results stay readable under their own hash).
     """

@@ -33,8 +33,8 @@ import math
 
 import numpy as np
 
-from .errors import SpecError
-from .transforms import canonical_quat
+from graspgrid.errors import SpecError
+from graspgrid.geometry.transforms import canonical_quat
 
 YERSHOVA = "yershova"  # the reference implementation's (x, y, z, w) reading: the paper's grids
 LEGACY = "legacy"  # the Hopf tuple read as (w, x, y, z)

@@ -59,9 +59,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from .atomicfile import fsync_dir, temp_path_for
-from .errors import SpecError, StoreUnavailableError
-from .transforms import poses_to_matrices
+from graspgrid.errors import SpecError, StoreUnavailableError
+from graspgrid.geometry.transforms import poses_to_matrices
+from graspgrid.io.atomicfile import fsync_dir, temp_path_for
 
 FORMATS = {"acronym": ".h5", "graspgen": ".json", "npz": ".npz"}
 MEDIA_TYPES = {"acronym": "application/x-hdf5", "graspgen": "application/json", "npz": "application/zip"}
@@ -137,8 +137,8 @@ class ExportObject:
 
     @classmethod
     def from_object(cls, obj, simulation_spec: dict | None, file: str | None = None) -> ExportObject:
-        """From a :class:`~graspgrid.objects.GraspObject` and the job's spec dict (None: the default spec's physics)."""
-        from .simulation.spec import SimulationSpec
+        """From a :class:`~graspgrid.objects.mesh.GraspObject` and the job's spec dict (None: the default spec's physics)."""
+        from graspgrid.simulation.spec import SimulationSpec
 
         spec = SimulationSpec.from_dict(simulation_spec) if simulation_spec is not None else SimulationSpec()
         mp = obj.mass_properties
@@ -217,8 +217,8 @@ def export_grasps(
     format or selection, ExportExistsError if ``out`` exists and not ``overwrite``, StoreUnavailableError on I/O
     errors.
     """
-    from .grid import GridSpec
-    from .simulation.spec import build_sim_spec, sim_spec_hash
+    from graspgrid.geometry.grid import GridSpec
+    from graspgrid.simulation.spec import build_sim_spec, sim_spec_hash
 
     if fmt not in FORMATS:
         raise SpecError(f"unknown export format {fmt!r}: one of {', '.join(FORMATS)}")

@@ -24,7 +24,7 @@ import struct
 from dataclasses import dataclass
 from typing import Any
 
-from .errors import MeshError, UnreadableMeshError
+from graspgrid.errors import MeshError, UnreadableMeshError
 
 GLB_MAGIC = b"glTF"
 GLB_VERSION = 2

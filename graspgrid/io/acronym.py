@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SpecError
+from graspgrid.errors import SpecError
 
 FLEX_FIELDS = (
     "object_in_gripper",

@@ -23,7 +23,7 @@ import re
 from collections.abc import Callable
 from typing import SupportsFloat, cast
 
-from .errors import SpecError
+from graspgrid.errors import SpecError
 
 MAX_TEXT = 64  # characters of one value after stripping surrounding whitespace
 MAX_DEPTH = 16  # nested unary/binary operations, and nested parentheses

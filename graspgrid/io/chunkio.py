@@ -11,7 +11,7 @@ Schema (:data:`CHUNK_SCHEMA`; units and frames in each field's metadata):
 ==========================================  =========  ===========================================
 column                                      type       meaning
 ==========================================  =========  ===========================================
-grasp_id                                    int64      id in the object's grid (see graspgrid.grid)
+grasp_id                                    int64      id in the object's grid (see graspgrid.geometry.grid)
 orientation_index                           int32      index into the SO(3) Hopf grid
 position_x, position_y, position_z          float64    hand origin in the object frame [m]
 quat_w, quat_x, quat_y, quat_z              float64    hand orientation in the object frame
@@ -54,10 +54,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .atomicfile import write_parquet_atomic
-from .errors import ChunkFileError
-from .filtering.exact import OUTCOME_NAMES, Outcome, outcome_counts
-from .grid import Chunk, GridSpec
+from graspgrid.errors import ChunkFileError
+from graspgrid.filtering.exact import OUTCOME_NAMES, Outcome, outcome_counts
+from graspgrid.geometry.grid import Chunk, GridSpec
+from graspgrid.io.atomicfile import write_parquet_atomic
 
 CHUNK_SCHEMA_VERSION = 2
 READABLE_SCHEMA_VERSIONS = (1, 2)

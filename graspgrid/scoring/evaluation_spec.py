@@ -6,7 +6,7 @@ budget ``n`` of feasible samples drawn in chunks of ``chunk_samples`` (chunk k f
 random stream ``SeedSequence([seed, k])``), the cov1 radii ``eps``, the robust set
 ``robust = {eps, gamma}``, how many missed grasps and curve checkpoints, whether the
 samples are simulated, the gripper, and ρ's weight ``omega`` [rad/m]. Its :meth:`~EvaluationSpec.content_hash` names
-the evaluation: the in-process :func:`graspgrid.evaluation.evaluate_sampler` and the
+the evaluation: the in-process :func:`graspgrid.scoring.evaluation.evaluate_sampler` and the
 distributed job compute the same curves from the same spec and reference.
 
 An :class:`EvaluationJobSpec` binds a spec to a finished reference grid job; it is what
@@ -14,19 +14,19 @@ the job ledger stores for an evaluation job (:data:`EVAL_JOB_VERSION`; a stored 
 without a version is the flat form of version 1, read by
 :meth:`EvaluationJobSpec.from_dict` too).
 
-ε and robust ε are ρ distances in rad, under the spec's ω (:mod:`graspgrid.metrics`).
+ε and robust ε are ρ distances in rad, under the spec's ω (:mod:`graspgrid.scoring.metrics`).
 A spec without ``eps`` (None) takes its radii from the reference it is bound to:
 :meth:`EvaluationSpec.with_reference_eps` resolves them to 1× and 2× the reference's
-resolution (:func:`graspgrid.evaluation.default_eps`), so a stored job spec always names
+resolution (:func:`graspgrid.scoring.evaluation.default_eps`), so a stored job spec always names
 its radii. Two display fields are stored but not hashed: ``eps_source`` (how the radii
 were chosen) and ``param_labels`` (the parameters as the user wrote them, e.g. 'pi/6').
 
 Stored forms (:data:`EVAL_SPEC_VERSION`): version 2 carries ``omega``; version 1 has no
-such field and means ω = :data:`~graspgrid.metrics.OMEGA_GRASPGRID_V1` (π/180 rad per
+such field and means ω = :data:`~graspgrid.scoring.metrics.OMEGA_GRASPGRID_V1` (π/180 rad per
 mm), the weight every evaluation had before ω became a field. A spec with that ω is
 written in the version-1 form, so stored evaluations read back as the same spec with the
 content hash they always had; any other ω (the default is the paper's literal reading,
-:data:`~graspgrid.metrics.OMEGA_PAPER`) is written as version 2.
+:data:`~graspgrid.scoring.metrics.OMEGA_PAPER`) is written as version 2.
 """
 
 from __future__ import annotations
@@ -39,11 +39,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from typing import cast
 
-from .errors import ChunkRangeError, SpecError
-from .grid import GridSpec
-from .gripper import DEFAULT_GRIPPER, GripperDescription, get_gripper
-from .metrics import OMEGA, OMEGA_GRASPGRID_V1, omega_value, to_mm_deg
-from .simulation.spec import SimulationSpec, build_sim_spec
+from graspgrid.errors import ChunkRangeError, SpecError
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.grippers.description import DEFAULT_GRIPPER, GripperDescription, get_gripper
+from graspgrid.scoring.metrics import OMEGA, OMEGA_GRASPGRID_V1, omega_value, to_mm_deg
+from graspgrid.simulation.spec import SimulationSpec, build_sim_spec
 
 EVAL_SPEC_VERSION = 2  # version 1: no omega field, omega = OMEGA_GRASPGRID_V1
 EVAL_JOB_VERSION = 2  # version 1: the flat job spec (sampler, params, ... next to object_id, grid)
@@ -78,7 +78,7 @@ def reference_resolution(step: float, so3_level: int, omega: float = OMEGA) -> f
     step of level L away (the arccos term is half the rotation angle). A cov1 radius
     below it asks whether samples land near the lattice points rather than in the cells.
     """
-    from .so3 import nominal_resolution
+    from graspgrid.geometry.so3 import nominal_resolution
 
     return float(omega) * float(step) + nominal_resolution(int(so3_level)) / 2.0
 
@@ -147,9 +147,9 @@ class EvaluationSpec:
     missed_k : how many reference grasps farthest from the samples to list.
     checkpoints : how many log-spaced sample counts the curves are evaluated at.
     simulate : label the samples in MuJoCo; None = as the reference (simulate when it was).
-    gripper : name of the gripper description (:func:`graspgrid.gripper.get_gripper`).
+    gripper : name of the gripper description (:func:`graspgrid.grippers.description.get_gripper`).
     omega : ρ's weight ω [rad/m] (or a reading's name, ``paper`` / ``graspgrid-v1``,
-        :func:`graspgrid.metrics.omega_value`); default the paper's literal reading.
+        :func:`graspgrid.scoring.metrics.omega_value`); default the paper's literal reading.
     eps_source : how ``eps`` was chosen, when derived (display only, not hashed).
     param_labels : the text parameter values as given ('pi/6'), kept for titles and
         legends while ``params`` holds the floats (display only, not hashed).
@@ -171,7 +171,7 @@ class EvaluationSpec:
     param_labels: Mapping = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
-        from .samplers import sampler_params
+        from graspgrid.samplers import sampler_params
 
         if not isinstance(self.sampler, str):
             raise SpecError(f"sampler must be a name, got {self.sampler!r}")
@@ -221,7 +221,7 @@ class EvaluationSpec:
         return get_gripper(self.gripper)
 
     def with_reference_eps(self, grid: GridSpec) -> EvaluationSpec:
-        """The spec with explicit radii: unchanged if it names ``eps``, else :func:`~graspgrid.evaluation.default_eps` of ``grid``."""
+        """The spec with explicit radii: unchanged if it names ``eps``, else :func:`~graspgrid.scoring.evaluation.default_eps` of ``grid``."""
         if self.eps is not None:
             return self
         eps, source = default_eps(grid.step, grid.so3_level, self.omega)
@@ -232,7 +232,7 @@ class EvaluationSpec:
 
         Builds the sampler once; SpecError for a value out of its range (e.g. alpha > pi/2).
         """
-        from .samplers import make_sampler
+        from graspgrid.samplers import make_sampler
 
         sampler = make_sampler(self.sampler, obj, self.gripper_description(), seed=0, params=self.params)
         return replace(self, params=sampler.params)
@@ -411,7 +411,7 @@ def _identity(d: dict) -> dict:
 
 def _param_labels(sampler: str, given: Mapping, raw: Mapping, parsed: Mapping) -> dict[str, str]:
     """Text labels of the parameters: those given as text now, plus earlier ones whose value still parses the same."""
-    from .samplers import sampler_params
+    from graspgrid.samplers import sampler_params
 
     if not isinstance(given, Mapping):
         raise SpecError(f"param_labels must be an object of texts, got {given!r}")

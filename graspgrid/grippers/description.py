@@ -47,7 +47,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .errors import SpecError
+from graspgrid.errors import SpecError
 
 DEFAULT_GRIPPER = "franka_panda"  # the gripper a spec names when it names none (the paper's)
 
@@ -413,7 +413,7 @@ def franka_panda_boxes() -> GripperDescription:
 
 
 def _builtin_file(name: str) -> GripperDescription:
-    from .grippers import load_builtin_file
+    from graspgrid.grippers import load_builtin_file
 
     return load_builtin_file(name)
 
@@ -447,6 +447,6 @@ class LinkageSimulationUnsupported(SpecError):
 
 def get_gripper(name: str) -> GripperDescription:
     """A gripper by built-in name, gripper file path, or registered content-hash id (SpecError if none)."""
-    from .grippers import resolve_gripper
+    from graspgrid.grippers import resolve_gripper
 
     return resolve_gripper(name)

@@ -5,7 +5,7 @@ that the arm can execute with the object resting on a table. Here, for one finis
 simulated grid job and a :class:`SelectionSpec`:
 
 1. **Robust set**: robust_{ε,γ}(R) of the job's successful grasps R
-   (:func:`graspgrid.robustness.robust_reference`, under ρ's weight ω).
+   (:func:`graspgrid.scoring.robustness.robust_reference`, under ρ's weight ω).
 2. **Spread**: ``n`` of them by farthest-point sampling under ρ
    (:func:`farthest_point_sampling`): start at the most robust grasp (ties: the lowest
    row), then repeatedly add the grasp farthest (exact ρ, largest minimum distance to the
@@ -34,10 +34,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pyarrow as pa
 
-from .chunkio import ChunkMeta, read_chunk
-from .errors import SpecError
-from .metrics import OMEGA, omega_value, rho
-from .reference import ReferenceSet, reference_from_chunks
+from graspgrid.errors import SpecError
+from graspgrid.io.chunkio import ChunkMeta, read_chunk
+from graspgrid.scoring.metrics import OMEGA, omega_value, rho
+from graspgrid.scoring.reference import ReferenceSet, reference_from_chunks
 
 SUPPORT_MODES = ("stable-pose", "none")
 MAX_SELECT = 100_000  # farthest-point sampling is O(n · |robust set|)
@@ -213,7 +213,7 @@ class Selection:
 
 def select_grasps(grasps: JobGrasps, mesh, gripper, spec: SelectionSpec) -> Selection:
     """Steps 1-4 of the module docstring on a job's successful grasps; ``mesh`` a trimesh of the object."""
-    from .robustness import robust_reference
+    from graspgrid.scoring.robustness import robust_reference
 
     ref = grasps.reference
     pos, quat, members, rob = robust_reference(
@@ -229,7 +229,7 @@ def select_grasps(grasps: JobGrasps, mesh, gripper, spec: SelectionSpec) -> Sele
     rest = prob = None
     collides = np.zeros(len(spread), bool)
     if spec.support == "stable-pose":
-        from .transforms import poses_to_matrices
+        from graspgrid.geometry.transforms import poses_to_matrices
 
         rest, prob = stable_pose(mesh)
         collides = plane_collisions(poses_to_matrices(pos[spread], quat[spread]), rest, gripper)
@@ -265,7 +265,7 @@ POSES_FILE, ACRONYM_FILE, PLOT_FILE = "selection.parquet", "selection.h5", "sele
 
 def selection_table(sel: Selection, grasps: JobGrasps) -> pa.Table:
     """The chosen rows in the chunk schema (pose columns, labels) plus ``rank``, ``robustness`` and
-    ``rho_to_nearest_chosen`` [rad] (NaN for a single grasp); the spec in the ``graspgrid.selection`` metadata."""
+    ``rho_to_nearest_chosen`` [rad] (NaN for a single grasp); the spec in the ``graspgrid.scoring.selection`` metadata."""
     import json
 
     t = grasps.rows.take(pa.array(sel.chosen))
@@ -274,7 +274,7 @@ def selection_table(sel: Selection, grasps: JobGrasps) -> pa.Table:
     t = t.append_column("robustness", pa.array(sel.robustness, pa.float64()))
     t = t.append_column("rho_to_nearest_chosen", pa.array(near, pa.float64()))
     meta = {
-        b"graspgrid.selection": json.dumps(sel.summary(), sort_keys=True).encode(),
+        b"graspgrid.scoring.selection": json.dumps(sel.summary(), sort_keys=True).encode(),
         b"graspgrid.units": b'"m; quaternions w,x,y,z; ACRONYM hand frame in the object frame; rho [rad]"',
     }
     return t.replace_schema_metadata(meta)
@@ -283,13 +283,13 @@ def selection_table(sel: Selection, grasps: JobGrasps) -> pa.Table:
 def write_selection(
     out_dir, sel: Selection, grasps: JobGrasps, obj, gripper, *, simulation_spec: dict, grid_spec: dict, job_id: str
 ) -> dict:
-    """Write the selection into ``out_dir``: Parquet poses, ACRONYM h5 (:mod:`graspgrid.export`), PNG; -> paths."""
+    """Write the selection into ``out_dir``: Parquet poses, ACRONYM h5 (:mod:`graspgrid.io.export`), PNG; -> paths."""
     from pathlib import Path
 
     import pyarrow.fs as pafs
     import pyarrow.parquet as pq
 
-    from .export import ExportObject, chunk_dataset, export_grasps
+    from graspgrid.io.export import ExportObject, chunk_dataset, export_grasps
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -329,7 +329,7 @@ def plot_selection(path, mesh, sel: Selection, gripper) -> None:
     import matplotlib.pyplot as plt
     from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection  # type: ignore[import-untyped]
 
-    from .transforms import poses_to_matrices
+    from graspgrid.geometry.transforms import poses_to_matrices
 
     rest = np.eye(4) if sel.rest is None else sel.rest
     v = np.asarray(mesh.vertices) @ rest[:3, :3].T + rest[:3, 3]

@@ -14,7 +14,7 @@ Labels (:data:`LABELS`): ``success`` (simulated, the object stayed in the grippe
 pose with no simulation), ``missed`` (a reference grasp an evaluation's samples did not cover).
 
 Markers: the gripper drawn as line segments in the ACRONYM hand frame (origin at the hand base,
-approach +z, fingers along ±x), from :func:`graspgrid.gripper.franka_panda`: a stem from the
+approach +z, fingers along ±x), from :func:`graspgrid.grippers.description.franka_panda`: a stem from the
 origin to the finger bases, a bar across, the two open fingers to their tips, and a tick at
 each pad's centre (the TCP, z = 0.1034 m).
 """
@@ -27,7 +27,7 @@ import json
 import numpy as np
 import pyarrow as pa
 
-from .gripper import franka_panda
+from graspgrid.grippers.description import franka_panda
 
 LABELS = ("success", "failure", "unstable", "unsimulated", "missed")
 LABEL_CODE = {name: i for i, name in enumerate(LABELS)}
@@ -206,7 +206,7 @@ def glb_scene(mesh: dict, grasps: dict, *, thickness: float = 0.002) -> bytes:
     """A binary glTF scene: geometry ``object`` plus one geometry ``marker_<i>`` per shown grasp (thin boxes)."""
     import trimesh
 
-    from .transforms import poses_to_matrices
+    from graspgrid.geometry.transforms import poses_to_matrices
 
     scene = trimesh.Scene()
     f = np.reshape(mesh["faces"], (-1, 3))

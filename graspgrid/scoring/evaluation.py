@@ -15,15 +15,15 @@ Two pure steps, so the same code runs in one process and as a distributed job
    checkpoint (chunk totals, interpolated linearly inside a chunk; the paper names
    per-unit-of-computation as the fairer comparison and did not plot it), simulated
    precision, grid precision (share of samples whose grid cell is a successful grid
-   grasp), robust coverage (cov1 against robust_{ε,γ}(R), :mod:`graspgrid.robustness`),
+   grasp), robust coverage (cov1 against robust_{ε,γ}(R), :mod:`graspgrid.scoring.robustness`),
    and, from the final sample set: the paper's ε-free cov2 (exp of minus the largest
    nearest-sample distance of R) and cov3 (exp of minus the mean one), against R and
    against robust_{ε,γ}(R), and the reference grasps farthest from it ("missed grasps").
 
-What to compute is one :class:`~graspgrid.evaluation_spec.EvaluationSpec` (sampler, params,
+What to compute is one :class:`~graspgrid.scoring.evaluation_spec.EvaluationSpec` (sampler, params,
 budget, seed, ε, robust set, gripper, ...), the same for both steps and both paths.
 :func:`evaluate_sampler` runs both in-process; :func:`plot_curves` draws Fig. 4-style
-PNGs (matplotlib Agg). ρ and ε in rad under the spec's weight ω [rad/m] (:mod:`graspgrid.metrics`);
+PNGs (matplotlib Agg). ρ and ε in rad under the spec's weight ω [rad/m] (:mod:`graspgrid.scoring.metrics`);
 positions [m], quaternions (w, x, y, z) of the ACRONYM hand frame in the object frame.
 Curves at checkpoint n use the first n samples and are exact (:class:`PoseIndex`).
 """
@@ -37,8 +37,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import SpecError
-from .metrics import (
+from graspgrid.errors import SpecError
+from graspgrid.scoring.metrics import (
     OMEGA,
     GridCells,
     PoseIndex,
@@ -51,15 +51,15 @@ from .metrics import (
     rho_unit,
     to_mm_deg,
 )
-from .reference import ReferenceSet
+from graspgrid.scoring.reference import ReferenceSet
 
 if TYPE_CHECKING:
-    from .evaluation_spec import EvaluationSpec
+    from graspgrid.scoring.evaluation_spec import EvaluationSpec
 
 # The default radii live with the spec that resolves them (no import circle); re-exported here for callers.
-from .evaluation_spec import DEFAULT_EPS_MULTIPLES as DEFAULT_EPS_MULTIPLES
-from .evaluation_spec import default_eps as default_eps
-from .evaluation_spec import reference_resolution as reference_resolution
+from graspgrid.scoring.evaluation_spec import DEFAULT_EPS_MULTIPLES as DEFAULT_EPS_MULTIPLES
+from graspgrid.scoring.evaluation_spec import default_eps as default_eps
+from graspgrid.scoring.evaluation_spec import reference_resolution as reference_resolution
 
 
 def log_checkpoints(n: int, count: int = 12, first: int = 10) -> list[int]:
@@ -93,7 +93,7 @@ def draw_sample_chunk(
     sampler and the gripper are the spec's. ``feasibility`` is the filter of ``obj`` and the
     spec's gripper; ``simulator`` labels the samples when given. See the module docstring.
     """
-    from .samplers import draw_feasible, make_sampler
+    from graspgrid.samplers import draw_feasible, make_sampler
 
     c0 = time.process_time()
     s = make_sampler(
@@ -219,7 +219,7 @@ def coverage_curves(reference: ReferenceSet, chunks: Sequence[SampleChunk], spec
     samp_keys = cells.keys(P, Q) if n else np.zeros(0, np.int64)
     robust_pos = robust_q = robust_size = None
     if robust is not None:
-        from .robustness import GridRobustness
+        from graspgrid.scoring.robustness import GridRobustness
 
         gr = GridRobustness(reference.spec.step, grid_q, (reference.orientation, reference.ijk), omega=spec.omega)
         keep = gr.robust_set(robust.eps, robust.gamma)
@@ -308,7 +308,7 @@ def evaluate_sampler(
     with ``sim_spec`` (default :class:`~graspgrid.simulation.spec.SimulationSpec`).
     The gripper is the spec's; it must be the one the reference was computed with.
     """
-    from .filtering import make_filter
+    from graspgrid.filtering import make_filter
 
     if spec.gripper != reference.spec.gripper:
         raise SpecError(f"gripper: the evaluation names {spec.gripper!r}, but the reference was computed with {reference.spec.gripper!r}")
@@ -317,7 +317,7 @@ def evaluate_sampler(
     filt = feasibility if feasibility is not None else make_filter(obj, spec.gripper_description(), poses="scattered")
     sim = None
     if simulate:
-        from .simulation.rollout import GraspSimulator
+        from graspgrid.simulation.rollout import GraspSimulator
 
         sim = GraspSimulator(obj, sim_spec)
     try:

@@ -8,7 +8,7 @@ Object references accepted by the CLI and the job specs:
 * ``ycb:<name>`` (e.g. ``ycb:025_mug``) — a YCB object from the local YCB directory:
   ``$GRASPGRID_YCB_DIR`` if set, else ``../shared/data/ycb`` beside the project, else
   ``~/.cache/graspgrid/ycb``. ``graspgrid fetch-ycb`` downloads the official YCB
-  16k-face "google" meshes there (:mod:`graspgrid.ycb`).
+  16k-face "google" meshes there (:mod:`graspgrid.objects.ycb`).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import trimesh
 
-from .errors import UnreadableMeshError
-from .objects import DEFAULT_DENSITY, GraspObject, load_object
+from graspgrid.errors import UnreadableMeshError
+from graspgrid.objects.mesh import DEFAULT_DENSITY, GraspObject, load_object
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 SHARED_YCB = PROJECT_ROOT.parent / "shared" / "data" / "ycb"

@@ -4,14 +4,14 @@ Poses are the ACRONYM hand frame in the object frame, metres, quaternions (w, x,
 
 * ``.npy``: a numeric (N,4,4) array of homogeneous hand poses.
 * ``.parquet``: any table with the chunk schema's pose columns ``position_x/y/z`` and
-  ``quat_w/x/y/z`` (a chunk file of :mod:`graspgrid.chunkio`, a sample file written by
+  ``quat_w/x/y/z`` (a chunk file of :mod:`graspgrid.io.chunkio`, a sample file written by
   :func:`write_samples`, or a ``graspgrid simulate --poses`` result). Sample files use
-  the full :data:`~graspgrid.chunkio.CHUNK_SCHEMA` with ``grasp_id = -1`` and
+  the full :data:`~graspgrid.io.chunkio.CHUNK_SCHEMA` with ``grasp_id = -1`` and
   ``orientation_index = -1`` (a sample is not a grid grasp, and reusing the grid-id
   column for a sample index would let the two be confused; the sample index is the row
   number) and ``outcome = "feasible"``; sampler, parameters, seed and counts go into the
   file metadata under ``graspgrid.sampler``.
-* ``.h5`` / ``.hdf5``: an ACRONYM grasp file's ``grasps/transforms`` (see :mod:`graspgrid.acronym`).
+* ``.h5`` / ``.hdf5``: an ACRONYM grasp file's ``grasps/transforms`` (see :mod:`graspgrid.io.acronym`).
 
 :func:`load_poses` is the one loader behind ``graspgrid simulate --poses``,
 ``graspgrid coverage --samples`` and the evaluation code.
@@ -27,8 +27,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .atomicfile import write_atomic, write_parquet_atomic
-from .errors import ChunkFileError, SpecError
+from graspgrid.errors import ChunkFileError, SpecError
+from graspgrid.io.atomicfile import write_atomic, write_parquet_atomic
 
 POS_COLS = ("position_x", "position_y", "position_z")
 QUAT_COLS = ("quat_w", "quat_x", "quat_y", "quat_z")
@@ -81,12 +81,12 @@ def load_poses(path: str | os.PathLike) -> np.ndarray:
             raise SpecError(f"{path}: not a readable .npy array ({e})") from None
         return _check_matrices(T, str(path))
     if suffix in (".parquet", ".pq"):
-        from .transforms import poses_to_matrices
+        from graspgrid.geometry.transforms import poses_to_matrices
 
         p, q = table_poses(read_pose_table(path))
         return poses_to_matrices(p, q) if len(p) else np.zeros((0, 4, 4))
     if suffix in (".h5", ".hdf5"):
-        from .acronym import read_acronym
+        from graspgrid.io.acronym import read_acronym
 
         return _check_matrices(read_acronym(path).transforms, str(path))
     raise SpecError(f"{path}: poses must be a .npy (N,4,4) array, a .parquet pose table or an ACRONYM .h5 file")
@@ -99,7 +99,7 @@ def load_pose_set(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, np.n
     """
     path = Path(path)
     if path.suffix.lower() == ".npy":
-        from .transforms import matrices_to_poses
+        from graspgrid.geometry.transforms import matrices_to_poses
 
         T = load_poses(path)
         return (*matrices_to_poses(T), None) if len(T) else (np.zeros((0, 3)), np.zeros((0, 4)), None)
@@ -119,7 +119,7 @@ def sample_table(
     ``sim_columns``: the simulation columns (``SimulationResult.columns()``), one value per
     sample, or None (left null). ``meta`` goes into the file metadata as ``graspgrid.sampler``.
     """
-    from .chunkio import CHUNK_SCHEMA, with_sim_columns
+    from graspgrid.io.chunkio import CHUNK_SCHEMA, with_sim_columns
 
     p = np.asarray(positions, np.float64).reshape(-1, 3)
     q = np.asarray(quats, np.float64).reshape(-1, 4)
@@ -144,7 +144,7 @@ def sample_table(
 
 def write_samples(path: str | os.PathLike, positions: np.ndarray, quats: np.ndarray, meta: dict | None = None) -> Path:
     """Write feasible samples to ``.npy`` ((N,4,4)) or ``.parquet`` (chunk schema), atomically."""
-    from .transforms import poses_to_matrices
+    from graspgrid.geometry.transforms import poses_to_matrices
 
     path = Path(path)
     suffix = path.suffix.lower()

@@ -1,7 +1,7 @@
 """The dense reference of one object: successful grid grasps read from chunk files.
 
 A *reference dataset* is a results directory of chunk files (``graspgrid filter`` /
-``graspgrid run`` output, :mod:`graspgrid.chunkio` layout) or one chunk file, of one
+``graspgrid run`` output, :mod:`graspgrid.io.chunkio` layout) or one chunk file, of one
 object and one grid spec. Its successful grasps R are the feasible rows with
 ``object_in_gripper`` true when the chunks were simulated; when no chunk was simulated,
 R is the feasible set and ``labels`` says ``"feasible"`` (so coverage is then coverage
@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from .chunkio import ChunkMeta, read_chunk
-from .errors import ChunkFileError
-from .grid import GridSpec
-from .poses_io import table_poses
+from graspgrid.errors import ChunkFileError
+from graspgrid.geometry.grid import GridSpec
+from graspgrid.io.chunkio import ChunkMeta, read_chunk
+from graspgrid.io.poses_io import table_poses
 
 
 @dataclass(frozen=True)
