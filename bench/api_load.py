@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from graspgrid.geometry.grid import GridPlan, GridSpec  # noqa: E402
-from graspgrid.io.results_store import ResultsStore  # noqa: E402
+from graspgrid.io.results_store import ChunkManifest, ResultsStore, StoredChunk  # noqa: E402
 from graspgrid.job_spec import GridJobSpec  # noqa: E402
 from graspgrid.objects.catalog import resolve_object  # noqa: E402
 from scheduler.jobs import register_object  # noqa: E402
@@ -77,21 +77,11 @@ def fill_ledger(path: Path, store: ResultsStore, n_jobs: int) -> str:
                     ledger.fail_chunk(job.job_id, k, "StoreUnavailableError: timed out", retry=True, max_submissions=3)
                     ledger.claim(1)
                 feasible = rng.randrange(0, poses // 4)
-                ledger.commit_chunk(
-                    job.job_id,
-                    k,
-                    {
-                        "chunk": k,
-                        "relpath": f"object_id={obj.object_id}/grid_hash=g/chunk-{k:08d}.parquet",
-                        "sha256": f"{rng.getrandbits(256):064x}",
-                        "bytes": 40_000 + feasible * 60,
-                        "rows": feasible,
-                        "poses": poses,
-                        "counts": {"feasible": feasible, "empty": poses // 2, "collision": poses - poses // 2 - feasible},
-                        "attempt": 1,
-                        "seconds": 0.5,
-                    },
-                )
+                relpath = f"object_id={obj.object_id}/grid_hash=g/chunk-{k:08d}.parquet"
+                stored = StoredChunk(relpath, f"{rng.getrandbits(256):064x}", 40_000 + feasible * 60)
+                counts = {"feasible": feasible, "empty": poses // 2, "collision": poses - poses // 2 - feasible}
+                m = ChunkManifest.of(k, stored, rows=feasible, poses=poses, counts=counts, attempt=1, seconds=0.5)
+                ledger.commit_chunk(job.job_id, k, m.to_dict())
         for job_id in ledger.unpublished(limit=n_jobs):
             ledger.mark_published(job_id)
     finally:

@@ -78,9 +78,9 @@ def subset(n_total: int, n: int | None, seed: int = 0) -> np.ndarray:
 
 def pad_width(obj, T: np.ndarray) -> np.ndarray:
     """(N,) extent [m] along the closing axis of the object's part between the pads (surface samples in the pad box)."""
-    from graspgrid.grippers.description import get_gripper
+    from graspgrid.grippers.builtins import franka_panda
 
-    g = get_gripper("franka_panda")
+    g = franka_panda()
     cr = g.closing_region
     import trimesh
 

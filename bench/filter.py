@@ -42,6 +42,7 @@ from graspgrid.errors import UnreadableMeshError
 from graspgrid.filtering.exact import FeasibilityFilter
 from graspgrid.filtering.fast import FastFeasibilityFilter
 from graspgrid.geometry.grid import GridPlan, GridSpec
+from graspgrid.grippers.description import DEFAULT_GRIPPER
 from graspgrid.objects.catalog import YCB_VIDEO_OBJECTS, resolve_object, ycb_mesh_path
 
 
@@ -52,7 +53,7 @@ class _NoPrepassTree:
         return np.zeros(len(x)), None
 
 
-def bench_object(name: str, n_orient: int, pure_every: int, seed: int, gripper_name: str = "franka_panda") -> dict:
+def bench_object(name: str, n_orient: int, pure_every: int, seed: int, gripper_name: str = DEFAULT_GRIPPER) -> dict:
     obj = resolve_object(f"ycb:{name}")
     spec = GridSpec(gripper=gripper_name)
     gripper = spec.gripper_description()
@@ -116,7 +117,7 @@ def bench_object(name: str, n_orient: int, pure_every: int, seed: int, gripper_n
     }
 
 
-def grid_totals(gripper_name: str = "franka_panda") -> dict[str, int]:
+def grid_totals(gripper_name: str = DEFAULT_GRIPPER) -> dict[str, int]:
     spec = GridSpec(gripper=gripper_name)
     return {n: GridPlan.build(resolve_object(f"ycb:{n}").bounds, spec).total for n in YCB_VIDEO_OBJECTS}
 
@@ -127,7 +128,7 @@ def main(argv=None) -> int:
     ap.add_argument("--orientations", type=int, default=50)
     ap.add_argument("--pure-every", type=int, default=5, help="time pure per-pose FCL on every k-th orientation (0: never)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--gripper", default="franka_panda", help="built-in gripper name or gripper file (default franka_panda)")
+    ap.add_argument("--gripper", default=DEFAULT_GRIPPER, help=f"built-in gripper name or gripper file (default {DEFAULT_GRIPPER})")
     ap.add_argument("--no-projection", action="store_true", help="skip the 21-object core-hour projection (loads all 21 meshes)")
     a = ap.parse_args(argv)
     try:

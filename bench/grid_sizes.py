@@ -14,7 +14,7 @@ import numpy as np
 
 from graspgrid.errors import UnreadableMeshError
 from graspgrid.geometry.grid import GridPlan, GridSpec
-from graspgrid.grippers.description import franka_panda
+from graspgrid.grippers.builtins import franka_panda
 from graspgrid.objects.catalog import YCB_VIDEO_OBJECTS, resolve_object, ycb_mesh_path
 
 PAPER_TOTAL = 317e9  # Eppner et al. 2019: "about 317 billion grasps" for the 21 objects

@@ -46,8 +46,12 @@ import pyarrow.compute as pc  # noqa: E402
 import pyarrow.dataset as ds  # noqa: E402
 
 from graspgrid.errors import SpecError, UnreadableMeshError  # noqa: E402
-from graspgrid.grippers import builtin_names  # noqa: E402
-from graspgrid.grippers.description import get_gripper  # noqa: E402
+from graspgrid.grippers import (  # noqa: E402
+    builtin_gripper,
+    builtin_names,
+    gripper_from_file,
+    is_builtin,
+)
 from graspgrid.objects.catalog import ycb_mesh_path  # noqa: E402
 
 UNSUPPORTED = "LinkageSimulationUnsupported"
@@ -117,7 +121,7 @@ def bench_one(obj: str, gripper: str, args, out: Path) -> dict:
     """The result row of one gripper x object job (``error`` set if the job did not finish)."""
     row: dict = {"bench": "grippers", "gripper": gripper, "object": obj, "step": args.step, "level": args.level}
     try:
-        desc = get_gripper(gripper)
+        desc = builtin_gripper(gripper) if is_builtin(gripper) else gripper_from_file(gripper)
         row.update(gripper_name=desc.name, gripper_hash=desc.content_hash(), kinematics=desc.kinematics)
     except SpecError as e:
         return {**row, "error": str(e)}

@@ -45,7 +45,7 @@ def main() -> None:
 
     from graspgrid.errors import UnreadableMeshError
     from graspgrid.geometry.so3 import so3_grid
-    from graspgrid.grippers.description import franka_panda
+    from graspgrid.grippers.builtins import franka_panda
     from graspgrid.objects.catalog import resolve_object
     from graspgrid.samplers import make_sampler
     from graspgrid.scoring.metrics import (

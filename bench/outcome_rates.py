@@ -17,7 +17,7 @@ import numpy as np
 
 from graspgrid.errors import UnreadableMeshError
 from graspgrid.geometry.grid import GridSpec
-from graspgrid.grippers.description import franka_panda
+from graspgrid.grippers.builtins import franka_panda
 from graspgrid.objects.catalog import resolve_object, ycb_mesh_path
 from graspgrid.pipeline import ChunkProcessor
 

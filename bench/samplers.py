@@ -41,7 +41,7 @@ def main() -> None:
 
     from graspgrid.errors import UnreadableMeshError
     from graspgrid.filtering import make_filter
-    from graspgrid.grippers.description import franka_panda
+    from graspgrid.grippers.builtins import franka_panda
     from graspgrid.objects.catalog import resolve_object, ycb_mesh_path
     from graspgrid.samplers import CONFIGURATIONS, draw_feasible, make_sampler
 

@@ -39,6 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome
 from graspgrid.geometry.grid import GridPlan, GridSpec
 from graspgrid.geometry.transforms import poses_to_matrices
+from graspgrid.grippers.description import DEFAULT_GRIPPER
 from graspgrid.objects.catalog import resolve_object
 from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model
 
@@ -169,7 +170,7 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     p.add_argument("--batch-size", type=int, default=64)
-    p.add_argument("--gripper", default="franka_panda", help="gripper name or file (grid, filter and simulation)")
+    p.add_argument("--gripper", default=DEFAULT_GRIPPER, help=f"gripper name or file (grid, filter, simulation; default {DEFAULT_GRIPPER})")
     p.add_argument("--no-half-timestep", dest="half_timestep", action="store_false", help="skip the half-timestep run")
     args = p.parse_args()
     t0 = time.perf_counter()

@@ -29,7 +29,7 @@ from graspgrid.scoring.metrics import omega_value, to_mm_deg
 
 from .cmd_coverage import EPS_FROM_REFERENCE, add_metric_args, parse_eps
 from .cmd_sample import add_sampler_args, parse_params
-from .common import DEFAULT_GRIPPER, add_job_arg, add_ledger_arg, add_store_arg, ledger_path, print_json
+from .common import DEFAULT_GRIPPER, add_job_arg, add_ledger_arg, add_store_arg, gripper_from_args, ledger_path, print_json
 from .progress import add_quiet_arg, stderr_console
 
 
@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
         robust=robust,
         missed_k=args.missed,
         simulate=False if args.no_simulate else None,
-        gripper=args.gripper,
+        gripper=gripper_from_args(args)[0],  # a gripper file: its id (the reference's run stored it)
         omega=omega,
     )
     path = ledger_path(args)

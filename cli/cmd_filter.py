@@ -25,7 +25,8 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     obj = object_from_args(args)
-    proc = ChunkProcessor(obj, spec_from_args(args), include_rejected=args.include_rejected)
+    spec, grippers = spec_from_args(args)
+    proc = ChunkProcessor(obj, spec, include_rejected=args.include_rejected, grippers=grippers)
     chunks = parse_chunk_selection(args.chunk, args.all, proc.plan.num_chunks)
     totals = {"feasible": 0, "empty": 0, "collision": 0}
     seconds = 0.0

@@ -46,8 +46,8 @@ def run_so3(args: argparse.Namespace) -> int:
 
 def run_grid_size(args: argparse.Namespace) -> int:
     obj = object_from_args(args)
-    spec = spec_from_args(args)
-    plan = GridPlan.build(obj.bounds, spec)
+    spec, grippers = spec_from_args(args)
+    plan = GridPlan.build(obj.bounds, spec, spec.gripper_description(grippers))
     print_json(
         {
             "object": obj.name,

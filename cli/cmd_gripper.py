@@ -14,8 +14,8 @@ import argparse
 from pathlib import Path
 
 from graspgrid.errors import SpecError
-from graspgrid.grippers import builtin_names, gripper_from_text, load_gripper
-from graspgrid.grippers.description import GripperDescription, get_gripper
+from graspgrid.grippers import builtin_gripper, builtin_names, gripper_from_file, gripper_from_text, is_builtin
+from graspgrid.grippers.description import GripperDescription
 
 from .common import DEFAULT_GRIPPER, print_json
 from .progress import QUIET_NOOP_HELP, add_quiet_arg
@@ -45,7 +45,7 @@ def register(sub) -> None:
 def run_list(args: argparse.Namespace) -> int:
     rows = []
     for name in builtin_names():
-        g = get_gripper(name)
+        g = builtin_gripper(name)
         rows.append(
             {
                 "name": name,
@@ -64,18 +64,20 @@ def _read_gripper_file(path: Path) -> GripperDescription:
     """The description in ``path`` whatever its suffix (or the built-in of that name); SpecError if bad."""
     if path.is_file():
         if path.suffix.lower() in (".yaml", ".yml"):
-            return load_gripper(path)
+            return gripper_from_file(path)
         return gripper_from_text(path.read_bytes(), base_dir=path.resolve().parent)
-    if str(path) in builtin_names():
-        return get_gripper(str(path))
-    raise SpecError(f"gripper file {str(path)!r} does not exist")
+    if is_builtin(str(path)):
+        return builtin_gripper(str(path))
+    if path.suffix.lower() in (".yaml", ".yml") or len(path.parts) > 1:
+        raise SpecError(f"gripper file {str(path)!r} does not exist")
+    raise SpecError(f"unknown gripper {str(path)!r}: not a built-in ({', '.join(builtin_names())}) and no such gripper file")
 
 
 def run_show(args: argparse.Namespace) -> int:
     from graspgrid.grippers.figure import write_gripper_figure
 
     ref = args.gripper
-    desc = _read_gripper_file(Path(ref)) if Path(ref).is_file() else get_gripper(ref)
+    desc = _read_gripper_file(Path(ref))
     if args.out.suffix.lower() != ".png":
         raise SpecError(f"--out {str(args.out)!r}: the picture is a PNG (name it .png)")
     out = write_gripper_figure(desc, args.out, dpi=args.dpi)

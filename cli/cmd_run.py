@@ -56,12 +56,12 @@ def run(args: argparse.Namespace) -> int:
 
     console = stderr_console(args.quiet)
     obj = object_from_args(args)
-    spec = spec_from_args(args)
     store = ResultsStore(args.store)
+    spec, grippers = spec_from_args(args, None if args.in_process else store)  # a gripper file: saved in the store for the workers
     # the simulation's object density is the one --density gives the object (it was the spec's 150 whatever --density said)
     simulation = None if args.no_simulate else SimulationSpec(gripper=spec.gripper, density=obj.mass_properties.density).to_dict()
     if args.in_process:
-        return _run_in_process(console, obj, spec, Path(args.store), simulation)
+        return _run_in_process(console, obj, spec, Path(args.store), simulation, grippers)
 
     from scheduler.jobs import register_object, submit_job
     from scheduler.ledger import Ledger
@@ -73,7 +73,9 @@ def run(args: argparse.Namespace) -> int:
     ledger = Ledger(str(path), owner=True)  # one dispatcher per ledger
     try:
         register_object(ledger, store, obj)
-        job, _ = submit_job(ledger, GridJobSpec(obj.object_id, spec, SimulationSpec.from_dict(simulation) if simulation else None))
+        job, _ = submit_job(
+            ledger, GridJobSpec(obj.object_id, spec, SimulationSpec.from_dict(simulation) if simulation else None), grippers=grippers
+        )
         j, info, wall = run_scheduled(
             ledger,
             store,
@@ -128,10 +130,10 @@ def run(args: argparse.Namespace) -> int:
     return 0 if j.state == "succeeded" else 1
 
 
-def _run_in_process(console: Console, obj, spec, out: Path, simulation: dict | None) -> int:
+def _run_in_process(console: Console, obj, spec, out: Path, simulation: dict | None, grippers) -> int:
     from graspgrid.pipeline import ChunkProcessor
 
-    proc = ChunkProcessor(obj, spec, sim_spec=None if simulation is None else SimulationSpec.from_dict(simulation))
+    proc = ChunkProcessor(obj, spec, sim_spec=None if simulation is None else SimulationSpec.from_dict(simulation), grippers=grippers)
     n = proc.plan.num_chunks
     totals = {"feasible": 0, "empty": 0, "collision": 0}
     t0 = time.perf_counter()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from graspgrid.errors import SpecError
 
-from .common import DEFAULT_GRIPPER, add_object_args, object_from_args, print_json
+from .common import DEFAULT_GRIPPER, add_object_args, gripper_from_args, object_from_args, print_json
 from .progress import CommandProgress, add_quiet_arg
 
 
@@ -57,7 +57,6 @@ def parse_params(items: list[str], sampler: str) -> dict[str, float | str]:
 
 def run(args: argparse.Namespace) -> int:
     from graspgrid.filtering import make_filter
-    from graspgrid.grippers.description import get_gripper
     from graspgrid.io.poses_io import write_samples
     from graspgrid.samplers import draw_feasible, make_sampler
 
@@ -66,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
         raise SpecError(f"--n must be >= 1, got {args.n}")
     if args.out.suffix.lower() not in (".npy", ".parquet"):
         raise SpecError(f"{args.out}: --out must end in .npy or .parquet")
-    gripper = get_gripper(args.gripper)  # SpecError for an unknown name, before loading the object
+    ref, grippers = gripper_from_args(args)  # SpecError for an unknown gripper, before loading the object
+    gripper = grippers.resolve(ref)
     obj = object_from_args(args)
     sampler = make_sampler(args.sampler, obj, gripper, seed=args.seed, params=params)
     with CommandProgress("sample", args.n, unit="samples", quiet=args.quiet) as progress:
@@ -77,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
         "params": sampler.params,
         "seed": args.seed,
         "n": args.n,
-        "gripper": args.gripper,
+        "gripper": ref,
+        "gripper_name": gripper.name,
         "attempts": res.attempts,
         "object_id": obj.object_id,
         "object": obj.name,

@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         )
     grasps = job_grasps(manifest_chunks(m, lambda relpath: store.read_chunk_bytes(args.job, relpath)), f"job {args.job}")
     obj = load_stored_object(store, job_spec["object_id"])
-    gripper = GridSpec.from_dict(job_spec["grid"]).gripper_description()
+    gripper = GridSpec.from_dict(job_spec["grid"]).gripper_description(store.grippers)
     sel = select_grasps(grasps, obj.mesh, gripper, spec)
     paths = write_selection(
         args.out, sel, grasps, obj, gripper, simulation_spec=job_spec["simulation"], grid_spec=job_spec["grid"], job_id=args.job

@@ -30,7 +30,7 @@ import numpy as np
 from graspgrid.errors import ChunkFileError, SpecError
 from graspgrid.io.atomicfile import write_parquet_atomic
 
-from .common import add_gripper_arg, add_object_args, print_json
+from .common import add_gripper_arg, add_object_args, gripper_from_args, print_json
 from .progress import CommandProgress, add_quiet_arg
 
 
@@ -78,7 +78,7 @@ def sim_spec_from_args(args, acronym=None):
         if v is not None:
             over[name] = float(v)
     if getattr(args, "gripper", None) is not None:
-        over["gripper"] = args.gripper
+        over["gripper"], _ = gripper_from_args(args)
     if over:
         d = spec.to_dict()
         if "gripper" in over:
@@ -105,7 +105,9 @@ def run(args: argparse.Namespace) -> int:
     obj = _object(args, acronym, spec.density)
     poses = (acronym.transforms if acronym is not None else _load_poses(args.poses)) if args.poses is not None else None
     files = _chunk_files(args.chunks) if args.chunks is not None else None
-    with GraspSimulator(obj, spec, nthread=args.threads, batch_size=args.batch_size, cache_dir=args.cache_dir) as sim:
+    _, grippers = gripper_from_args(args)
+    gripper = spec.gripper_description(grippers)
+    with GraspSimulator(obj, spec, nthread=args.threads, batch_size=args.batch_size, cache_dir=args.cache_dir, gripper=gripper) as sim:
         if poses is not None:
             with CommandProgress("simulate", len(poses), unit="grasps", quiet=args.quiet) as progress:
                 res = sim.simulate(poses, progress=progress.update)

@@ -17,16 +17,17 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import fields
 from pathlib import Path
 from urllib.parse import unquote, urlsplit
 
 from graspgrid.errors import ChunkRangeError, SpecError
 from graspgrid.geometry.grid import DEFAULT_CHUNK_SIZE, DEFAULT_LEVEL, DEFAULT_STEP, GridSpec
+from graspgrid.grippers.builtins import GRIPPER_ID, is_builtin
+from graspgrid.grippers.description import DEFAULT_GRIPPER
+from graspgrid.grippers.resolver import BUILTIN_GRIPPERS, GripperResolver
 from graspgrid.objects.catalog import resolve_object
 from graspgrid.objects.mesh import DEFAULT_DENSITY, GraspObject
 
-DEFAULT_GRIPPER: str = next(f.default for f in fields(GridSpec) if f.name == "gripper")  # the core's default gripper
 DEFAULT_STORE = "results"  # the results store every command defaults to: ./results
 LEDGER_NAME = "ledger.sqlite"  # the default ledger: <store>/ledger.sqlite (run, evaluate, serve on a local store)
 
@@ -237,8 +238,35 @@ def object_from_args(args) -> GraspObject:
     return resolve_object(args.object, scale=args.scale, density=DEFAULT_DENSITY if density is None else density)
 
 
-def spec_from_args(args) -> GridSpec:
-    return GridSpec(step=args.step, so3_level=args.level, chunk_size=args.chunk_size, gripper=args.gripper)
+def gripper_from_args(args, store=None) -> tuple[str, GripperResolver]:
+    """``--gripper`` as (the reference a spec names, a resolver that finds it).
+
+    A built-in name stays a name. A gripper file (.yaml) is read here and named by its content-hash id
+    from then on; with a results ``store`` it is saved there too (``grippers/<id>.json``), so Ray workers
+    on any node find it. An uploaded gripper's id is found in ``store``. SpecError otherwise.
+    """
+    from graspgrid.grippers.files import gripper_from_file
+
+    ref = getattr(args, "gripper", None) or DEFAULT_GRIPPER
+    grippers = store.grippers if store is not None else BUILTIN_GRIPPERS
+    if is_builtin(ref):
+        return ref, grippers
+    if ref.endswith((".yaml", ".yml")) or Path(ref).is_file():
+        desc = gripper_from_file(ref)
+        if store is not None:
+            store.put_gripper(desc)
+        return desc.content_hash(), grippers.with_grippers(desc)
+    if GRIPPER_ID.match(ref) and store is not None:
+        grippers.resolve(ref)  # SpecError if the store has no such gripper
+        return ref, grippers
+    return ref, grippers.with_grippers(grippers.resolve(ref))  # raises: an unknown gripper, named
+
+
+def spec_from_args(args, store=None) -> tuple[GridSpec, GripperResolver]:
+    """The grid spec of --step/--level/--chunk-size/--gripper and the resolver of its gripper (:func:`gripper_from_args`)."""
+    ref, grippers = gripper_from_args(args, store)
+    spec = GridSpec.for_gripper(ref, grippers, step=args.step, so3_level=args.level, chunk_size=args.chunk_size)
+    return spec, grippers
 
 
 def parse_chunk_selection(chunks: list[str] | None, all_chunks: bool, num_chunks: int) -> list[int]:

@@ -9,7 +9,7 @@ COPY cli cli
 COPY scheduler scheduler
 COPY service service
 COPY workers workers
-RUN pip install -c constraints.txt . && useradd --create-home --uid 10001 graspgrid \
+RUN pip install -c constraints.txt '.[service]' && useradd --create-home --uid 10001 graspgrid \
     && mkdir -p /data/results /data/ledger && chown -R graspgrid /data
 USER graspgrid
 EXPOSE 8000

@@ -9,7 +9,7 @@ COPY cli cli
 COPY scheduler scheduler
 COPY service service
 COPY workers workers
-RUN pip install -c constraints.txt . && useradd --create-home --uid 10001 ray \
+RUN pip install -c constraints.txt '.[service]' && useradd --create-home --uid 10001 ray \
     && mkdir -p /data/results && chown -R ray /data
 USER ray
 # ray start arguments come from the command (head: --head --port=6379 ...; worker: --address=<head>:6379 ...)

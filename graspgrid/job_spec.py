@@ -27,6 +27,8 @@ from typing import Any
 
 from graspgrid.errors import SpecError
 from graspgrid.geometry.grid import DEFAULT_CHUNK_SIZE, GridSpec
+from graspgrid.grippers.description import DEFAULT_GRIPPER
+from graspgrid.grippers.resolver import BUILTIN_GRIPPERS, GripperResolver
 from graspgrid.scoring.evaluation_spec import EvaluationJobSpec
 from graspgrid.simulation.spec import SimulationSpec, build_sim_spec
 
@@ -78,13 +80,16 @@ class GridJobSpec:
         gripper: str | None = None,
         simulation: Mapping[str, Any] | SimulationSpec | None = None,
         include_rejected: bool = False,
+        grippers: GripperResolver = BUILTIN_GRIPPERS,
     ) -> GridJobSpec:
         """The spec of a job as a request names it (REST body, CLI flags, a benchmark): SpecError naming the field.
 
         ``simulation`` is a mapping of :class:`SimulationSpec` fields (``{}``: the default spec), a
         spec, or None (filter only). Without ``gripper`` in it, the simulation uses the grid's gripper.
+        ``grippers`` finds the gripper named (the edge's resolver: an uploaded gripper's name and hash
+        are recorded in the spec, which looks nothing up afterwards).
         """
-        grid = GridSpec(step=step, so3_level=so3_level, chunk_size=chunk_size, **({} if gripper is None else {"gripper": gripper}))
+        grid = GridSpec.for_gripper(gripper or DEFAULT_GRIPPER, grippers, step=step, so3_level=so3_level, chunk_size=chunk_size)
         sim: SimulationSpec | None
         if simulation is None or isinstance(simulation, SimulationSpec):
             sim = simulation

@@ -25,6 +25,7 @@ from graspgrid.errors import ChunkFileError
 from graspgrid.filtering import Outcome, make_filter, outcome_counts
 from graspgrid.geometry.grid import GridPlan, GridSpec
 from graspgrid.geometry.transforms import poses_to_matrices
+from graspgrid.grippers.resolver import BUILTIN_GRIPPERS, GripperResolver
 from graspgrid.io.chunkio import ChunkMeta, read_chunk, with_sim_columns, write_chunk, write_table_atomic
 from graspgrid.objects.mesh import GraspObject
 
@@ -65,6 +66,8 @@ class ChunkProcessor:
         graspgrid.simulation.decomposition). Results do not depend on the last three.
     filter_kind : "fast" (default, :class:`graspgrid.filtering.fast.FastFeasibilityFilter`) or
         "exact" (:class:`FeasibilityFilter`); both give identical outcomes.
+    grippers : where the spec's gripper is found (a worker's resolver reads its results store);
+        default: the built-ins only.
     """
 
     def __init__(
@@ -78,11 +81,13 @@ class ChunkProcessor:
         sim_batch_size: int = 64,
         sim_cache_dir: str | Path | None = None,
         filter_kind: str = "fast",
+        grippers: GripperResolver = BUILTIN_GRIPPERS,
     ):
         self.obj = obj
         self.spec = spec
-        self.plan = GridPlan.build(obj.bounds, spec)
-        self.filter = make_filter(obj, spec.gripper_description(), filter_kind)
+        self.gripper = spec.gripper_description(grippers)  # SpecError if it is not the geometry the spec names
+        self.plan = GridPlan.build(obj.bounds, spec, self.gripper)
+        self.filter = make_filter(obj, self.gripper, filter_kind)
         self.include_rejected = include_rejected
         self.sim_spec = sim_spec
         self.simulator = None
@@ -93,7 +98,9 @@ class ChunkProcessor:
                 from graspgrid.errors import SpecError
 
                 raise SpecError(f"simulation gripper {sim_spec.gripper!r} != grid gripper {spec.gripper!r}")
-            self.simulator = GraspSimulator(obj, sim_spec, nthread=sim_threads, batch_size=sim_batch_size, cache_dir=sim_cache_dir)
+            self.simulator = GraspSimulator(
+                obj, sim_spec, nthread=sim_threads, batch_size=sim_batch_size, cache_dir=sim_cache_dir, gripper=self.gripper
+            )
 
     def process(self, k: int, out_root: str | Path) -> ChunkSummary:
         t0 = time.perf_counter()

@@ -36,7 +36,7 @@ import ray
 from ray.exceptions import RayTaskError, TaskCancelledError
 
 from graspgrid.errors import DeterministicError, RetryableError, SpecError
-from graspgrid.io.results_store import ResultsStore
+from graspgrid.io.results_store import ChunkManifest, ResultsStore
 from graspgrid.job_spec import GridJobSpec
 from graspgrid.scoring.evaluation_spec import EvaluationJobSpec
 
@@ -218,10 +218,7 @@ def manifest(ledger: Ledger, store: ResultsStore, job_id: str, *, limit: int | N
     ``limit``/``offset`` page the chunk list (in SQL); the counters always cover the whole job.
     """
     job = ledger.get_job(job_id)
-    chunks = [
-        {key: m[key] for key in ("chunk", "relpath", "rows", "poses", "sha256", "bytes", "counts", "attempt")}
-        for m in ledger.committed(job_id, limit=limit, offset=offset)
-    ]
+    chunks = [ChunkManifest.from_dict(m).published() for m in ledger.committed(job_id, limit=limit, offset=offset)]
     return {
         "job_id": job_id,
         "state": job.state,

@@ -26,6 +26,7 @@ from dataclasses import replace
 
 from graspgrid.errors import RetryableError, SpecError
 from graspgrid.geometry.grid import GridSpec
+from graspgrid.grippers.resolver import GripperResolver
 from graspgrid.io.results_store import ResultsStore
 from graspgrid.scoring.evaluation_spec import MAX_SAMPLES, EvaluationJobSpec, EvaluationSpec
 from graspgrid.simulation.spec import build_sim_spec
@@ -102,8 +103,10 @@ def submit_evaluation(
     cap = min(max_samples, MAX_SAMPLES)
     if spec.n > cap:
         raise SpecError(f"n (feasible samples) must be in [1, {cap:,}], got {spec.n}")
+    grippers = GripperResolver(store=store)  # the spec's gripper: a built-in or one uploaded to this store
+    spec.gripper_description(grippers)  # SpecError for an unknown gripper, before the reference is compared
     job_spec = bind_to_reference(ref, spec)  # gripper and simulation checks before loading the object
-    canonical = job_spec.evaluation.with_canonical_params(load_stored_object(store, ref.object_id))
+    canonical = job_spec.evaluation.with_canonical_params(load_stored_object(store, ref.object_id), grippers)
     stored = replace(job_spec, evaluation=canonical).to_dict()
     request_hash = hashlib.sha256(json.dumps(stored, sort_keys=True).encode()).hexdigest()
     job, created = ledger.create_job(

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from graspgrid.errors import SpecError
 from graspgrid.geometry.grid import GridPlan, GridSpec, pose_count_bounds
+from graspgrid.grippers.resolver import BUILTIN_GRIPPERS, GripperResolver
 from graspgrid.io.results_store import ResultsStore
 from graspgrid.job_spec import GridJobSpec
 from graspgrid.objects.mesh import GraspObject
@@ -57,15 +58,17 @@ class ConfirmationRequiredError(SpecError):
         self.poses, self.threshold = poses, threshold
 
 
-def grid_size(bounds, grid: GridSpec, max_poses: int = MAX_JOB_POSES) -> tuple[int, int]:
+def grid_size(bounds, grid: GridSpec, max_poses: int = MAX_JOB_POSES, grippers: GripperResolver = BUILTIN_GRIPPERS) -> tuple[int, int]:
     """(poses, chunks) of ``grid`` on an object with AABB ``bounds`` (2,3) [m]; JobTooLargeError over ``max_poses``.
 
     A grid whose arithmetic lower bound is over the limit is refused before any plan array exists.
+    ``grippers`` finds the grid's gripper (an uploaded one is in the results store).
     """
-    lower, _ = pose_count_bounds(bounds, grid)
+    gripper = grid.gripper_description(grippers)
+    lower, _ = pose_count_bounds(bounds, grid, gripper)
     if lower > max_poses:
         raise JobTooLargeError(lower, max_poses, at_least=True)
-    plan = GridPlan.build(bounds, grid)
+    plan = GridPlan.build(bounds, grid, gripper)
     if plan.total > max_poses:
         raise JobTooLargeError(plan.total, max_poses)
     return plan.total, plan.num_chunks
@@ -86,8 +89,10 @@ def submit_job(
     max_active: int | None = None,
     confirm_poses: int | None = None,
     confirmed: bool = False,
+    grippers: GripperResolver = BUILTIN_GRIPPERS,
 ) -> tuple[JobRow, bool]:
     """Plan and enqueue the job ``spec`` (built once at the edge, stored as :meth:`GridJobSpec.to_dict`); (job row, created).
+    ``grippers`` finds the grid's gripper for planning (an uploaded one: the results store's resolver).
 
     Raises SpecError subclasses on bad input (:class:`UnknownObjectError`; :class:`JobTooLargeError` over
     ``max_poses``; :class:`ConfirmationRequiredError` over ``confirm_poses`` unless ``confirmed``) and
@@ -104,7 +109,7 @@ def submit_job(
         # fast path without planning; create_job re-checks inside its transaction
         for j in ledger.list_jobs_by_key(idempotency_key):
             return _same_request(j, request_hash), False
-    total, num_chunks = grid_size(meta["bounds"], spec.grid, max_poses)
+    total, num_chunks = grid_size(meta["bounds"], spec.grid, max_poses, grippers)
     if confirm_poses is not None and total > confirm_poses and not confirmed:
         raise ConfirmationRequiredError(total, confirm_poses)
     job, created = ledger.create_job(

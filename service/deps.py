@@ -12,6 +12,7 @@ from typing import Annotated
 from fastapi import Depends, Header, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from graspgrid.grippers.resolver import GripperResolver
 from graspgrid.io.results_store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
@@ -39,6 +40,10 @@ async def get_store(c: Annotated[Controller, Depends(get_controller)]) -> Result
     return c.store
 
 
+async def get_grippers(c: Annotated[Controller, Depends(get_controller)]) -> GripperResolver:
+    return c.grippers
+
+
 async def get_scheduler(c: Annotated[Controller, Depends(get_controller)]) -> Scheduler:
     return c.scheduler
 
@@ -64,6 +69,7 @@ ControllerDep = Annotated[Controller, Depends(get_controller)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 LedgerDep = Annotated[Ledger, Depends(get_ledger)]
 StoreDep = Annotated[ResultsStore, Depends(get_store)]
+GrippersDep = Annotated[GripperResolver, Depends(get_grippers)]
 SchedulerDep = Annotated[Scheduler, Depends(get_scheduler)]
 CpuSlotsDep = Annotated[CpuSlots, Depends(get_cpu_slots)]
 Authorized = Depends(require_token)

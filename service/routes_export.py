@@ -23,14 +23,14 @@ from graspgrid.io.export import FORMATS, MEDIA_TYPES, ExportObject, ExportOption
 from graspgrid.io.object_store import load_stored_object
 from scheduler.ledger_rows import JobRow
 
-from .deps import Authorized, LedgerDep, StoreDep
+from .deps import Authorized, GrippersDep, LedgerDep, StoreDep
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Authorized])
 MAX_CONCURRENT_EXPORTS = 2
 _limiter: anyio.CapacityLimiter | None = None  # made on the serving event loop, at first use
 
 
-def _export_to(tmpdir: str, store, job: JobRow, committed: list[dict], fmt: str, options: ExportOptions) -> FsPath:
+def _export_to(tmpdir: str, store, grippers, job: JobRow, committed: list[dict], fmt: str, options: ExportOptions) -> FsPath:
     """Write the export of ``job`` (its ledger row and ``committed`` chunk entries) into ``tmpdir``, on a
     worker thread; returns the file."""
     spec = job.spec
@@ -39,7 +39,15 @@ def _export_to(tmpdir: str, store, job: JobRow, committed: list[dict], fmt: str,
     dataset = chunk_dataset(store.fs, [f"{base}/{c['relpath']}" for c in committed])
     out = FsPath(tmpdir) / f"{job.job_id}{FORMATS[fmt]}"
     export_grasps(
-        dataset, fmt, out, obj, simulation_spec=spec.get("simulation"), grid_spec=spec["grid"], job_id=job.job_id, options=options
+        dataset,
+        fmt,
+        out,
+        obj,
+        simulation_spec=spec.get("simulation"),
+        grid_spec=spec["grid"],
+        job_id=job.job_id,
+        options=options,
+        grippers=grippers,
     )
     return out
 
@@ -58,6 +66,7 @@ async def export_job(
     job_id: Annotated[str, Path(max_length=64, description="job id (32 hex digits)")],
     ledger: LedgerDep,
     store: StoreDep,
+    grippers: GrippersDep,
     format: Annotated[Literal["acronym", "graspgen", "npz"], Query(description="acronym (.h5), graspgen (.json), npz")],
     successes_only: Annotated[bool, Query(description="only grasps held through shaking")] = False,
     include_unsimulated: Annotated[bool, Query(description="also feasible poses never simulated (label -1)")] = False,
@@ -80,7 +89,7 @@ async def export_job(
     try:
         if _limiter is None:
             _limiter = anyio.CapacityLimiter(MAX_CONCURRENT_EXPORTS)
-        path = await anyio.to_thread.run_sync(_export_to, tmpdir, store, job, committed, format, options, limiter=_limiter)
+        path = await anyio.to_thread.run_sync(_export_to, tmpdir, store, grippers, job, committed, format, options, limiter=_limiter)
     except BaseException:
         shutil.rmtree(tmpdir, ignore_errors=True)
         raise

@@ -1,6 +1,7 @@
 """``/v1/grippers``: upload a gripper file (with its meshes), list the built-in and uploaded grippers, get one.
 
-An upload is validated by the gripper file loader (:func:`graspgrid.grippers.gripper_from_upload`) and
+An upload is validated by the upload gate (:func:`graspgrid.simulation.linkage.load_uploaded_gripper`: the
+gripper file loader, then a linkage MJCF must load in MuJoCo) and
 stored in the results store under its content hash (``grippers/<id>.json``, the normalized description
 with every part's hull inline), where workers on any node load it by id. Uploading the same gripper
 again stores nothing new and answers 200 with the same id.
@@ -16,11 +17,12 @@ from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 
 from graspgrid.errors import SpecError
-from graspgrid.grippers import GRIPPER_ID, gripper_from_upload, register_gripper
-from graspgrid.grippers.description import DEFAULT_GRIPPER, GRIPPERS, GripperDescription, get_gripper
+from graspgrid.grippers.builtins import GRIPPER_ID, builtin_gripper, builtin_names, is_builtin
+from graspgrid.grippers.description import DEFAULT_GRIPPER, GripperDescription
 from graspgrid.grippers.stored import gripper_summary
+from graspgrid.simulation.linkage import load_uploaded_gripper
 
-from .deps import Authorized, CpuSlotsDep, SettingsDep, StoreDep
+from .deps import Authorized, CpuSlotsDep, GrippersDep, SettingsDep, StoreDep
 from .models import GripperInfo, GripperList
 
 router = APIRouter(prefix="/v1/grippers", tags=["grippers"], dependencies=[Authorized])
@@ -109,9 +111,8 @@ async def _read_upload(request: Request, limit: int) -> tuple[bytes, dict[str, b
 
 def _validate_and_store(store, text: bytes, meshes: dict[str, bytes]) -> tuple[GripperInfo, bool]:
     """Validate the upload, store its normalized description under its content hash (CPU-heavy: a worker thread)."""
-    desc = gripper_from_upload(text, meshes)
+    desc = load_uploaded_gripper(text, meshes)
     gid, created = store.put_gripper(desc)
-    register_gripper(desc)
     return info(gid, desc, "uploaded"), created
 
 
@@ -144,23 +145,23 @@ async def upload_gripper(request: Request, response: Response, store: StoreDep, 
 @router.get("", response_model=GripperList)
 def list_grippers(
     store: StoreDep,
+    grippers: GrippersDep,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
 ) -> GripperList:
     """The built-in grippers (by name), then the uploaded ones (by id, sorted)."""
-    builtins = sorted(GRIPPERS)
     uploaded = store.list_gripper_ids()
-    refs = [(n, "builtin") for n in builtins] + [(g, "uploaded") for g in uploaded]
+    refs = [(n, "builtin") for n in builtin_names()] + [(g, "uploaded") for g in uploaded]
     page = refs[offset : offset + limit]
-    return GripperList(grippers=[info(ref, get_gripper(ref), source) for ref, source in page], limit=limit, offset=offset)
+    return GripperList(grippers=[info(ref, grippers.resolve(ref), source) for ref, source in page], limit=limit, offset=offset)
 
 
 @router.get("/{gripper_id}", response_model=GripperInfo, responses={404: {"description": "unknown gripper"}})
 def get_gripper_info(gripper_id: GripperRef, store: StoreDep) -> GripperInfo:
     """One gripper: a built-in by name, an uploaded one by id."""
-    if gripper_id in GRIPPERS:
-        return info(gripper_id, get_gripper(gripper_id), "builtin")
+    if is_builtin(gripper_id):
+        return info(gripper_id, builtin_gripper(gripper_id), "builtin")
     desc = store.load_gripper(gripper_id) if GRIPPER_ID.match(gripper_id) else None
     if desc is None:
-        raise HTTPException(404, f"unknown gripper {gripper_id!r}: a built-in's name ({sorted(GRIPPERS)}) or an uploaded gripper's id")
+        raise HTTPException(404, f"unknown gripper {gripper_id!r}: a built-in's name ({builtin_names()}) or an uploaded gripper's id")
     return info(gripper_id, desc, "uploaded")

@@ -4,19 +4,20 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import OrderedDict
 from typing import Annotated
 
+from cachetools import LRUCache
 from fastapi import APIRouter, HTTPException, Path, Query, Response
 from fastapi.concurrency import run_in_threadpool
 
+from graspgrid.grippers.resolver import GripperResolver
 from graspgrid.job_spec import GridJobSpec
 from scheduler.dispatch import manifest
 from scheduler.jobs import submit_job
 from scheduler.ledger import TERMINAL, Ledger
 from scheduler.ledger_rows import ChunkSummary, JobRow
 
-from .deps import Authorized, CpuSlotsDep, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
+from .deps import Authorized, CpuSlotsDep, GrippersDep, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
 from .models import JobList, JobRequest, JobState, JobStatus, Manifest
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Authorized])
@@ -63,13 +64,14 @@ def job_status(ledger: Ledger, job: JobRow, summary: ChunkSummary | None = None)
     )
 
 
-def job_spec(req: JobRequest) -> GridJobSpec:
+def job_spec(req: JobRequest, grippers: GripperResolver) -> GridJobSpec:
     """The request as the job's one typed spec; SpecError (422) naming the field.
 
     An omitted ``simulation`` is the default spec for the grid's gripper; one given without
     ``gripper`` gets that gripper; null (or ``simulate: false``) filters only. The stored spec
     carries the whole simulation spec, ``gripper_hash`` included, so workers check the geometry
-    they load against the one submitted.
+    they load against the one submitted. ``grippers`` finds the gripper named (built-ins and this
+    store's uploads).
     """
     simulation = None if req.simulation is None else ({} if "simulation" not in req.model_fields_set else req.simulation)
     return GridJobSpec.from_request(
@@ -80,6 +82,7 @@ def job_spec(req: JobRequest) -> GridJobSpec:
         gripper=req.grid.gripper,
         simulation=simulation,
         include_rejected=req.include_rejected,
+        grippers=grippers,
     )
 
 
@@ -120,6 +123,7 @@ async def create_job(
     scheduler: SchedulerDep,
     settings: SettingsDep,
     cpu: CpuSlotsDep,
+    grippers: GrippersDep,
     idempotency_key: IdempotencyKey = None,
 ) -> JobStatus:
     """Plan a job (object, grid spec, chunk size, simulation) into chunks and queue it.
@@ -134,12 +138,13 @@ async def create_job(
     def plan_and_submit():  # on a worker thread: resolving an uploaded gripper reads the store, planning is CPU
         return submit_job(
             ledger,
-            job_spec(req),
+            job_spec(req, grippers),
             idempotency_key=idempotency_key,
             max_poses=settings.max_job_poses,
             max_active=settings.max_active_jobs,
             confirm_poses=settings.confirm_poses,
             confirmed=req.confirm,
+            grippers=grippers,
         )
 
     job, created = await cpu.run(plan_and_submit)
@@ -185,8 +190,8 @@ class _FinishedStatuses:
 
     def __init__(self, size: int = 4096):
         self.size = size
-        self._entries: OrderedDict[str, tuple[tuple, bytes]] = OrderedDict()
-        self._lock = threading.Lock()
+        self._entries: LRUCache[str, tuple[tuple, bytes]] = LRUCache(maxsize=size)  # least recently used evicted
+        self._lock = threading.Lock()  # cachetools' caches are not thread-safe
 
     @staticmethod
     def _version(job: JobRow) -> tuple:
@@ -201,9 +206,6 @@ class _FinishedStatuses:
         if job.state in TERMINAL:
             with self._lock:
                 self._entries[job.job_id] = (self._version(job), body)
-                self._entries.move_to_end(job.job_id)
-                while len(self._entries) > self.size:
-                    self._entries.popitem(last=False)
         return body
 
 

@@ -13,7 +13,7 @@ from fastapi import APIRouter
 from graspgrid.job_spec import GridJobSpec
 from scheduler.jobs import UnknownObjectError, grid_size
 
-from .deps import Authorized, CpuSlotsDep, LedgerDep, SettingsDep
+from .deps import Authorized, CpuSlotsDep, GrippersDep, LedgerDep, SettingsDep
 from .models import JobRequest, PlanInfo
 from .routes_jobs import job_spec
 
@@ -29,15 +29,15 @@ router = APIRouter(prefix="/v1/plans", tags=["jobs"], dependencies=[Authorized])
         429: {"description": "every CPU slot stayed busy (see Retry-After)"},
     },
 )
-async def plan_job(req: JobRequest, ledger: LedgerDep, settings: SettingsDep, cpu: CpuSlotsDep) -> PlanInfo:
+async def plan_job(req: JobRequest, ledger: LedgerDep, settings: SettingsDep, cpu: CpuSlotsDep, grippers: GrippersDep) -> PlanInfo:
     """What `POST /v1/jobs` with this body would start: poses and chunks (exact), and whether it needs `confirm`."""
 
     def plan() -> tuple[GridJobSpec, int, int]:  # on a worker thread, like a submission's planning
-        spec = job_spec(req)  # the same 422s as a submission
+        spec = job_spec(req, grippers)  # the same 422s as a submission
         meta = ledger.get_object(req.object_id)
         if meta is None:
             raise UnknownObjectError(f"unknown object id {req.object_id!r}: upload the mesh first (POST /v1/objects)")
-        return (spec, *grid_size(meta["bounds"], spec.grid, settings.max_job_poses))
+        return (spec, *grid_size(meta["bounds"], spec.grid, settings.max_job_poses, grippers))
 
     spec, poses, chunks = await cpu.run(plan)
     grid = spec.grid

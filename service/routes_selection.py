@@ -25,7 +25,7 @@ from graspgrid.scoring.metrics import MAX_OMEGA, OMEGA_PAPER
 from graspgrid.scoring.selection import ACRONYM_FILE, MAX_SELECT, PLOT_FILE, POSES_FILE
 from scheduler.ledger_rows import JobRow
 
-from .deps import Authorized, CpuSlotsDep, LedgerDep, StoreDep
+from .deps import Authorized, CpuSlotsDep, GrippersDep, LedgerDep, StoreDep
 from .models import Strict
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Authorized])
@@ -75,7 +75,7 @@ class SelectionResult(Strict):
     grasps: list[SelectedGrasp]
 
 
-def _select(tmpdir: str, store, job: JobRow, committed: list[dict], req: SelectionRequest) -> dict:
+def _select(tmpdir: str, store, grippers, job: JobRow, committed: list[dict], req: SelectionRequest) -> dict:
     """The selection of ``job`` (its ledger row and ``committed`` chunk entries), written into ``tmpdir``."""
     import numpy as np
     import pyarrow.parquet as pq
@@ -90,7 +90,7 @@ def _select(tmpdir: str, store, job: JobRow, committed: list[dict], req: Selecti
         raise SpecError(f"job {job_id} was not simulated: grasp selection needs its simulation labels")
     grasps = job_grasps(manifest_chunks({"chunks": committed}, lambda relpath: store.read_chunk_bytes(job_id, relpath)), f"job {job_id}")
     obj = load_stored_object(store, job_spec["object_id"])
-    gripper = GridSpec.from_dict(job_spec["grid"]).gripper_description()
+    gripper = GridSpec.from_dict(job_spec["grid"]).gripper_description(grippers)
     sel = select_grasps(grasps, obj.mesh, gripper, spec)
     paths = write_selection(
         tmpdir, sel, grasps, obj, gripper, simulation_spec=job_spec["simulation"], grid_spec=job_spec["grid"], job_id=job_id
@@ -137,6 +137,7 @@ async def select_job_grasps(
     req: SelectionRequest,
     ledger: LedgerDep,
     store: StoreDep,
+    grippers: GrippersDep,
     cpu: CpuSlotsDep,
     format: Annotated[
         Literal["json", "acronym", "parquet", "png"],
@@ -152,7 +153,7 @@ async def select_job_grasps(
     committed = ledger.committed(job_id)
     tmpdir = tempfile.mkdtemp(prefix="graspgrid-select-")
     try:
-        result = await cpu.run(_select, tmpdir, store, job, committed, req)
+        result = await cpu.run(_select, tmpdir, store, grippers, job, committed, req)
     except BaseException:
         shutil.rmtree(tmpdir, ignore_errors=True)
         raise

@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import io
 import json
-from collections import OrderedDict
 from pathlib import Path
 from threading import Lock
 from typing import Annotated, Literal
 
+from cachetools import LRUCache, cached
+from cachetools.keys import hashkey
 from fastapi import APIRouter, FastAPI, HTTPException, Query
 from fastapi import Path as PathParam
 from fastapi.concurrency import run_in_threadpool
@@ -79,31 +80,14 @@ def _json(payload: dict) -> Response:
     return Response(json.dumps(payload, separators=(",", ":")), media_type="application/json")
 
 
-class _MeshCache:
-    """Mesh payloads by (store, object id): objects are immutable (content-hash ids), so entries never go stale."""
+# Mesh payloads by (store URI, object id), the 16 most recently used: objects are immutable (content-hash ids), so
+# entries never go stale. The lock guards the cache only: a payload is built outside it.
+@cached(LRUCache(maxsize=16), key=lambda store, object_id: hashkey(store.uri, object_id), lock=Lock())
+def _mesh_payload(store: ResultsStore, object_id: str) -> dict:
+    import trimesh
 
-    def __init__(self, size: int = 16):
-        self.size, self._lock = size, Lock()
-        self._items: OrderedDict[tuple[str, str], dict] = OrderedDict()
-
-    def get(self, store: ResultsStore, object_id: str) -> dict:
-        key = (store.uri, object_id)
-        with self._lock:
-            if key in self._items:
-                self._items.move_to_end(key)
-                return self._items[key]
-        import trimesh
-
-        mesh: trimesh.Trimesh = trimesh.load(io.BytesIO(store.get_object(object_id)), file_type="ply", process=False, force="mesh")  # type: ignore[assignment]
-        payload = {"object_id": object_id, **viewer.mesh_payload(mesh.vertices, mesh.faces)}
-        with self._lock:
-            self._items[key] = payload
-            while len(self._items) > self.size:
-                self._items.popitem(last=False)
-        return payload
-
-
-_meshes = _MeshCache()
+    mesh: trimesh.Trimesh = trimesh.load(io.BytesIO(store.get_object(object_id)), file_type="ply", process=False, force="mesh")  # type: ignore[assignment]
+    return {"object_id": object_id, **viewer.mesh_payload(mesh.vertices, mesh.faces)}
 
 
 def _committed_dataset(ledger: Ledger, store: ResultsStore, job_id: str, *, samples_only: bool = False):
@@ -133,7 +117,7 @@ async def object_mesh(object_id: ObjectId, ledger: LedgerDep, store: StoreDep) -
     """The object's processed geometry (the solid the filters and the simulation use) as JSON, for viewers."""
     if ledger.get_object(object_id) is None:
         raise HTTPException(404, f"unknown object {object_id!r}")
-    return _json(await run_in_threadpool(_meshes.get, store, object_id))
+    return _json(await run_in_threadpool(_mesh_payload, store, object_id))
 
 
 @router.get("/jobs/{job_id}/grasps", response_model=GraspSet, tags=["jobs"], responses={404: {"description": "unknown job"}})

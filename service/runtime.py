@@ -7,6 +7,7 @@ import os
 import signal
 import threading
 
+from graspgrid.grippers.resolver import GripperResolver
 from graspgrid.io.results_store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
@@ -26,6 +27,7 @@ class Controller:
         self.ray_info: dict = {}
         self.ledger: Ledger | None = None
         self.store: ResultsStore | None = None
+        self.grippers: GripperResolver | None = None
         self.scheduler: Scheduler | None = None
         self.cpu = CpuSlots(settings.max_cpu_requests, settings.cpu_wait_s)
 
@@ -42,6 +44,7 @@ class Controller:
         s = self.settings
         self.claim_ledger()  # first: a second controller on this ledger stops here, before touching Ray
         self.store = ResultsStore(s.store)
+        self.grippers = self.store.grippers  # built-ins + the grippers uploaded to this store
         # ray.init installs its own SIGTERM handler (exit at once); keep the server's graceful one.
         prev = signal.getsignal(signal.SIGTERM) if threading.current_thread() is threading.main_thread() else None
         self.ray_info = connect_ray(s.ray_address, num_workers=s.local_workers, node_ip=s.node_ip)

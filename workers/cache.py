@@ -9,11 +9,27 @@ frees a simulator's threads.
 from __future__ import annotations
 
 import threading
-from collections import OrderedDict
 from collections.abc import Callable, Hashable
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
+
+from cachetools import LRUCache
 
 V = TypeVar("V")
+_MISSING: Any = object()
+
+
+class _ClosingLRU(LRUCache):
+    """An LRU cache that hands each value it evicts to ``close``."""
+
+    def __init__(self, maxsize: int, close: Callable[[Any], None] | None):
+        super().__init__(maxsize)
+        self._close = close
+
+    def popitem(self):
+        key, value = super().popitem()
+        if self._close is not None:
+            self._close(value)
+        return key, value
 
 
 class ProcessCache(Generic[V]):
@@ -21,24 +37,19 @@ class ProcessCache(Generic[V]):
 
     def __init__(self, maxsize: int, close: Callable[[V], None] | None = None):
         self.maxsize = int(maxsize)
-        self._close = close
-        self._lock = threading.Lock()
-        self._items: OrderedDict[Hashable, V] = OrderedDict()
+        self._lock = threading.Lock()  # cachetools' caches are not thread-safe: every access holds it
+        self._items: LRUCache = _ClosingLRU(self.maxsize, close)
         self.builds = 0
 
     def get(self, key: Hashable, build: Callable[[], V]) -> V:
         with self._lock:
-            if key in self._items:
-                self._items.move_to_end(key)
-                return self._items[key]
+            value = self._items.get(key, _MISSING)  # a hit becomes the most recently used
+        if value is not _MISSING:
+            return value
         value = build()  # outside the lock: building can take seconds
         with self._lock:
-            self._items[key] = value
+            self._items[key] = value  # evicts (and closes) the least recently used past maxsize
             self.builds += 1
-            while len(self._items) > self.maxsize:
-                _, old = self._items.popitem(last=False)
-                if self._close is not None:
-                    self._close(old)
         return value
 
     def clear(self) -> None:

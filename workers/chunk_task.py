@@ -24,7 +24,7 @@ from pathlib import Path
 import ray
 
 from graspgrid.io.object_store import load_stored_object
-from graspgrid.io.results_store import ResultsStore, open_results_store
+from graspgrid.io.results_store import ChunkManifest, ResultsStore, open_results_store
 from graspgrid.job_spec import GridJobSpec
 from graspgrid.pipeline import ChunkProcessor
 
@@ -41,11 +41,13 @@ def get_processor(store: ResultsStore, spec: GridJobSpec) -> ChunkProcessor:
     key = (spec.object_id, spec.grid.content_hash(), spec.simulation_hash(), spec.include_rejected)
 
     def build() -> ChunkProcessor:
-        # Validated again here, from its stored form: a pickled spec skips validation, and the simulation's
-        # gripper_hash must match the gripper this worker loads (a node with other gripper files refuses).
+        # Validated again here, from its stored form: a pickled spec skips validation, and the gripper_hash
+        # must match the gripper this worker resolves from its store (a node with other gripper files refuses).
         checked = GridJobSpec.from_dict(spec.to_dict())
         obj = load_stored_object(store, checked.object_id)
-        return ChunkProcessor(obj, checked.grid, include_rejected=checked.include_rejected, sim_spec=checked.simulation)
+        return ChunkProcessor(
+            obj, checked.grid, include_rejected=checked.include_rejected, sim_spec=checked.simulation, grippers=store.grippers
+        )
 
     return PROCESSORS.get(key, build)
 
@@ -74,23 +76,21 @@ def run_chunk(store_uri: str, job_id: str, spec: GridJobSpec, k: int) -> dict:
     t2 = time.perf_counter()
     stored = store.write_chunk_bytes(job_id, relpath, data, k)
     t3 = time.perf_counter()
-    return {
-        "chunk": int(k),
-        "relpath": stored.relpath,
-        "sha256": stored.sha256,
-        "bytes": stored.bytes,
-        "rows": int(summary.rows),
-        "poses": int(summary.poses),
-        "counts": {key: int(v) for key, v in summary.counts.items()},
-        "simulated": int(summary.simulated),
-        "sim_succeeded": int(summary.succeeded),
-        "attempt": attempt,
-        "pid": os.getpid(),
-        "seconds": round(t3 - t0, 6),
-        "setup_seconds": round(t1 - t0, 6),
-        "compute_seconds": round(t2 - t1, 6),
-        "store_seconds": round(t3 - t2, 6),
-    }
+    return ChunkManifest.of(
+        k,
+        stored,
+        rows=summary.rows,
+        poses=summary.poses,
+        counts=summary.counts,
+        attempt=attempt,
+        simulated=int(summary.simulated),
+        sim_succeeded=int(summary.succeeded),
+        pid=os.getpid(),
+        seconds=round(t3 - t0, 6),
+        setup_seconds=round(t1 - t0, 6),
+        compute_seconds=round(t2 - t1, 6),
+        store_seconds=round(t3 - t2, 6),
+    ).to_dict()
 
 
 process_chunk = ray.remote(num_cpus=1)(run_chunk)

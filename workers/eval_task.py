@@ -18,7 +18,7 @@ committed (a *gated* job). Both tasks are thin adapters around
 
 Both take the job's :class:`~graspgrid.scoring.evaluation_spec.EvaluationJobSpec` (or the ledger's
 stored dict of it); the sampler, its parameters and the gripper come from its evaluation
-spec. Each worker process caches the object, its feasibility filter and simulator per
+spec, found by the results store's resolver (``store.grippers``). Each worker process caches the object, its feasibility filter and simulator per
 (object, gripper, simulation spec), like :mod:`workers.chunk_task`.
 """
 
@@ -38,7 +38,7 @@ from graspgrid.errors import ChunkFileError
 from graspgrid.io.chunkio import read_chunk
 from graspgrid.io.object_store import load_stored_object
 from graspgrid.io.poses_io import sample_table, table_poses
-from graspgrid.io.results_store import open_results_store
+from graspgrid.io.results_store import ChunkManifest, open_results_store
 from graspgrid.scoring.evaluation import SampleChunk
 from graspgrid.scoring.evaluation_spec import EvaluationJobSpec
 
@@ -58,13 +58,13 @@ def _context(store, job: EvaluationJobSpec) -> dict:
         if job.simulation is not None:
             from graspgrid.simulation.rollout import GraspSimulator
 
-            sim = GraspSimulator(obj, job.simulation)
-        feasibility = make_filter(obj, job.evaluation.gripper_description(), poses="scattered")
-        return {"obj": obj, "filter": feasibility, "simulator": sim}
+            sim = GraspSimulator(obj, job.simulation, gripper=gripper)
+        feasibility = make_filter(obj, gripper, poses="scattered")
+        return {"obj": obj, "filter": feasibility, "simulator": sim, "gripper": gripper}
 
+    gripper = job.evaluation.gripper_description(store.grippers)  # checked against the spec's gripper_hash
     sim_key = "none" if job.simulation is None else job.simulation.content_hash()
-    gripper_key = job.evaluation.gripper_description().content_hash()  # the geometry, not just its name
-    return CONTEXTS.get((job.object_id, gripper_key, sim_key), build)
+    return CONTEXTS.get((job.object_id, gripper.content_hash(), sim_key), build)  # the geometry, not just its name
 
 
 def sample_relpath(object_id: str, k: int) -> str:
@@ -79,14 +79,14 @@ def run_sample_chunk(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict
     from graspgrid.scoring.evaluation import draw_sample_chunk
 
     t0 = time.perf_counter()
-    store = open_results_store(store_uri)  # first: an uploaded gripper in the spec resolves from this store
+    store = open_results_store(store_uri)  # its resolver (store.grippers) finds an uploaded gripper the spec names
     job = EvaluationJobSpec.from_dict(spec)
     ev = job.evaluation
     if not 0 <= k < job.num_sample_chunks:
         raise ChunkFileError(f"evaluation {job_id} has no sample chunk {k}")
     attempt = store.mark_attempt(job_id, k)
     ctx = _context(store, job)
-    part = draw_sample_chunk(ctx["obj"], ev, k, feasibility=ctx["filter"], simulator=ctx["simulator"])
+    part = draw_sample_chunk(ctx["obj"], ev, k, feasibility=ctx["filter"], simulator=ctx["simulator"], gripper=ctx["gripper"])
     n = len(part.positions)
     meta = {
         "evaluation": job_id,
@@ -108,23 +108,21 @@ def run_sample_chunk(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict
     pq.write_table(table, sink, compression="zstd")
     stored = store.write_chunk_bytes(job_id, sample_relpath(job.object_id, k), sink.getvalue().to_pybytes(), k)
     succeeded = int(part.success.sum()) if part.success is not None else 0
-    return {
-        "chunk": int(k),
-        "relpath": stored.relpath,
-        "sha256": stored.sha256,
-        "bytes": stored.bytes,
-        "rows": n,
-        "poses": n,
-        "counts": {"feasible": n},
-        "simulated": n if part.success is not None else 0,
-        "sim_succeeded": succeeded,
-        "attempt": attempt,
-        "attempts_drawn": int(part.attempts),
-        "cpu_seconds": round(part.cpu_seconds, 6),
-        "sampling_cpu_seconds": round(part.sampling_cpu_seconds, 6),
-        "pid": os.getpid(),
-        "seconds": round(time.perf_counter() - t0, 6),
-    }
+    return ChunkManifest.of(
+        k,
+        stored,
+        rows=n,
+        poses=n,
+        counts={"feasible": n},
+        attempt=attempt,
+        simulated=n if part.success is not None else 0,
+        sim_succeeded=succeeded,
+        attempts_drawn=int(part.attempts),
+        cpu_seconds=round(part.cpu_seconds, 6),
+        sampling_cpu_seconds=round(part.sampling_cpu_seconds, 6),
+        pid=os.getpid(),
+        seconds=round(time.perf_counter() - t0, 6),
+    ).to_dict()
 
 
 def load_reference_from_store(store, reference_job_id: str):
@@ -150,7 +148,7 @@ def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: in
     from graspgrid.scoring.evaluation import coverage_curves, json_safe, plot_curves, sampler_label
 
     t0, c0 = time.perf_counter(), time.process_time()
-    store = open_results_store(store_uri)  # first: an uploaded gripper in the spec resolves from this store
+    store = open_results_store(store_uri)  # its resolver (store.grippers) finds an uploaded gripper the spec names
     job = EvaluationJobSpec.from_dict(spec)
     attempt = store.mark_attempt(job_id, k)
     parts = sorted((m for m in committed if m["chunk"] != k), key=lambda m: m["chunk"])
@@ -202,17 +200,15 @@ def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: in
             store.write_eval_file(job_id, "coverage.png", fh.read())
     store.write_eval_file(job_id, "missed.parquet", missed_table_bytes(ev.missed, job.evaluation.omega))
     final = {e: v[-1] for e, v in ev.coverage.items()} if ev.checkpoints else {}
-    return {
-        "chunk": int(k),
-        "relpath": curves.relpath,
-        "sha256": curves.sha256,
-        "bytes": curves.bytes,
-        "rows": 0,
-        "poses": 0,
-        "counts": {},
-        "attempt": attempt,
-        "kind": "final",
-        "summary": json_safe(
+    return ChunkManifest.of(
+        k,
+        curves,
+        rows=0,
+        poses=0,
+        counts={},
+        attempt=attempt,
+        kind="final",
+        summary=json_safe(
             {
                 "cov1": final,
                 "samples": int(len(ev.positions)),
@@ -223,10 +219,10 @@ def run_final(store_uri: str, job_id: str, spec: EvaluationJobSpec | dict, k: in
                 "cpu_seconds": ev.cpu_seconds[-1] if ev.cpu_seconds else 0.0,
             }
         ),
-        "cpu_seconds": round(time.process_time() - c0, 6),
-        "pid": os.getpid(),
-        "seconds": round(time.perf_counter() - t0, 6),
-    }
+        cpu_seconds=round(time.process_time() - c0, 6),
+        pid=os.getpid(),
+        seconds=round(time.perf_counter() - t0, 6),
+    ).to_dict()
 
 
 def missed_table_bytes(missed: list[dict], omega: float) -> bytes:

@@ -46,7 +46,7 @@ def measure_object(o: dict, args, omegas: dict, eps: dict) -> dict:
     from graspgrid.filtering import Outcome, make_filter
     from graspgrid.geometry.grid import GridPlan
     from graspgrid.geometry.transforms import poses_to_matrices
-    from graspgrid.grippers.description import get_gripper
+    from graspgrid.grippers.builtins import franka_panda
     from graspgrid.objects.catalog import resolve_object
     from graspgrid.samplers import draw_feasible, make_sampler
     from graspgrid.scoring.robustness import GridRobustness
@@ -56,7 +56,7 @@ def measure_object(o: dict, args, omegas: dict, eps: dict) -> dict:
     from .stream import CoverageState
 
     obj = resolve_object(o["ref"])
-    gripper = get_gripper("franka_panda")
+    gripper = franka_panda()
     spec = grid_spec(o["step"], o["level"])
     plan = GridPlan.build(obj.bounds, spec)
     alt = {f"{s * 100:g}cm": GridPlan.build(obj.bounds, grid_spec(s, o["level"])).total for s in (0.01, 0.02)}

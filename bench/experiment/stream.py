@@ -31,6 +31,7 @@ coverage updates), ``sim_cpu_s`` (simulation); wall seconds per batch as well.
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from pathlib import Path
@@ -41,19 +42,15 @@ from .settings import checkpoints, read_json, save_npz_atomic, write_json_atomic
 
 D_GROUPS = 8  # capped nearest-neighbour groups per update (grasps sorted by their current d)
 
-_CACHE: dict = {}
 
-
+@functools.lru_cache(maxsize=1)  # the object a worker is on, and its filter (tasks come object by object)
 def _object(ref: str):
     from graspgrid.filtering import make_filter
-    from graspgrid.grippers.description import get_gripper
+    from graspgrid.grippers.builtins import franka_panda
     from graspgrid.objects.catalog import resolve_object
 
-    if _CACHE.get("ref") != ref:
-        _CACHE.clear()
-        obj = resolve_object(ref)
-        _CACHE.update(ref=ref, obj=obj, filter=make_filter(obj, get_gripper("franka_panda"), poses="scattered"))
-    return _CACHE["obj"], _CACHE["filter"]
+    obj = resolve_object(ref)
+    return obj, make_filter(obj, franka_panda(), poses="scattered")
 
 
 class CoverageState:

@@ -41,10 +41,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from graspgrid import validate
 from graspgrid.errors import ChunkRangeError, SpecError
 from graspgrid.geometry.so3 import CONVENTIONS, LEGACY, MAX_LEVEL, YERSHOVA, so3_grid, so3_grid_size
 from graspgrid.geometry.transforms import quat_to_matrix
-from graspgrid.grippers.description import DEFAULT_GRIPPER, GripperDescription, get_gripper
+from graspgrid.grippers.builtins import is_builtin
+from graspgrid.grippers.description import DEFAULT_GRIPPER, GripperDescription
+from graspgrid.grippers.resolver import BUILTIN_GRIPPERS, GripperResolver, gripper_ref_hash
 
 GRID_SCHEMA_VERSION = 1
 BOUND_MARGIN = 1e-6  # m, added on each side of the analytic bound
@@ -64,11 +67,16 @@ class GridSpec:
     step : lattice spacing [m] (default 5 mm).
     so3_level : Hopf grid level L (72 * 8^L orientations; L = 3 is 7.5°).
     chunk_size : grasp ids per chunk.
-    gripper : the gripper description the bound and filters use: a built-in name, an uploaded
-        gripper's id (its content hash; the stored dict then adds ``gripper_name``) or a file.
+    gripper : the gripper the bound and filters use: a built-in name or an uploaded gripper's id
+        (its content hash). The geometry is found by a :class:`~graspgrid.grippers.resolver.GripperResolver`
+        (:meth:`gripper_description`); building a spec looks nothing up but the built-in table.
     so3_convention : component order of the Hopf grid (:mod:`graspgrid.geometry.so3`): "yershova"
         (default, the paper's rotations) or "legacy" (specs stored without the field; their
         hashes are unchanged, so older results stay readable under their own hash).
+    gripper_hash : the gripper's content hash; left empty it is filled in from the reference (a built-in's
+        hash, an uploaded gripper's id), given it must match it.
+    gripper_name : an uploaded gripper's name (required with an id: the stored dict records it, so a job
+        says which gripper it was); empty for a built-in.
     """
 
     step: float = DEFAULT_STEP
@@ -76,57 +84,71 @@ class GridSpec:
     chunk_size: int = DEFAULT_CHUNK_SIZE
     gripper: str = DEFAULT_GRIPPER
     so3_convention: str = YERSHOVA
+    gripper_hash: str = ""
+    gripper_name: str = ""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.step, (int, float)) and math.isfinite(self.step)):
-            raise SpecError(f"step must be a number of metres, got {self.step!r}")
-        if not MIN_STEP <= self.step <= MAX_STEP:
-            raise SpecError(f"step must be in [{MIN_STEP}, {MAX_STEP}] m, got {self.step}")
-        if isinstance(self.so3_level, bool) or not isinstance(self.so3_level, int):
-            raise SpecError(f"so3_level must be an integer, got {self.so3_level!r}")
-        if not 0 <= self.so3_level <= MAX_LEVEL:
-            raise SpecError(f"so3_level must be in [0, {MAX_LEVEL}], got {self.so3_level}")
-        if isinstance(self.chunk_size, bool) or not isinstance(self.chunk_size, int):
-            raise SpecError(f"chunk_size must be an integer, got {self.chunk_size!r}")
-        if not MIN_CHUNK <= self.chunk_size <= MAX_CHUNK:
-            raise SpecError(f"chunk_size must be in [{MIN_CHUNK}, {MAX_CHUNK}], got {self.chunk_size}")
+        step = validate.number("step", self.step, MIN_STEP, MAX_STEP, plain=True, unit="m")
+        validate.integer("so3_level", self.so3_level, 0, MAX_LEVEL, plain=True)
+        validate.integer("chunk_size", self.chunk_size, MIN_CHUNK, MAX_CHUNK, plain=True)
         if self.so3_convention not in CONVENTIONS:
             raise SpecError(f"so3_convention must be one of {CONVENTIONS}, got {self.so3_convention!r}")
-        object.__setattr__(self, "step", float(self.step))
-        get_gripper(self.gripper)  # validates the name
+        object.__setattr__(self, "step", step)
+        object.__setattr__(self, "gripper_hash", gripper_ref_hash(self.gripper, self.gripper_hash))
+        if not isinstance(self.gripper_name, str):
+            raise SpecError(f"gripper_name must be a string, got {self.gripper_name!r}")
+        if is_builtin(self.gripper):
+            if self.gripper_name not in ("", self.gripper):
+                raise SpecError(f"gripper_name: a built-in gripper is named by itself, not {self.gripper_name!r}")
+            object.__setattr__(self, "gripper_name", "")
+        elif not self.gripper_name:
+            raise SpecError(f"gripper_name: the uploaded gripper {self.gripper!r} needs its name (GridSpec.for_gripper fills it in)")
 
-    def gripper_description(self) -> GripperDescription:
-        return get_gripper(self.gripper)
+    @classmethod
+    def for_gripper(cls, gripper: str, grippers: GripperResolver = BUILTIN_GRIPPERS, **fields) -> GridSpec:
+        """A spec of ``gripper`` (a reference ``grippers`` resolves), its hash and name filled in from it."""
+        desc = grippers.resolve(gripper)
+        name = "" if is_builtin(gripper) else desc.name
+        return cls(gripper=gripper, gripper_hash=desc.content_hash(), gripper_name=name, **fields)
+
+    def gripper_description(self, grippers: GripperResolver = BUILTIN_GRIPPERS) -> GripperDescription:
+        """The gripper's description from ``grippers`` (the built-ins only by default), checked against ``gripper_hash``."""
+        return grippers.resolve(self.gripper, self.gripper_hash)
 
     def orientations(self) -> np.ndarray:
         """(72 * 8^L, 4) read-only quaternions (w,x,y,z): orientation index -> rotation."""
         return so3_grid(self.so3_level, self.so3_convention)
 
     def to_dict(self) -> dict:
-        gripper = self.gripper_description()
         d = {
             "schema": GRID_SCHEMA_VERSION,
             "step": self.step,
             "so3_level": self.so3_level,
             "chunk_size": self.chunk_size,
             "gripper": self.gripper,
-            "gripper_hash": gripper.content_hash(),
+            "gripper_hash": self.gripper_hash,
         }
-        if self.gripper == d["gripper_hash"]:  # an uploaded gripper, named by its id: record its name too
-            d["gripper_name"] = gripper.name
+        if self.gripper_name:  # an uploaded gripper, named by its id: record its name too
+            d["gripper_name"] = self.gripper_name
         if self.so3_convention != LEGACY:  # legacy specs keep the dict, hence the hash, they always had
             d["so3_convention"] = self.so3_convention
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> GridSpec:
-        """Inverse of :meth:`to_dict`; a stored dict without ``so3_convention`` is a legacy grid."""
+        """Inverse of :meth:`to_dict`; a stored dict without ``so3_convention`` is a legacy grid.
+
+        A built-in gripper's hash is taken from the built-in as it is now (as it always was: a stored grid of
+        a built-in that changed since gets the new hash); an uploaded gripper keeps its stored id and name."""
+        builtin = is_builtin(d["gripper"])
         return cls(
             step=d["step"],
             so3_level=d["so3_level"],
             chunk_size=d["chunk_size"],
             gripper=d["gripper"],
             so3_convention=d.get("so3_convention", LEGACY),
+            gripper_hash="" if builtin else d.get("gripper_hash", ""),
+            gripper_name="" if builtin else d.get("gripper_name", ""),
         )
 
     def content_hash(self) -> str:
@@ -164,12 +186,13 @@ class GridPlan:
     offsets: np.ndarray = field(repr=False)  # (O+1,) int64, offsets[o] = first id of orientation o
 
     @classmethod
-    def build(cls, object_bounds: np.ndarray, spec: GridSpec) -> GridPlan:
+    def build(cls, object_bounds: np.ndarray, spec: GridSpec, gripper: GripperDescription | None = None) -> GridPlan:
         """The plan (memory: :data:`PLAN_BYTES_PER_ORIENTATION` per orientation; check
-        :func:`pose_count_bounds` first when the size is limited)."""
+        :func:`pose_count_bounds` first when the size is limited). ``gripper``: the spec's gripper's
+        description (default: resolved among the built-ins)."""
         bounds = np.asarray(object_bounds, dtype=np.float64).reshape(2, 3)
         quats = spec.orientations()
-        gripper = spec.gripper_description()
+        gripper = gripper or spec.gripper_description()
         lo = np.empty((len(quats), 3), dtype=np.int64)
         hi = np.empty((len(quats), 3), dtype=np.int64)
         for s in range(0, len(quats), PLAN_BLOCK):  # row-wise arithmetic: the same bits as one block
@@ -252,7 +275,7 @@ class GridPlan:
         return Chunk(index=int(k), ids=ids, orientation=o, positions=pos, quats=q)
 
 
-def pose_count_bounds(object_bounds: np.ndarray, spec: GridSpec) -> tuple[int, int]:
+def pose_count_bounds(object_bounds: np.ndarray, spec: GridSpec, gripper: GripperDescription | None = None) -> tuple[int, int]:
     """(lower, upper) bounds on ``GridPlan.build(object_bounds, spec).total``, from arithmetic alone.
 
     No orientation is generated, so this answers in microseconds whatever the level: limits are
@@ -264,7 +287,7 @@ def pose_count_bounds(object_bounds: np.ndarray, spec: GridSpec) -> tuple[int, i
     count (72 * 8^L) that brackets the total.
     """
     a, b = np.asarray(object_bounds, dtype=np.float64).reshape(2, 3)
-    size = np.asarray(spec.gripper_description().closing_region.size, dtype=np.float64)
+    size = np.asarray((gripper or spec.gripper_description()).closing_region.size, dtype=np.float64)
     n = so3_grid_size(spec.so3_level)
     lower = upper = n
     for extent in b - a:

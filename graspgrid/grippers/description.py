@@ -15,7 +15,7 @@ Collision parts
 Every solid part (fingers in their open pose) is either an axis-aligned :class:`Box` or a
 :class:`ConvexPart` (a convex polytope given by its hull vertices and outward triangles).
 Grippers are data: :mod:`graspgrid.grippers` reads gripper files (YAML) and ships the
-built-ins (``franka_panda``: the three convex parts of ACRONYM's collision mesh;
+built-ins (:mod:`graspgrid.grippers.builtins`: ``franka_panda``: the three convex parts of ACRONYM's collision mesh;
 ``franka_panda_boxes``: the boxes below; ``robotiq_2f85``; ``umi_gripper``).
 
 Geometry of the box Panda (``franka_panda_boxes``)
@@ -412,41 +412,5 @@ def franka_panda_boxes() -> GripperDescription:
     )
 
 
-def _builtin_file(name: str) -> GripperDescription:
-    from graspgrid.grippers import load_builtin_file
-
-    return load_builtin_file(name)
-
-
-def franka_panda() -> GripperDescription:
-    """The Franka Emika Panda hand: the three convex parts of ACRONYM's collision mesh (graspgrid/grippers/)."""
-    return _builtin_file("franka_panda")
-
-
-def robotiq_2f85() -> GripperDescription:
-    """The Robotiq 2F-85 (four-bar linkage fingers), from mujoco_menagerie's meshes (graspgrid/grippers/)."""
-    return _builtin_file("robotiq_2f85")
-
-
-def umi_gripper() -> GripperDescription:
-    """The UMI hand-held gripper (prismatic fingers), from mujoco_menagerie's meshes (graspgrid/grippers/)."""
-    return _builtin_file("umi_gripper")
-
-
-GRIPPERS = {
-    "franka_panda": franka_panda,
-    "franka_panda_boxes": franka_panda_boxes,
-    "robotiq_2f85": robotiq_2f85,
-    "umi_gripper": umi_gripper,
-}
-
-
 class LinkageSimulationUnsupported(SpecError):
     """The simulation cannot model this gripper's linkage fingers: its description carries no linkage MJCF."""
-
-
-def get_gripper(name: str) -> GripperDescription:
-    """A gripper by built-in name, gripper file path, or registered content-hash id (SpecError if none)."""
-    from graspgrid.grippers import resolve_gripper
-
-    return resolve_gripper(name)

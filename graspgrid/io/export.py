@@ -61,6 +61,7 @@ import pyarrow.compute as pc
 
 from graspgrid.errors import SpecError, StoreUnavailableError
 from graspgrid.geometry.transforms import poses_to_matrices
+from graspgrid.grippers.resolver import BUILTIN_GRIPPERS, GripperResolver
 from graspgrid.io.atomicfile import fsync_dir, temp_path_for
 
 FORMATS = {"acronym": ".h5", "graspgen": ".json", "npz": ".npz"}
@@ -209,6 +210,7 @@ def export_grasps(
     options: ExportOptions = ExportOptions(),
     overwrite: bool = False,
     progress: Callable[[int, int, int], None] | None = None,
+    grippers: GripperResolver = BUILTIN_GRIPPERS,
 ) -> ExportSummary:
     """Write the grasps of ``dataset`` (a pyarrow Dataset of chunk files) to ``out`` in ``fmt``; see the module docstring.
 
@@ -240,7 +242,7 @@ def export_grasps(
     chosen, eligible = _choose_rows(fragments, options)
     sim_hash = sim_spec_hash(simulation_spec) if simulation_spec is not None else None
     grid = GridSpec.from_dict(grid_spec)
-    gripper = grid.gripper_description()
+    gripper = grid.gripper_description(grippers)
     meta = {
         "graspgrid_export_version": EXPORT_FORMAT_VERSION,
         "simulation_spec_hash": sim_hash,

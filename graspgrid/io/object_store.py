@@ -10,8 +10,8 @@ Layout under the root (this module's part; the job layout is :mod:`graspgrid.io.
     objects/<object id>.ply      processed object geometry (binary PLY, float64 vertices, metres)
     grippers/<gripper id>.json   uploaded grippers' normalized descriptions (graspgrid.grippers.stored)
 
-Every store registers itself with :func:`graspgrid.grippers.add_gripper_store` when opened, so a
-process that opened a store (a worker, the controller) resolves uploaded gripper ids from it.
+A store is a :class:`graspgrid.grippers.resolver.GripperSource`: a process resolves uploaded
+gripper ids from the store it hands its resolver (``GripperResolver(store=store)``).
 
 Atomicity. Every write replaces a whole file. On a local filesystem it goes to a hidden
 temporary file in the target directory, is fsynced and renamed over the final path; on an
@@ -26,6 +26,7 @@ from __future__ import annotations
 import os
 import re
 import uuid
+from functools import cached_property
 from typing import BinaryIO
 from urllib.parse import urlsplit, urlunsplit
 
@@ -33,6 +34,7 @@ import pyarrow as pa
 import pyarrow.fs as pafs
 
 from graspgrid.errors import ChunkFileError, StoreUnavailableError
+from graspgrid.grippers.resolver import GripperResolver
 from graspgrid.io.atomicfile import fsync_dir
 
 WRITE_POINTS = ("before_write", "mid_write", "before_rename", "after_rename")
@@ -72,9 +74,6 @@ class ObjectStore:
         self.is_local = isinstance(self.fs, pafs.LocalFileSystem)
         if self.is_local:
             os.makedirs(self.root, exist_ok=True)
-        from graspgrid.grippers import add_gripper_store
-
-        add_gripper_store(self)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({redact_uri(self.uri)!r})"
@@ -122,6 +121,11 @@ class ObjectStore:
             return gid, False
         self._write_atomic(p, description_to_stored(desc))
         return gid, True
+
+    @cached_property
+    def grippers(self) -> GripperResolver:
+        """The resolver of this store's process: the built-ins and the grippers uploaded here."""
+        return GripperResolver(store=self)
 
     def load_gripper(self, gripper_id: str):
         """The stored GripperDescription ``gripper_id``, or None if this store has none by that id.

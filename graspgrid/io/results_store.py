@@ -33,8 +33,9 @@ import json
 import os
 import re
 import uuid
-from dataclasses import asdict, dataclass
-from typing import BinaryIO
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any, BinaryIO, ClassVar
 
 import pyarrow as pa
 import pyarrow.fs as pafs
@@ -44,7 +45,7 @@ from graspgrid.errors import ChunkFileError, StoreUnavailableError
 from graspgrid.io.chunkio import ChunkMeta, chunk_relpath
 from graspgrid.io.object_store import WRITE_POINTS, ObjectStore, check_id, redact_uri
 
-__all__ = ["FAULT_EXIT_CODE", "FAULT_POINTS", "ResultsStore", "StoredChunk", "redact_uri"]
+__all__ = ["FAULT_EXIT_CODE", "FAULT_POINTS", "ChunkManifest", "ResultsStore", "StoredChunk", "redact_uri"]
 
 FAULT_POINTS = WRITE_POINTS
 FAULT_EXIT_CODE = 86
@@ -61,6 +62,67 @@ class StoredChunk:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+@dataclass(frozen=True)
+class ChunkManifest:
+    """A committed chunk's manifest entry: what a worker returns for it, the ledger keeps, and the job's
+    ``manifest.json`` lists (the :data:`PUBLISHED` fields, :meth:`published`).
+
+    chunk : the chunk's number. relpath, sha256, bytes : its stored file (:class:`StoredChunk`).
+    rows : rows in the file. poses : grid ids (or samples) the chunk covers. counts : poses per outcome.
+    attempt : the execution's number (the store's attempt markers, :meth:`ResultsStore.mark_attempt`).
+    extra : what a worker adds for the ledger only, in its order: ``simulated`` / ``sim_succeeded`` (the ledger's
+        job counters), timings, its pid, an evaluation chunk's CPU seconds, a final chunk's ``kind`` and ``summary``.
+
+    :meth:`to_dict` is the JSON form (the fields, then ``extra``); :meth:`from_dict` reads it back.
+    """
+
+    chunk: int
+    relpath: str
+    sha256: str
+    bytes: int
+    rows: int
+    poses: int
+    counts: Mapping[str, int]
+    attempt: int
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    FIELDS: ClassVar[tuple[str, ...]] = ("chunk", "relpath", "sha256", "bytes", "rows", "poses", "counts", "attempt")
+    # a chunk's entry in the job's manifest.json (and the REST manifest), in this order
+    PUBLISHED: ClassVar[tuple[str, ...]] = ("chunk", "relpath", "rows", "poses", "sha256", "bytes", "counts", "attempt")
+
+    @classmethod
+    def of(
+        cls, k: int, stored: StoredChunk, *, rows: int, poses: int, counts: Mapping[str, int], attempt: int, **extra: Any
+    ) -> ChunkManifest:
+        """The entry of chunk ``k`` stored as ``stored``; keyword ``extra`` fields follow in the order given."""
+        return cls(
+            chunk=int(k),
+            relpath=stored.relpath,
+            sha256=stored.sha256,
+            bytes=stored.bytes,
+            rows=int(rows),
+            poses=int(poses),
+            counts={key: int(v) for key, v in counts.items()},
+            attempt=attempt,
+            extra=extra,
+        )
+
+    def to_dict(self) -> dict:
+        d = {name: getattr(self, name) for name in self.FIELDS}
+        d["counts"] = dict(self.counts)
+        return {**d, **self.extra}
+
+    def published(self) -> dict:
+        """The entry as the job's manifest lists it (:data:`PUBLISHED`: no timings, no worker details)."""
+        d = self.to_dict()
+        return {name: d[name] for name in self.PUBLISHED}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> ChunkManifest:
+        """Inverse of :meth:`to_dict` (KeyError naming a missing field)."""
+        return cls(**{name: d[name] for name in cls.FIELDS}, extra={k: v for k, v in d.items() if k not in cls.FIELDS})
 
 
 class ResultsStore(ObjectStore):

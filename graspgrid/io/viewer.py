@@ -27,7 +27,7 @@ import json
 import numpy as np
 import pyarrow as pa
 
-from graspgrid.grippers.description import franka_panda
+from graspgrid.grippers.builtins import franka_panda
 
 LABELS = ("success", "failure", "unstable", "unsimulated", "missed")
 LABEL_CODE = {name: i for i, name in enumerate(LABELS)}

@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from graspgrid.errors import SpecError
+from graspgrid.grippers.resolver import BUILTIN_GRIPPERS, GripperResolver
 from graspgrid.scoring.metrics import (
     OMEGA,
     GridCells,
@@ -85,19 +86,24 @@ class SampleChunk:
 
 
 def draw_sample_chunk(
-    obj, spec: EvaluationSpec, chunk: int, *, feasibility, simulator=None, max_attempts: int | None = None
+    obj, spec: EvaluationSpec, chunk: int, *, feasibility, simulator=None, max_attempts: int | None = None, gripper=None
 ) -> SampleChunk:
     """Sample chunk ``chunk`` of ``spec``: its feasible samples from stream SeedSequence([spec.seed, chunk]).
 
     ``spec.params`` should be canonical (:meth:`EvaluationSpec.with_canonical_params`); the
     sampler and the gripper are the spec's. ``feasibility`` is the filter of ``obj`` and the
-    spec's gripper; ``simulator`` labels the samples when given. See the module docstring.
+    spec's gripper; ``simulator`` labels the samples when given; ``gripper`` is the spec's gripper's
+    description (default: resolved among the built-ins). See the module docstring.
     """
     from graspgrid.samplers import draw_feasible, make_sampler
 
     c0 = time.process_time()
     s = make_sampler(
-        spec.sampler, obj, spec.gripper_description(), seed=np.random.SeedSequence([spec.seed, int(chunk)]), params=spec.params
+        spec.sampler,
+        obj,
+        gripper or spec.gripper_description(),
+        seed=np.random.SeedSequence([spec.seed, int(chunk)]),
+        params=spec.params,
     )
     r = draw_feasible(s, feasibility, spec.samples_in_chunk(int(chunk)), max_attempts=max_attempts)
     c1 = time.process_time()
@@ -298,7 +304,14 @@ def _final_cov23(d, rd, references: int, robust_size: int | None) -> dict:
 
 
 def evaluate_sampler(
-    obj, reference: ReferenceSet, spec: EvaluationSpec, *, sim_spec=None, feasibility=None, workers: int = -1
+    obj,
+    reference: ReferenceSet,
+    spec: EvaluationSpec,
+    *,
+    sim_spec=None,
+    feasibility=None,
+    workers: int = -1,
+    grippers: GripperResolver = BUILTIN_GRIPPERS,
 ) -> Evaluation:
     """Evaluate the sampler of ``spec`` on ``obj`` against ``reference``, in this process.
 
@@ -306,22 +319,23 @@ def evaluate_sampler(
     distributed job draws it: same spec, same samples, same curves. ``spec.simulate``
     None simulates when the reference's labels are simulated; the samples are labelled
     with ``sim_spec`` (default :class:`~graspgrid.simulation.spec.SimulationSpec`).
-    The gripper is the spec's; it must be the one the reference was computed with.
+    The gripper is the spec's (found by ``grippers``); it must be the one the reference was computed with.
     """
     from graspgrid.filtering import make_filter
 
     if spec.gripper != reference.spec.gripper:
         raise SpecError(f"gripper: the evaluation names {spec.gripper!r}, but the reference was computed with {reference.spec.gripper!r}")
     simulate = spec.simulate if spec.simulate is not None else reference.labels == "simulated"
-    spec = replace(spec.with_canonical_params(obj).with_reference_eps(reference.spec), simulate=simulate)
-    filt = feasibility if feasibility is not None else make_filter(obj, spec.gripper_description(), poses="scattered")
+    gripper = spec.gripper_description(grippers)
+    spec = replace(spec.with_canonical_params(obj, grippers).with_reference_eps(reference.spec), simulate=simulate)
+    filt = feasibility if feasibility is not None else make_filter(obj, gripper, poses="scattered")
     sim = None
     if simulate:
         from graspgrid.simulation.rollout import GraspSimulator
 
-        sim = GraspSimulator(obj, sim_spec)
+        sim = GraspSimulator(obj, sim_spec, gripper=gripper)
     try:
-        parts = [draw_sample_chunk(obj, spec, k, feasibility=filt, simulator=sim) for k in range(spec.num_sample_chunks)]
+        parts = [draw_sample_chunk(obj, spec, k, feasibility=filt, simulator=sim, gripper=gripper) for k in range(spec.num_sample_chunks)]
     finally:
         if sim is not None:
             sim.close()

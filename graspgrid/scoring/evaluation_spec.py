@@ -33,15 +33,15 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
-from typing import cast
 
+from graspgrid import validate
 from graspgrid.errors import ChunkRangeError, SpecError
 from graspgrid.geometry.grid import GridSpec
-from graspgrid.grippers.description import DEFAULT_GRIPPER, GripperDescription, get_gripper
+from graspgrid.grippers.description import DEFAULT_GRIPPER, GripperDescription
+from graspgrid.grippers.resolver import BUILTIN_GRIPPERS, GripperResolver, gripper_ref_hash
 from graspgrid.scoring.metrics import OMEGA, OMEGA_GRASPGRID_V1, omega_value, to_mm_deg
 from graspgrid.simulation.spec import SimulationSpec, build_sim_spec
 
@@ -110,8 +110,8 @@ class RobustSpec:
     gamma: float = 0.5
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "eps", _number("robust.eps", self.eps, 0.0, MAX_RADIUS, hi_open=True))
-        object.__setattr__(self, "gamma", _number("robust.gamma", self.gamma, 0.0, 1.0))
+        object.__setattr__(self, "eps", validate.number("robust.eps", self.eps, 0.0, MAX_RADIUS, hi_open=True))
+        object.__setattr__(self, "gamma", validate.number("robust.gamma", self.gamma, 0.0, 1.0))
 
     def to_dict(self) -> dict:
         return {"eps": self.eps, "gamma": self.gamma}
@@ -147,7 +147,9 @@ class EvaluationSpec:
     missed_k : how many reference grasps farthest from the samples to list.
     checkpoints : how many log-spaced sample counts the curves are evaluated at.
     simulate : label the samples in MuJoCo; None = as the reference (simulate when it was).
-    gripper : name of the gripper description (:func:`graspgrid.grippers.description.get_gripper`).
+    gripper : the gripper: a built-in name or an uploaded gripper's id (found by a
+        :class:`~graspgrid.grippers.resolver.GripperResolver`).
+    gripper_hash : its content hash; empty: filled in from the reference, given: must match it.
     omega : ρ's weight ω [rad/m] (or a reading's name, ``paper`` / ``graspgrid-v1``,
         :func:`graspgrid.scoring.metrics.omega_value`); default the paper's literal reading.
     eps_source : how ``eps`` was chosen, when derived (display only, not hashed).
@@ -167,6 +169,7 @@ class EvaluationSpec:
     simulate: bool | None = None
     gripper: str = DEFAULT_GRIPPER
     omega: float = OMEGA
+    gripper_hash: str = ""
     eps_source: str | None = field(default=None, compare=False)  # display fields: not compared, not hashed
     param_labels: Mapping = field(default_factory=dict, compare=False)
 
@@ -189,7 +192,7 @@ class EvaluationSpec:
             ("checkpoints", 1, MAX_CHECKPOINTS),
         ):
             label = "n (feasible samples)" if name == "n" else name
-            object.__setattr__(self, name, _integer(label, getattr(self, name), lo, hi))
+            object.__setattr__(self, name, validate.integer(label, getattr(self, name), lo, hi))
         object.__setattr__(self, "eps", None if self.eps is None else _radii(self.eps))
         if self.eps_source is not None and not isinstance(self.eps_source, str):
             raise SpecError(f"eps_source must be text, got {self.eps_source!r}")
@@ -199,7 +202,7 @@ class EvaluationSpec:
             raise SpecError(f"simulate must be true, false or null, got {self.simulate!r}")
         if not isinstance(self.gripper, str):
             raise SpecError(f"gripper must be a name, got {self.gripper!r}")
-        get_gripper(self.gripper)  # SpecError naming the known grippers
+        object.__setattr__(self, "gripper_hash", gripper_ref_hash(self.gripper, self.gripper_hash))  # SpecError naming the known grippers
         object.__setattr__(self, "omega", omega_value(self.omega))
 
     def __hash__(self) -> int:  # params is a (read-only) dict, so hash the canonical form
@@ -217,8 +220,9 @@ class EvaluationSpec:
             raise ChunkRangeError(f"sample chunk must be an integer in [0, {self.num_sample_chunks}), got {k!r}")
         return min(self.chunk_samples, self.n - k * self.chunk_samples)
 
-    def gripper_description(self) -> GripperDescription:
-        return get_gripper(self.gripper)
+    def gripper_description(self, grippers: GripperResolver = BUILTIN_GRIPPERS) -> GripperDescription:
+        """The gripper's description from ``grippers`` (default: the built-ins only), checked against ``gripper_hash``."""
+        return grippers.resolve(self.gripper, self.gripper_hash)
 
     def with_reference_eps(self, grid: GridSpec) -> EvaluationSpec:
         """The spec with explicit radii: unchanged if it names ``eps``, else :func:`~graspgrid.scoring.evaluation.default_eps` of ``grid``."""
@@ -227,14 +231,14 @@ class EvaluationSpec:
         eps, source = default_eps(grid.step, grid.so3_level, self.omega)
         return replace(self, eps=eps, eps_source=source)
 
-    def with_canonical_params(self, obj) -> EvaluationSpec:
+    def with_canonical_params(self, obj, grippers: GripperResolver = BUILTIN_GRIPPERS) -> EvaluationSpec:
         """The spec with the sampler's canonical parameters on ``obj`` (every parameter, ranges checked).
 
         Builds the sampler once; SpecError for a value out of its range (e.g. alpha > pi/2).
         """
         from graspgrid.samplers import make_sampler
 
-        sampler = make_sampler(self.sampler, obj, self.gripper_description(), seed=0, params=self.params)
+        sampler = make_sampler(self.sampler, obj, self.gripper_description(grippers), seed=0, params=self.params)
         return replace(self, params=sampler.params)
 
     # --------------------------------------------------------------- identity
@@ -254,7 +258,7 @@ class EvaluationSpec:
             "checkpoints": self.checkpoints,
             "simulate": self.simulate,
             "gripper": self.gripper,
-            "gripper_hash": self.gripper_description().content_hash(),
+            "gripper_hash": self.gripper_hash,
         }
         if d["version"] == EVAL_SPEC_VERSION:
             d["omega"] = self.omega
@@ -276,7 +280,6 @@ class EvaluationSpec:
             if "omega" in d:
                 raise SpecError("a version-1 evaluation spec has no field omega (its omega is graspgrid-v1)")
             d["omega"] = OMEGA_GRASPGRID_V1
-        stored_hash = d.pop("gripper_hash", None)  # derived from the gripper's name: checked below, as SimulationSpec does
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
@@ -284,13 +287,7 @@ class EvaluationSpec:
         missing = sorted(k for k in ("sampler", "n") if k not in d)
         if missing:
             raise SpecError(f"evaluation spec lacks {missing}")
-        spec = cls(**d)
-        if stored_hash is not None and stored_hash != spec.gripper_description().content_hash():
-            raise SpecError(
-                f"gripper_hash: the spec was made for {spec.gripper!r} with geometry {stored_hash}, but {spec.gripper!r} "
-                f"here is {spec.gripper_description().content_hash()} (another gripper file): refusing to score with another gripper"
-            )
-        return spec
+        return cls(**d)  # a stored gripper_hash is checked against the gripper named, as SimulationSpec does
 
     def content_hash(self) -> str:
         """Stable 16-hex-digit hash of every field but the display ones (and the gripper's geometry)."""
@@ -435,21 +432,4 @@ def _radii(eps) -> tuple[float, ...]:
         raise SpecError(f"eps must be a list of radii [rad], got {eps!r}")
     if not 1 <= len(eps) <= MAX_EPS:
         raise SpecError(f"eps needs 1 to {MAX_EPS} radii in [0, {MAX_RADIUS:g}) rad, got {len(eps)}")
-    return tuple(_number("eps", e, 0.0, MAX_RADIUS, hi_open=True) for e in eps)
-
-
-def _number(name: str, v, lo: float, hi: float, *, hi_open: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-        raise SpecError(f"{name} must be a finite number, got {v!r}")
-    x = cast(float, v)  # any Real (numpy scalars too) compares with floats
-    if not (lo <= x < hi if hi_open else lo <= x <= hi):
-        raise SpecError(f"{name} must be in [{lo:g}, {hi:g}{')' if hi_open else ']'}, got {v}")
-    return float(v)
-
-
-def _integer(name: str, v, lo: int, hi: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-        raise SpecError(f"{name} must be an integer, got {v!r}")
-    if not lo <= cast(int, v) <= hi:  # any Integral (numpy integers too) compares with ints
-        raise SpecError(f"{name} must be in [{lo:,}, {hi:,}], got {v}")
-    return int(v)
+    return tuple(validate.number("eps", e, 0.0, MAX_RADIUS, hi_open=True) for e in eps)

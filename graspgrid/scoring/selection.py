@@ -27,13 +27,13 @@ of the ACRONYM hand frame in the object frame, ρ [rad], ω [rad/m].
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass
 
 import numpy as np
 import pyarrow as pa
 
+from graspgrid import validate
 from graspgrid.errors import SpecError
 from graspgrid.io.chunkio import ChunkMeta, read_chunk
 from graspgrid.scoring.metrics import OMEGA, omega_value, rho
@@ -56,15 +56,9 @@ class SelectionSpec:
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("robust_eps", 0.0, 10.0), ("gamma", 0.0, 1.0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not lo <= float(v) <= hi:
-                raise SpecError(f"{name} must be a number in [{lo:g}, {hi:g}], got {v!r}")
-            object.__setattr__(self, name, float(v))
+            object.__setattr__(self, name, validate.number(name, getattr(self, name), lo, hi))
         for name in ("n", "k"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not 1 <= int(v) <= MAX_SELECT:
-                raise SpecError(f"{name} must be an integer in [1, {MAX_SELECT:,}], got {v!r}")
-            object.__setattr__(self, name, int(v))
+            object.__setattr__(self, name, validate.integer(name, getattr(self, name), 1, MAX_SELECT))
         if self.k > self.n:
             raise SpecError(f"k = {self.k} chosen grasps is more than the n = {self.n} spread grasps they come from")
         if self.support not in SUPPORT_MODES:

@@ -45,6 +45,7 @@ import numpy as np
 from graspgrid.errors import SpecError
 from graspgrid.geometry.transforms import matrix_to_quat
 from graspgrid.grippers.description import Box, ConvexPart, GripperDescription, LinkageSimulationUnsupported, Part
+from graspgrid.grippers.files import gripper_from_upload
 from graspgrid.simulation.mjcf_allowlist import check_linkage_mjcf
 from graspgrid.simulation.spec import SimulationSpec
 
@@ -249,3 +250,16 @@ def _mass_and_inertia(m: mujoco.MjModel, d: mujoco.MjData, tcp_z: float) -> tupl
         dy, dz = d.xipos[b][1], d.xipos[b][2] - tcp_z
         inertia += float(Ib[0, 0] + m.body_mass[b] * (dy * dy + dz * dz))
     return mass, inertia
+
+
+def load_uploaded_gripper(text: bytes, meshes: dict[str, bytes]) -> GripperDescription:
+    """The upload gate: an uploaded gripper file and its mesh files as a description the simulation can build.
+
+    :func:`graspgrid.grippers.files.gripper_from_upload` parses and checks the geometry; a linkage hand's
+    MJCF must then also pass the allow-list, load in MuJoCo and fit the parts, so a bad one fails at the
+    upload (a 422 naming it) rather than in a worker. SpecError either way.
+    """
+    desc = gripper_from_upload(text, meshes)
+    if desc.simulation_mjcf:
+        linkage_hand(desc, SimulationSpec())
+    return desc

@@ -71,7 +71,7 @@ import numpy as np
 
 from graspgrid.errors import MeshError
 from graspgrid.geometry.transforms import matrix_to_quat
-from graspgrid.grippers.description import ConvexPart, GripperDescription, Part, get_gripper
+from graspgrid.grippers.description import ConvexPart, GripperDescription, Part
 from graspgrid.objects.mesh import GraspObject
 from graspgrid.simulation.decomposition import Decomposition, decompose
 from graspgrid.simulation.spec import SimulationSpec
@@ -168,10 +168,15 @@ def build_model(
     *,
     decomposition: Decomposition | None = None,
     cache_dir=None,
+    gripper: GripperDescription | None = None,
 ) -> GraspModel:
-    """Compile the gripper-and-object model of ``obj`` (decomposing it if needed)."""
+    """Compile the gripper-and-object model of ``obj`` (decomposing it if needed).
+
+    ``gripper``: the description of ``spec.gripper`` (checked against ``spec.gripper_hash``); by default
+    the spec's gripper is resolved among the built-ins (:data:`graspgrid.grippers.resolver.BUILTIN_GRIPPERS`).
+    """
     spec = spec or SimulationSpec()
-    gripper = get_gripper(spec.gripper)
+    gripper = spec.gripper_description(gripper)
     dec = decomposition or decompose(obj.mesh, spec.decomposition, cache_dir=cache_dir)
     xml = model_xml(obj, spec, gripper, dec)
     try:

@@ -64,6 +64,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from graspgrid.errors import SimulationDivergedError, SpecError
+from graspgrid.grippers.description import GripperDescription
 from graspgrid.objects.mesh import GraspObject
 from graspgrid.simulation.episode import EpisodeRunner
 from graspgrid.simulation.model import SENSOR_LAYOUT, GraspModel, PadOpening, build_model
@@ -142,7 +143,8 @@ class GraspSimulator:
     the calling thread). batch_size : grasps per batch (memory ~ batch_size x steps x
     nsensor doubles). model : a prebuilt model (else built, decomposing the object).
     early_stop : stop simulating a grasp once its episode is decided (see the module
-    docstring); results are identical either way.
+    docstring); results are identical either way. gripper : the description of ``spec.gripper``
+    (default: resolved among the built-ins).
     """
 
     def __init__(
@@ -155,9 +157,10 @@ class GraspSimulator:
         cache_dir=None,
         model: GraspModel | None = None,
         early_stop: bool = True,
+        gripper: GripperDescription | None = None,
     ):
         self.spec = spec or SimulationSpec()
-        self.gm = model or build_model(obj, self.spec, cache_dir=cache_dir)
+        self.gm = model or build_model(obj, self.spec, cache_dir=cache_dir, gripper=gripper)
         if nthread < 1 or batch_size < 1:
             raise ValueError("nthread and batch_size must be >= 1")
         self.nthread = int(nthread)
@@ -331,7 +334,8 @@ def simulate_grasps(
     nthread: int = 1,
     batch_size: int = DEFAULT_BATCH,
     cache_dir=None,
+    gripper: GripperDescription | None = None,
 ) -> SimulationResult:
     """One-shot convenience: build the model, simulate ``hand_poses`` (N,4,4), close."""
-    with GraspSimulator(obj, spec, nthread=nthread, batch_size=batch_size, cache_dir=cache_dir) as sim:
+    with GraspSimulator(obj, spec, nthread=nthread, batch_size=batch_size, cache_dir=cache_dir, gripper=gripper) as sim:
         return sim.simulate(hand_poses)

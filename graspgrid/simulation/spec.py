@@ -34,9 +34,12 @@ import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field, fields
+from functools import partial
 
+from graspgrid import validate
 from graspgrid.errors import SpecError
-from graspgrid.grippers.description import DEFAULT_GRIPPER
+from graspgrid.grippers.description import DEFAULT_GRIPPER, GripperDescription
+from graspgrid.grippers.resolver import BUILTIN_GRIPPERS, GripperResolver, gripper_ref_hash
 
 SIM_SPEC_VERSION = 3
 # Fields added in version 2, with the values that reproduce version 1's model. A version-1
@@ -133,7 +136,7 @@ class SimulationSpec:
     hand_servo_frequency : natural frequency [Hz] of the hand's position servos
         (critically damped).
     gripper : the gripper description: a built-in name or an uploaded gripper's id
-        (:func:`graspgrid.grippers.description.get_gripper`).
+        (resolved by a :class:`graspgrid.grippers.resolver.GripperResolver`).
     gripper_hash : that description's content hash (version 3). Left empty it is filled in
         from the gripper; given, it must match it (SpecError otherwise: the gripper's geometry
         is not the one the spec was made for). Copying a spec to another gripper means
@@ -236,23 +239,28 @@ class SimulationSpec:
             raise SpecError(f"the episode has {self.total_steps} steps; at most 20000 are allowed")
 
     def _check_gripper_hash(self) -> None:
-        """Version 3: fill in ``gripper_hash`` from the gripper, or check the given one against it."""
+        """Version 3: fill in ``gripper_hash`` from the gripper reference, or check the given one against it
+        (:func:`graspgrid.grippers.resolver.gripper_ref_hash`: a built-in's hash or an uploaded gripper's id;
+        nothing is looked up in a store)."""
         if not isinstance(self.gripper_hash, str):
             raise SpecError(f"gripper_hash must be a 16-hex-digit content hash, got {self.gripper_hash!r}")
         if self.version < 3:
             if self.gripper_hash:
                 raise SpecError(f"a version-{self.version} simulation spec has no gripper_hash")
             return
-        from graspgrid.grippers.description import get_gripper
+        object.__setattr__(self, "gripper_hash", gripper_ref_hash(self.gripper, self.gripper_hash))
 
-        actual = get_gripper(self.gripper).content_hash()  # SpecError for an unknown gripper
-        if not self.gripper_hash:
-            object.__setattr__(self, "gripper_hash", actual)
-        elif self.gripper_hash != actual:
-            raise SpecError(
-                f"gripper_hash: {self.gripper_hash!r} is not the content hash of gripper {self.gripper!r} ({actual!r}): "
-                "the spec was made for other geometry (drop gripper_hash to use the gripper as it is now)"
-            )
+    def gripper_description(self, gripper: GripperDescription | GripperResolver | None = None) -> GripperDescription:
+        """The description of this spec's gripper: ``gripper`` itself (a description, checked against
+        ``gripper_hash``), or resolved by ``gripper`` (a resolver; default: the built-ins only)."""
+        if isinstance(gripper, GripperDescription):
+            if self.gripper_hash and gripper.content_hash() != self.gripper_hash:
+                raise SpecError(
+                    f"gripper_hash: the spec's gripper {self.gripper!r} has content hash {self.gripper_hash!r}, "
+                    f"the description given has {gripper.content_hash()!r}"
+                )
+            return gripper
+        return (gripper or BUILTIN_GRIPPERS).resolve(self.gripper, self.gripper_hash)
 
     # ------------------------------------------------------------------ derived
 
@@ -336,18 +344,10 @@ class SimulationSpec:
         return hashlib.sha256(blob).hexdigest()[:16]
 
 
-def _check_range(name: str, v, lo: float, hi: float) -> None:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise SpecError(f"{name} must be a finite number, got {v!r}")
-    if not lo <= v <= hi:
-        raise SpecError(f"{name} must be in [{lo}, {hi}], got {v}")
-
-
-def _check_int(name: str, v, lo: int, hi: int) -> None:
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise SpecError(f"{name} must be an integer, got {v!r}")
-    if not lo <= v <= hi:
-        raise SpecError(f"{name} must be in [{lo}, {hi}], got {v}")
+# The spec's fields are stored and hashed as given (an int stays an int): checked, never converted, and
+# only Python numbers (a numpy scalar would not serialise).
+_check_range = partial(validate.number, plain=True)
+_check_int = partial(validate.integer, plain=True)
 
 
 def build_sim_spec(d: dict | None) -> SimulationSpec | None:

@@ -90,25 +90,18 @@ def test_hash_is_stable_and_every_field_changes_it():
 
 
 def second_gripper(monkeypatch) -> str:
-    """The name of a known gripper other than franka_panda: a built-in, else the Panda registered under a new name."""
-    from graspgrid.grippers import description as grippers
+    """The name of a built-in gripper other than franka_panda."""
+    from graspgrid.grippers import builtin_names
 
-    for name in ("franka_panda_boxes", "robotiq_2f85"):
-        try:
-            grippers.get_gripper(name)
-            return name
-        except SpecError:
-            pass
-    monkeypatch.setitem(grippers.GRIPPERS, "panda_copy", grippers.franka_panda)
-    return "panda_copy"
+    return next(n for n in builtin_names() if n != "franka_panda")
 
 
 def test_the_gripper_is_part_of_the_spec(monkeypatch):
     name = second_gripper(monkeypatch)
-    other = replace(FULL, gripper=name)
+    other = replace(FULL, gripper=name, gripper_hash="")
     assert other.content_hash() != FULL.content_hash() and other.to_dict()["gripper"] == name
     with pytest.raises(SpecError, match="unknown gripper 'no_such_gripper'"):
-        replace(FULL, gripper="no_such_gripper")
+        replace(FULL, gripper="no_such_gripper", gripper_hash="")
 
 
 @pytest.mark.parametrize(
@@ -201,7 +194,7 @@ def test_job_spec_round_trip_and_checks():
 def test_job_spec_gripper_must_be_the_references(monkeypatch):
     name = second_gripper(monkeypatch)
     with pytest.raises(SpecError, match=f"gripper: the evaluation names '{name}'"):
-        _job(evaluation=replace(FULL, gripper=name))
+        _job(evaluation=replace(FULL, gripper=name, gripper_hash=""))
 
 
 def test_reads_the_flat_stored_form_of_version_1():

@@ -16,13 +16,13 @@ from graspgrid.filtering.exact import FeasibilityFilter, Outcome, outcome_counts
 from graspgrid.filtering.fast import COVER_FACTOR, MIN_GROUP, FastFeasibilityFilter
 from graspgrid.geometry.grid import GridPlan, GridSpec
 from graspgrid.geometry.transforms import xyzw_to_wxyz
-from graspgrid.grippers.description import get_gripper
+from graspgrid.grippers.builtins import builtin_gripper
 from graspgrid.objects.catalog import resolve_object
 from graspgrid.objects.mesh import load_object
 
 # The contact constructions below place object faces exactly on the faces of box parts (grazing to
 # the last bit), so they use the box Panda; convex parts are covered pose for pose per gripper.
-G = get_gripper("franka_panda_boxes")
+G = builtin_gripper("franka_panda_boxes")
 IDENT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
@@ -81,7 +81,7 @@ def _assert_same(obj, p, q, fast=None, exact=None):
     ],
 )
 def test_grid_orientations_agree_exactly(make, n_orient, gripper):
-    obj, g = make(), get_gripper(gripper)
+    obj, g = make(), builtin_gripper(gripper)
     p, q = _grid_orientations(obj, n_orient, seed=11, gripper=gripper)
     exact = FeasibilityFilter(obj, g)
     r, fast = _assert_same(obj, p, q, FastFeasibilityFilter(obj, g, reference=exact), exact)
@@ -98,7 +98,7 @@ BAND_LIMIT = {"franka_panda": 0.1, "franka_panda_boxes": 0.15}
 def test_the_fast_path_decides_almost_everything_in_bulk(gripper):
     obj = _cup()
     p, q = _grid_orientations(obj, 2, seed=5)
-    fast = FastFeasibilityFilter(obj, get_gripper(gripper))
+    fast = FastFeasibilityFilter(obj, builtin_gripper(gripper))
     fast.classify(p, q)
     assert fast.stats.reference_poses == 0
     assert fast.stats.band_total() < BAND_LIMIT[gripper] * len(p), fast.stats

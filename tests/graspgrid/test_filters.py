@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 
 from graspgrid.filtering.exact import OUTCOME_NAMES, FeasibilityFilter, Outcome, outcome_counts
 from graspgrid.geometry.transforms import quat_to_matrix, xyzw_to_wxyz
-from graspgrid.grippers.description import franka_panda
+from graspgrid.grippers.builtins import franka_panda
 from graspgrid.objects.catalog import resolve_object
 from graspgrid.objects.mesh import load_object
 

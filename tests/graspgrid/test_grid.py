@@ -14,7 +14,7 @@ from graspgrid.filtering.exact import FeasibilityFilter, Outcome
 from graspgrid.geometry.grid import GridPlan, GridSpec, position_bounds
 from graspgrid.geometry.so3 import so3_grid
 from graspgrid.geometry.transforms import quat_to_matrix
-from graspgrid.grippers.description import franka_panda
+from graspgrid.grippers.builtins import franka_panda
 from graspgrid.objects.catalog import resolve_object
 
 BOX_BOUNDS = np.array([[-0.025, -0.025, -0.05], [0.025, 0.025, 0.05]])

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.grippers.description import Box, franka_panda, franka_panda_boxes, get_gripper
+from graspgrid.grippers.builtins import builtin_gripper, franka_panda
+from graspgrid.grippers.description import Box, franka_panda_boxes
 
 
 @pytest.mark.parametrize("make", [franka_panda, franka_panda_boxes], ids=["real", "boxes"])
@@ -57,8 +58,8 @@ def test_content_hash_tracks_geometry_only():
 
 
 def test_unknown_gripper_is_a_spec_error():
-    with pytest.raises(SpecError, match="unknown gripper"):
-        get_gripper("robotiq")
+    with pytest.raises(SpecError, match="unknown built-in gripper 'robotiq'"):
+        builtin_gripper("robotiq")
 
 
 def test_boxes_bound_the_acronym_collision_mesh():
@@ -107,7 +108,7 @@ def test_real_panda_parts_are_the_acronym_mesh_hulls():
 
 @pytest.mark.parametrize("name", ["franka_panda", "franka_panda_boxes", "umi_gripper", "robotiq_2f85"])
 def test_builtin_grippers_in_the_acronym_frame(name):
-    g = get_gripper(name)
+    g = builtin_gripper(name)
     assert g.max_opening > 0.07 and g.left_finger.center[0] > 0 > g.right_finger.center[0]
     r = g.closing_region
     assert r.lo[0] < 0 < r.hi[0] and r.lo[2] > 0  # between the fingers, ahead of the hand base
@@ -122,16 +123,16 @@ def test_builtin_grippers_in_the_acronym_frame(name):
         assert inside_cover.all(), part.name
     # the left pad carrier's inner face is the pad
     assert g.pad("left").lo[0] == pytest.approx(g.left_finger.lo[0])
-    assert get_gripper(name).content_hash() == g.content_hash()
+    assert builtin_gripper(name).content_hash() == g.content_hash()
 
 
 def test_grippers_differ_by_hash():
-    hashes = {get_gripper(n).content_hash() for n in ("franka_panda", "franka_panda_boxes", "umi_gripper", "robotiq_2f85")}
+    hashes = {builtin_gripper(n).content_hash() for n in ("franka_panda", "franka_panda_boxes", "umi_gripper", "robotiq_2f85")}
     assert len(hashes) == 4
 
 
 def test_linkage_closing_region_holds_the_swept_pads():
-    g = get_gripper("robotiq_2f85")
+    g = builtin_gripper("robotiq_2f85")
     assert g.kinematics == "linkage" and len(g.pad_path) >= 3
     path = np.asarray(g.pad_path)
     assert path[-1, 0] < path[0, 0] - 0.03  # the pad moves inward by more than 3 cm

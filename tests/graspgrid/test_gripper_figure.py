@@ -7,7 +7,7 @@ import pytest
 from PIL import Image
 
 from graspgrid.grippers import builtin_names
-from graspgrid.grippers.description import get_gripper
+from graspgrid.grippers.builtins import builtin_gripper
 from graspgrid.grippers.figure import gripper_figure, write_gripper_figure
 from graspgrid.grippers.summary import gripper_summary, parts_by_body
 
@@ -24,7 +24,7 @@ def _by_label(fig):
 
 @pytest.fixture(scope="module", params=BUILTINS)
 def drawn(request):
-    desc = get_gripper(request.param)
+    desc = builtin_gripper(request.param)
     return desc, gripper_figure(desc)
 
 
@@ -67,7 +67,7 @@ def test_projected_parts_and_closing_region_sit_where_the_description_puts_them(
 
 
 def test_linkage_pads_are_drawn_along_their_path():
-    desc = get_gripper("robotiq_2f85")
+    desc = builtin_gripper("robotiq_2f85")
     assert desc.pad_path, "the 2F-85 records its pad path"
     gids = _gids(_by_label(gripper_figure(desc))["front"])
     for side in ("left", "right"):
@@ -85,7 +85,7 @@ def test_the_legend_names_every_part_by_body(drawn):
 
 @pytest.mark.parametrize("name", BUILTINS)
 def test_write_gives_a_png_of_sensible_size(tmp_path, name):
-    out = write_gripper_figure(get_gripper(name), tmp_path / "sub" / f"{name}.png", dpi=80)
+    out = write_gripper_figure(builtin_gripper(name), tmp_path / "sub" / f"{name}.png", dpi=80)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with Image.open(out) as im:
         assert im.format == "PNG" and im.size == (16 * 80, round(7.2 * 80))
@@ -95,7 +95,7 @@ def test_write_gives_a_png_of_sensible_size(tmp_path, name):
 
 
 def test_summary_lists_every_part_with_its_body():
-    desc = get_gripper("umi_gripper")
+    desc = builtin_gripper("umi_gripper")
     s = gripper_summary(desc)
     assert s["name"] == "umi_gripper" and s["hash"] == desc.content_hash() and s["kinematics"] == "prismatic"
     assert {(p["name"], p["body"]) for p in s["parts"]} == {(p.name, b) for b, ps in parts_by_body(desc).items() for p in ps}

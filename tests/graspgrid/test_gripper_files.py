@@ -10,8 +10,9 @@ import trimesh
 import yaml
 
 from graspgrid.errors import SpecError
-from graspgrid.grippers import gripper_from_text, load_gripper
-from graspgrid.grippers.description import Box, ConvexPart, franka_panda_boxes, get_gripper
+from graspgrid.grippers import BUILTIN_GRIPPERS, gripper_from_file, gripper_from_text
+from graspgrid.grippers.builtins import builtin_gripper
+from graspgrid.grippers.description import Box, ConvexPart, franka_panda_boxes
 
 BOXES = {
     "format": "graspgrid-gripper/1",
@@ -61,12 +62,13 @@ def test_frame_conversion_and_millimetres(tmp_path):
     d["kinematics"]["travel"] = 39.9
     path = tmp_path / "g.yaml"
     path.write_text(_text(d))
-    g, ref = load_gripper(path), franka_panda_boxes()
+    g, ref = gripper_from_file(path), franka_panda_boxes()
     for a, b in zip(g.collision_parts, ref.collision_parts):
         np.testing.assert_allclose(a.lo, b.lo, atol=1e-12)
         np.testing.assert_allclose(a.hi, b.hi, atol=1e-12)
     assert g.finger_travel == pytest.approx(0.0399)
-    assert get_gripper(str(path)).content_hash() == g.content_hash()  # a path is a gripper reference
+    gid = g.content_hash()  # a file is read once and named by its id; a resolver handed it finds it
+    assert BUILTIN_GRIPPERS.with_grippers(g).resolve(gid) is g
 
 
 def test_mesh_and_inline_vertex_parts(tmp_path):
@@ -77,7 +79,7 @@ def test_mesh_and_inline_vertex_parts(tmp_path):
     d["parts"][1] = {"name": "left_finger", "body": "left_finger", "mesh": "meshes/left.stl"}
     d["parts"][2] = {"name": "right_finger", "body": "right_finger", "vertices": (finger.vertices * [-1, 1, 1]).tolist()}
     (tmp_path / "g.yaml").write_text(_text(d))
-    g = load_gripper(tmp_path / "g.yaml")
+    g = gripper_from_file(tmp_path / "g.yaml")
     assert isinstance(g.left_finger, ConvexPart) and isinstance(g.right_finger, ConvexPart)
     np.testing.assert_allclose(g.left_finger.lo, [0.0399, -0.0105, 0.0585])
     assert g.left_finger.volume == pytest.approx(finger.volume)
@@ -143,10 +145,14 @@ def test_non_convex_and_non_closed_meshes(tmp_path):
 
 
 def test_unknown_gripper_reference():
-    with pytest.raises(SpecError, match="unknown gripper"):
-        get_gripper("no_such_gripper")
+    with pytest.raises(SpecError, match="unknown built-in gripper"):
+        builtin_gripper("no_such_gripper")
+    with pytest.raises(SpecError, match="unknown gripper 'no_such_gripper'"):
+        BUILTIN_GRIPPERS.resolve("no_such_gripper")
+    with pytest.raises(SpecError, match=r"unknown gripper '/nonexistent/g\.yaml'"):
+        BUILTIN_GRIPPERS.resolve("/nonexistent/g.yaml")  # a path is not a reference: files are read at the edge
     with pytest.raises(SpecError, match="does not exist"):
-        get_gripper("/nonexistent/g.yaml")
+        gripper_from_file("/nonexistent/g.yaml")
 
 
 def test_box_panda_outcomes_are_unchanged():

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from graspgrid.filtering import OUTCOME_NAMES, FeasibilityFilter, outcome_counts
 from graspgrid.geometry.transforms import quat_to_matrix, xyzw_to_wxyz
-from graspgrid.grippers.description import get_gripper
+from graspgrid.grippers.builtins import builtin_gripper
 from graspgrid.objects.catalog import resolve_object
 
 from .independent_filter import IndependentCheck
@@ -29,7 +29,7 @@ def _poses_near_surface(mesh: trimesh.Trimesh, gripper, n: int, seed: int, noise
 
 
 def _agree(obj, gripper_name, n, seed):
-    g = get_gripper(gripper_name)
+    g = builtin_gripper(gripper_name)
     p, q = _poses_near_surface(obj.mesh, g, n, seed)
     mine = np.asarray(OUTCOME_NAMES, dtype=object)[FeasibilityFilter(obj, g).classify(p, q)]
     ref = IndependentCheck(obj.mesh, g).classify(p, q)

@@ -1,8 +1,7 @@
-"""Uploaded grippers in the object store: the normalized stored form, idempotent puts, lookup by id from an open store."""
+"""Uploaded grippers in the object store: the normalized stored form, idempotent puts, lookup by id through a resolver of the store."""
 
 from __future__ import annotations
 
-import gc
 import json
 from dataclasses import replace
 
@@ -11,17 +10,13 @@ import pytest
 from graspgrid import grippers
 from graspgrid.errors import ChunkFileError, SpecError
 from graspgrid.geometry.grid import GridSpec
-from graspgrid.grippers import gripper_from_upload
-from graspgrid.grippers.description import franka_panda, franka_panda_boxes, get_gripper
+from graspgrid.grippers import BUILTIN_GRIPPERS, GripperResolver, gripper_from_upload
+from graspgrid.grippers.builtins import builtin_gripper, franka_panda
+from graspgrid.grippers.description import franka_panda_boxes
 from graspgrid.grippers.stored import description_from_stored, description_to_stored
 from graspgrid.io.object_store import ObjectStore
+from graspgrid.simulation.linkage import load_uploaded_gripper
 from tests.gripper_files import LEFT_BOUNDS, box_stl, boxes_yaml, mesh_part
-
-
-def _forget(gid: str) -> None:
-    """Drop ``gid`` from this process's registry, as a fresh worker process would not have it."""
-    with grippers._registry_lock:
-        grippers._registry.pop(gid, None)
 
 
 @pytest.mark.parametrize("make", [franka_panda, franka_panda_boxes], ids=["convex_parts", "boxes"])
@@ -58,41 +53,41 @@ def test_put_is_idempotent_and_listed(tmp_path):
     assert store.load_gripper("f" * 16) is None
 
 
-def test_uploaded_gripper_resolves_by_id_from_an_open_store(tmp_path):
-    """A fresh process (no registry entry) that opened the store finds the gripper by id: GridSpec, SimulationSpec."""
+def test_uploaded_gripper_resolves_by_id_through_the_stores_resolver(tmp_path):
+    """A spec names the uploaded gripper by id and looks nothing up; a resolver of the store finds it (a fresh
+    resolver, as in a fresh worker process); one without the store does not, whatever else this process opened."""
     from graspgrid.simulation.spec import SimulationSpec
 
     yaml_text = boxes_yaml("store_test_b", left=mesh_part("left_finger", "left_finger", "meshes/left.stl"))
     desc = gripper_from_upload(yaml_text.encode(), {"left.stl": box_stl(*LEFT_BOUNDS)})  # base name matches the path
     store = ObjectStore(tmp_path / "store")
     gid, _ = store.put_gripper(desc)
-    _forget(gid)
-    grid = GridSpec(step=0.04, so3_level=0, chunk_size=512, gripper=gid)
-    assert grid.gripper_description() == desc
+    grid = GridSpec.for_gripper(gid, GripperResolver(store=store), step=0.04, so3_level=0, chunk_size=512)
+    assert grid == GridSpec(step=0.04, so3_level=0, chunk_size=512, gripper=gid, gripper_name="store_test_b")  # no lookup
+    assert grid.gripper_description(ObjectStore(tmp_path / "store").grippers) == desc
     d = grid.to_dict()
     assert (d["gripper"], d["gripper_hash"], d["gripper_name"]) == (gid, gid, "store_test_b")
+    assert GridSpec.from_dict(d) == grid and GridSpec.from_dict(d).content_hash() == grid.content_hash()
     assert SimulationSpec(gripper=gid).gripper_hash == gid
+    with pytest.raises(SpecError, match="gripper_name: the uploaded gripper"):
+        GridSpec(gripper=gid)  # a job records which gripper it was
     # built-in grids keep their dict (and hash): no gripper_name
     assert "gripper_name" not in GridSpec(gripper="franka_panda").to_dict()
-
-    _forget(gid)
-    del store
-    gc.collect()  # a store no one holds is no longer asked
-    with pytest.raises(SpecError, match=f"unknown gripper '{gid}'"):
-        get_gripper(gid)
+    for resolver in (BUILTIN_GRIPPERS, GripperResolver(store=ObjectStore(tmp_path / "other"))):
+        with pytest.raises(SpecError, match=f"unknown gripper '{gid}'"):
+            grid.gripper_description(resolver)
 
 
 def test_corrupt_store_copy_is_refused(tmp_path):
     store = ObjectStore(tmp_path / "store")
     desc = replace(franka_panda_boxes(), name="store_test_c")
     gid, _ = store.put_gripper(desc)
-    _forget(gid)
     path = tmp_path / "store" / "grippers" / f"{gid}.json"
     doc = json.loads(path.read_bytes())
     doc["description"]["hand_mass"] = 9.0
     path.write_text(json.dumps(doc))
     with pytest.raises(ChunkFileError, match="is not that gripper"):
-        get_gripper(gid)
+        store.grippers.resolve(gid)
 
 
 @pytest.mark.parametrize(
@@ -121,7 +116,7 @@ def _robotiq_upload() -> tuple[bytes, dict[str, bytes]]:
 def test_uploaded_linkage_gripper_keeps_its_mjcf_through_the_store():
     text, files = _robotiq_upload()
     desc = gripper_from_upload(text, files)
-    builtin = get_gripper("robotiq_2f85")
+    builtin = builtin_gripper("robotiq_2f85")
     assert desc.simulation_mjcf == builtin.simulation_mjcf != ""
     assert desc.content_hash() == builtin.content_hash()
     back = description_from_stored(description_to_stored(desc), desc.content_hash())
@@ -129,7 +124,7 @@ def test_uploaded_linkage_gripper_keeps_its_mjcf_through_the_store():
 
 
 def test_linkage_mjcf_is_part_of_the_content_hash():
-    desc = get_gripper("robotiq_2f85")
+    desc = builtin_gripper("robotiq_2f85")
     other = replace(desc, simulation_mjcf=desc.simulation_mjcf.replace("<mujoco", "<!-- edited -->\n<mujoco", 1))
     assert other.content_hash() != desc.content_hash()
 
@@ -138,5 +133,5 @@ def test_uploaded_linkage_without_its_mjcf_or_with_a_broken_one_is_refused():
     text, _ = _robotiq_upload()
     with pytest.raises(SpecError, match=r"simulation\.mjcf: no MJCF file"):
         gripper_from_upload(text, {})
-    with pytest.raises(SpecError, match="linkage MJCF does not load"):
-        gripper_from_upload(text, {"robotiq_2f85_linkage.xml": b"<mujoco><worldbody><body name='x'></mujoco>"})
+    with pytest.raises(SpecError, match="linkage MJCF does not load"):  # the upload gate builds it in MuJoCo
+        load_uploaded_gripper(text, {"robotiq_2f85_linkage.xml": b"<mujoco><worldbody><body name='x'></mujoco>"})

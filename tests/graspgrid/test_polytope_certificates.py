@@ -14,7 +14,8 @@ from scipy.spatial.transform import Rotation
 
 from graspgrid.filtering.exact import FeasibilityFilter
 from graspgrid.filtering.polytope import ConvexBandCertifier
-from graspgrid.grippers.description import ConvexPart, get_gripper
+from graspgrid.grippers.builtins import builtin_gripper
+from graspgrid.grippers.description import ConvexPart
 from graspgrid.objects.mesh import load_object
 
 
@@ -45,7 +46,7 @@ def _near_surface_poses(obj, part, n_orient, per, seed):
 @pytest.mark.parametrize("gripper", ["franka_panda", "umi_gripper"])
 def test_certificates_agree_with_fcl_and_decide_most_near_surface_poses(gripper):
     obj = _cup()
-    g = get_gripper(gripper)
+    g = builtin_gripper(gripper)
     ref = FeasibilityFilter(obj, g)
     cert = ConvexBandCertifier(obj.mesh)
     decided = total = hits = clears = 0
@@ -69,7 +70,7 @@ def test_certificates_agree_with_fcl_and_decide_most_near_surface_poses(gripper)
 def test_a_part_deep_inside_a_patch_and_far_away():
     """A cube of the object swallowing a small part is a hit; the part far from it is clear."""
     obj = load_object(trimesh.exchange.ply.export_ply(trimesh.creation.box(extents=(0.2, 0.2, 0.2))), file_type="ply", name="block")
-    g = get_gripper("franka_panda")
+    g = builtin_gripper("franka_panda")
     cert = ConvexBandCertifier(obj.mesh)
     finger = g.left_finger
     R = np.eye(3)

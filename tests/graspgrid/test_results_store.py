@@ -17,7 +17,7 @@ from graspgrid.errors import ChunkFileError
 from graspgrid.filtering.exact import FeasibilityFilter, outcome_counts
 from graspgrid.geometry.grid import GridPlan, GridSpec
 from graspgrid.io.chunkio import ChunkMeta, chunk_table, read_chunk
-from graspgrid.io.results_store import FAULT_EXIT_CODE, FAULT_POINTS, ResultsStore, redact_uri
+from graspgrid.io.results_store import FAULT_EXIT_CODE, FAULT_POINTS, ChunkManifest, ResultsStore, StoredChunk, redact_uri
 from graspgrid.objects.catalog import resolve_object
 from tests.ray_helpers import PROJECT_ROOT, TINY, MotoServer
 
@@ -180,3 +180,25 @@ def test_faults_s3(moto, tmp_path, box_chunks):
 def test_local_uri_is_absolute(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert ResultsStore("rel").uri == str(tmp_path / "rel")  # workers run elsewhere: never ship a relative path
+
+
+def test_chunk_manifest_round_trip():
+    stored = StoredChunk("object_id=a/grid_hash=b/chunk-00000003.parquet", "ab" * 32, 1234)
+    m = ChunkManifest.of(3, stored, rows=5, poses=40, counts={"feasible": 5, "empty": 30, "collision": 5}, attempt=2, pid=7, seconds=0.25)
+    d = m.to_dict()
+    assert d == {
+        "chunk": 3,
+        "relpath": stored.relpath,
+        "sha256": stored.sha256,
+        "bytes": 1234,
+        "rows": 5,
+        "poses": 40,
+        "counts": {"feasible": 5, "empty": 30, "collision": 5},
+        "attempt": 2,
+        "pid": 7,
+        "seconds": 0.25,
+    }
+    assert ChunkManifest.from_dict(d) == m and ChunkManifest.from_dict(d).to_dict() == d
+    assert list(m.published()) == list(ChunkManifest.PUBLISHED)  # manifest.json's entry: no timings, no pid
+    with pytest.raises(KeyError, match="sha256"):
+        ChunkManifest.from_dict({k: v for k, v in d.items() if k != "sha256"})

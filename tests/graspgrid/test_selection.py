@@ -15,7 +15,7 @@ import pytest
 
 from graspgrid.errors import SpecError
 from graspgrid.geometry.transforms import poses_to_matrices
-from graspgrid.grippers.description import get_gripper
+from graspgrid.grippers.builtins import builtin_gripper
 from graspgrid.io.chunkio import read_chunk
 from graspgrid.scoring.metrics import OMEGA_GRASPGRID_V1, rho_matrix
 from graspgrid.scoring.robustness import robust_reference
@@ -82,7 +82,7 @@ def test_plane_collisions_of_box_and_convex_parts():
     tried = 0
     for name in ("franka_panda", "franka_panda_boxes"):
         try:
-            gripper = get_gripper(name)
+            gripper = builtin_gripper(name)
         except SpecError:
             continue
         tried += 1
@@ -111,7 +111,7 @@ def _random_min_rho(t, q, k, seeds=range(20)) -> list[float]:
 
 def test_selection_is_diverse_robust_and_clear_of_the_plane(box_job, tmp_path):
     obj, g, _ = box_job
-    gripper = get_gripper(g.reference.spec.gripper)
+    gripper = builtin_gripper(g.reference.spec.gripper)
     spec = SelectionSpec(robust_eps=EPS, gamma=GAMMA, n=100, k=5, support="stable-pose")
     sel = select_grasps(g, obj.mesh, gripper, spec)
     rp, rq, members, _ = robust_reference(
@@ -180,7 +180,7 @@ def _sim_spec(box_job) -> dict:
 
 def test_bad_input(box_job, tmp_path):
     obj, g, _ = box_job
-    gripper = get_gripper(g.reference.spec.gripper)
+    gripper = builtin_gripper(g.reference.spec.gripper)
     with pytest.raises(SpecError, match="k = 6 chosen grasps is more than the n = 5"):
         SelectionSpec(robust_eps=EPS, n=5, k=6)
     with pytest.raises(SpecError, match="unknown support mode 'table'"):

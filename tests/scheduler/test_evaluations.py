@@ -140,14 +140,14 @@ def test_evaluation_bad_input_is_a_typed_error(reference, tmp_path):
     with pytest.raises(SpecError, match="submitted as an EvaluationSpec"):
         submit_evaluation(ledger, store, ref.job_id, uniform.to_dict())
     with pytest.raises(SpecError, match="unknown gripper"):  # before any submission
-        submit_evaluation(ledger, store, ref.job_id, replace(uniform, gripper="no_such_gripper"))
+        submit_evaluation(ledger, store, ref.job_id, replace(uniform, gripper="no_such_gripper", gripper_hash=""))
     # the gripper is the spec's: a known gripper other than the reference's is refused at submission
     from tests.graspgrid.test_evaluation_spec import second_gripper
 
     with pytest.MonkeyPatch.context() as mp:
         name = second_gripper(mp)
         with pytest.raises(SpecError, match=f"gripper: the evaluation names '{name}', but reference job"):
-            submit_evaluation(ledger, store, ref.job_id, replace(uniform, gripper=name))
+            submit_evaluation(ledger, store, ref.job_id, replace(uniform, gripper=name, gripper_hash=""))
     with pytest.raises(SpecError, match="simulate: reference job"):  # a feasible-only reference has no physics
         unsimulated = replace(ref, spec={**ref.spec, "simulation": None})
         bind_to_reference(unsimulated, replace(uniform, simulate=True))

@@ -18,10 +18,10 @@ import pytest
 
 from graspgrid import grippers
 from graspgrid.errors import SpecError
-from graspgrid.grippers import gripper_from_upload
-from graspgrid.grippers.description import get_gripper
+from graspgrid.grippers.builtins import builtin_gripper
 from graspgrid.grippers.stored import description_from_stored, description_to_stored
 from graspgrid.simulation import linkage
+from graspgrid.simulation.linkage import load_uploaded_gripper
 from graspgrid.simulation.mjcf_allowlist import check_linkage_mjcf
 from graspgrid.simulation.spec import SimulationSpec
 
@@ -54,7 +54,7 @@ def secret(tmp_path):
 
 def _upload_error(mjcf: str) -> str:
     with pytest.raises(SpecError) as e:
-        gripper_from_upload(YAML, {MJCF_NAME: mjcf.encode()})
+        load_uploaded_gripper(YAML, {MJCF_NAME: mjcf.encode()})
     return str(e.value)
 
 
@@ -70,8 +70,8 @@ def no_mujoco(monkeypatch):
 
 
 def test_the_base_upload_still_loads():
-    desc = gripper_from_upload(YAML, {MJCF_NAME: BASE.encode()})
-    assert desc.simulation_mjcf == get_gripper("robotiq_2f85").simulation_mjcf == BASE
+    desc = load_uploaded_gripper(YAML, {MJCF_NAME: BASE.encode()})
+    assert desc.simulation_mjcf == builtin_gripper("robotiq_2f85").simulation_mjcf == BASE
     check_linkage_mjcf(BASE)
 
 
@@ -153,7 +153,7 @@ def test_bounds(mjcf, needle):
 
 def test_a_stored_malicious_gripper_is_refused_when_a_worker_loads_it(secret, no_mujoco):
     """One stored before the allow-list: the worker's linkage hand refuses it without reading the path."""
-    evil = replace(get_gripper("robotiq_2f85"), name="stored_evil", simulation_mjcf=_include(secret))
+    evil = replace(builtin_gripper("robotiq_2f85"), name="stored_evil", simulation_mjcf=_include(secret))
     back = description_from_stored(description_to_stored(evil), evil.content_hash())
     with pytest.raises(SpecError, match="<include> is not allowed"):
         linkage.linkage_hand(back, SimulationSpec())

@@ -24,7 +24,7 @@ import trimesh
 
 from graspgrid.errors import DeterministicError, MeshError, SpecError, UnreadableMeshError
 from graspgrid.grippers import MAX_YAML_DEPTH, gripper_from_text, gripper_from_upload
-from graspgrid.grippers.description import GRIPPERS
+from graspgrid.grippers.builtins import builtin_gripper, builtin_names
 from graspgrid.objects import limits as mesh_limits
 from graspgrid.objects.limits import MAX_GLTF_INSTANCES, MAX_GLTF_NODES, MAX_GLTF_VERTICES, check_gltf
 from graspgrid.objects.mesh import load_object
@@ -342,8 +342,8 @@ def test_a_part_mesh_beyond_a_metre_is_refused():
 
 
 def test_the_built_in_grippers_still_load():
-    for name, make in GRIPPERS.items():
-        desc = make()
+    for name in builtin_names():
+        desc = builtin_gripper(name)
         assert desc.name == name and 0 < desc.max_opening < 1 and 0 < desc.max_grasp_force <= 10_000
 
 

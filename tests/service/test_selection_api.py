@@ -13,7 +13,7 @@ import pytest
 import trimesh
 
 from graspgrid.geometry.transforms import poses_to_matrices
-from graspgrid.grippers.description import get_gripper
+from graspgrid.grippers.builtins import builtin_gripper
 from graspgrid.scoring.metrics import rho_matrix
 from graspgrid.scoring.selection import plane_collisions, stable_pose
 from graspgrid.simulation.spec import SimulationSpec
@@ -71,7 +71,7 @@ def test_selection_json_and_files(api, jobs):
     # clear of the table in the box's most probable resting pose (the stored object is the uploaded box)
     rest = np.array(s["rest_pose"])
     np.testing.assert_allclose(rest[:3, :3] @ rest[:3, :3].T, np.eye(3), atol=1e-9)
-    assert not plane_collisions(poses_to_matrices(P, Q), rest, get_gripper("franka_panda")).any()
+    assert not plane_collisions(poses_to_matrices(P, Q), rest, builtin_gripper("franka_panda")).any()
     assert stable_pose(BOX)[1] == pytest.approx(s["rest_probability"])
     # the files of the same selection
     h5 = api.post(f"/v1/jobs/{job}/selection", params={"format": "acronym"}, json=BODY, timeout=120)

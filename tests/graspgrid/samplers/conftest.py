@@ -12,7 +12,7 @@ def box():
 
 @pytest.fixture(scope="module")
 def panda():
-    from graspgrid.grippers.description import franka_panda
+    from graspgrid.grippers.builtins import franka_panda
 
     return franka_panda()
 

@@ -10,7 +10,8 @@ import pytest
 
 from graspgrid.errors import SpecError
 from graspgrid.grippers import gripper_from_text
-from graspgrid.grippers.description import LinkageSimulationUnsupported, get_gripper
+from graspgrid.grippers.builtins import builtin_gripper
+from graspgrid.grippers.description import LinkageSimulationUnsupported
 from graspgrid.simulation import GraspSimulator, SimulationSpec, build_model
 from graspgrid.simulation.model import SENSOR_LAYOUT, STATE_SPEC
 
@@ -22,7 +23,7 @@ GRIPPERS_DIR = Path(__file__).resolve().parents[3] / "graspgrid" / "grippers"
 
 @pytest.fixture(scope="module")
 def g2f85():
-    return get_gripper("robotiq_2f85")
+    return builtin_gripper("robotiq_2f85")
 
 
 @pytest.fixture(scope="module")
@@ -142,10 +143,8 @@ def test_linkage_without_mjcf_is_unsupported(box, sim_cache):
     text = (GRIPPERS_DIR / "robotiq_2f85.yaml").read_text()
     assert "simulation: {model: mjcf" in text
     g = gripper_from_text(text.replace("simulation: {model: mjcf, mjcf: robotiq_2f85_linkage.xml}\n", ""), base_dir=GRIPPERS_DIR)
-    from graspgrid.grippers import register_gripper
-
     with pytest.raises(LinkageSimulationUnsupported):
-        build_model(box, SimulationSpec(gripper=register_gripper(g)), cache_dir=sim_cache)
+        build_model(box, SimulationSpec(gripper=g.content_hash()), cache_dir=sim_cache, gripper=g)
 
 
 def test_missing_linkage_mjcf_file_is_a_spec_error():

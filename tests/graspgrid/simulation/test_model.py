@@ -2,7 +2,7 @@ import mujoco
 import numpy as np
 
 from graspgrid.geometry.transforms import matrix_to_quat
-from graspgrid.grippers.description import franka_panda
+from graspgrid.grippers.builtins import franka_panda
 from graspgrid.simulation.model import SENSOR_LAYOUT, STATE_SPEC, build_model
 from graspgrid.simulation.spec import SimulationSpec
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from graspgrid.filtering.exact import FeasibilityFilter, Outcome
-from graspgrid.grippers.description import get_gripper
+from graspgrid.grippers.builtins import builtin_gripper
 from graspgrid.simulation.rollout import GraspSimulator
 from graspgrid.simulation.spec import SimulationSpec
 
@@ -13,7 +13,7 @@ from .conftest import BOX_ACROSS_5CM, FINGERTIP_Z, TCP_Z, hand_pose, rot_y
 # The poses here are constructed from the box Panda's faces (pads on the 5 cm faces, fingertips on an
 # edge), so the hand is the box Panda; the convex-part Panda is simulated in test_model / test_rollout.
 GRIPPER = "franka_panda_boxes"
-BOXES = get_gripper(GRIPPER)
+BOXES = builtin_gripper(GRIPPER)
 
 
 @pytest.fixture(scope="module")

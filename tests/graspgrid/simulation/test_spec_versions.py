@@ -4,7 +4,6 @@ names the gripper's geometry (its content hash), so two grippers of one name nev
 import pytest
 
 from graspgrid.errors import SpecError
-from graspgrid.grippers import register_gripper
 from graspgrid.grippers.description import franka_panda_boxes
 from graspgrid.simulation.spec import SIM_SPEC_VERSION, V2_FIELDS, SimulationSpec, sim_spec_hash
 
@@ -89,7 +88,7 @@ def test_same_name_other_geometry_gets_another_hash():
 
     boxes = franka_panda_boxes()
     wider = replace(boxes, hand_mass=boxes.hand_mass * 2)  # same name, other description
-    a, b = register_gripper(boxes), register_gripper(wider)
+    a, b = boxes.content_hash(), wider.content_hash()  # their ids, were they uploaded
     assert a != b
     sa, sb = SimulationSpec(gripper=a), SimulationSpec(gripper=b)
     assert sa.content_hash() != sb.content_hash()
