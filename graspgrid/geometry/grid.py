@@ -45,7 +45,7 @@ from graspgrid import validate
 from graspgrid.errors import ChunkRangeError, SpecError
 from graspgrid.geometry.so3 import CONVENTIONS, LEGACY, MAX_LEVEL, YERSHOVA, so3_grid, so3_grid_size
 from graspgrid.geometry.transforms import quat_to_matrix
-from graspgrid.grippers.builtins import is_builtin
+from graspgrid.grippers.builtins import GRIPPER_ID, is_builtin
 from graspgrid.grippers.description import DEFAULT_GRIPPER, GripperDescription
 from graspgrid.grippers.resolver import BUILTIN_GRIPPERS, GripperResolver, gripper_ref_hash
 
@@ -101,7 +101,7 @@ class GridSpec:
             if self.gripper_name not in ("", self.gripper):
                 raise SpecError(f"gripper_name: a built-in gripper is named by itself, not {self.gripper_name!r}")
             object.__setattr__(self, "gripper_name", "")
-        elif not self.gripper_name:
+        elif GRIPPER_ID.match(self.gripper) and not self.gripper_name:
             raise SpecError(f"gripper_name: the uploaded gripper {self.gripper!r} needs its name (GridSpec.for_gripper fills it in)")
 
     @classmethod
