@@ -18,6 +18,7 @@ from . import (
     cmd_filter,
     cmd_grid,
     cmd_gripper,
+    cmd_plan,
     cmd_run,
     cmd_sample,
     cmd_select,
@@ -30,6 +31,7 @@ from .common import DEFAULT_GRIPPER, Parser
 COMMANDS = [
     cmd_grid,
     cmd_filter,
+    cmd_plan,
     cmd_run,
     cmd_simulate,
     cmd_serve,

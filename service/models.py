@@ -106,6 +106,26 @@ class JobRequest(Strict):
         return self
 
 
+class EstimateInterval(Strict):
+    estimate: float
+    lo95: float = Field(description="lower end of the 95 % interval")
+    hi95: float = Field(description="upper end of the 95 % interval")
+
+
+class PlanEstimate(Strict):
+    """Estimates from a seeded random sample of the grid, filtered and simulated for real (graspgrid.planner)."""
+
+    sample: dict[str, int] = Field(description="blocks / poses sampled, of how many; feasible, simulated, held in the sample; seed")
+    feasible: EstimateInterval = Field(description="feasible poses in the whole grid")
+    held: EstimateInterval | None = Field(None, description="poses held through shaking (simulated jobs)")
+    rates: dict[str, float | None] = Field(description="poses filtered / grasps simulated per CPU-second, measured on the sample")
+    cpu_seconds: dict[str, float] = Field(description="CPU-seconds per phase: filter, simulation (whole job), decomposition_per_worker")
+    result_bytes: int = Field(description="bytes of the job's chunk files")
+    wall_s: dict[str, float] = Field(description="wall seconds on N cores (key N), under `assumes`")
+    planner: dict[str, float] = Field(description="the planner's own CPU-seconds and budget")
+    assumes: str
+
+
 class PlanInfo(Strict):
     object_id: str
     grid_hash: str = Field(description="content hash of the grid spec (16 hex digits), as the job would have")
@@ -115,6 +135,7 @@ class PlanInfo(Strict):
     confirm_required: bool = Field(description='the job needs "confirm": true (poses > confirm_poses)')
     confirm_poses: int = Field(description="GRASPGRID_CONFIRM_POSES")
     max_job_poses: int = Field(description="GRASPGRID_MAX_JOB_POSES: larger grids are refused")
+    estimate: PlanEstimate | None = Field(None, description="with ?budget_s > 0: what the job would find and cost")
 
 
 class GripperInfo(Strict):

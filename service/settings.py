@@ -50,6 +50,9 @@ class Settings(BaseSettings):
         le=10**12,
         description='a job whose grid has more poses needs "confirm": true (POST /v1/plans tells the size first); without it: 422',
     )
+    max_plan_budget_s: float = Field(
+        30.0, ge=0, le=600, description="largest POST /v1/plans?budget_s (CPU-seconds of sampling per plan, under the CPU slots)"
+    )
     max_active_jobs: int = Field(16, ge=1, le=100_000, description="jobs + evaluations queued or running at once; more: 429")
     max_cpu_requests: int = Field(
         2,

@@ -30,6 +30,7 @@ CORE_LAYERS: tuple[tuple[str, ...], ...] = (
     ("io",),  # chunk files, pose files, exports, the object and results stores, viewer payloads
     ("scoring",),  # metrics, robustness, references, evaluations, grasp selection
     ("job_spec", "pipeline"),  # a grid job's spec; chunk processing
+    ("planner",),  # what a job will cost, from a sample of it
 )
 PACKAGES = ("graspgrid", "cli", "service", "scheduler", "workers")
 

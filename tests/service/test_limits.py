@@ -104,6 +104,19 @@ def test_grid_over_the_default_pose_limit_is_422_naming_the_setting(api, box_id)
     assert "GRASPGRID_MAX_JOB_POSES" in detail and "20,000,000,000" in detail and "at least" in detail
 
 
+def test_plan_with_a_budget_estimates_and_a_budget_over_the_setting_is_422(api, box_id):
+    body = _filter_job(box_id, grid={"step": 0.04, "so3_level": 1}, chunk_size=4096)
+    exact = api.post("/v1/plans", json=body).json()
+    assert exact["estimate"] is None
+    r = api.post("/v1/plans", params={"budget_s": 1}, json=body)
+    assert r.status_code == 200, r.text
+    est = r.json()["estimate"]
+    assert r.json()["poses"] == exact["poses"] and est["held"] is None  # a filter-only body plans a filter-only job
+    assert est["feasible"]["lo95"] <= est["feasible"]["estimate"] <= est["feasible"]["hi95"] <= exact["poses"]
+    r = api.post("/v1/plans", params={"budget_s": 31}, json=body)
+    assert r.status_code == 422 and "budget_s" in r.json()["detail"] and "GRASPGRID_MAX_PLAN_BUDGET_S" in r.json()["detail"]
+
+
 def test_active_job_limit_is_429_naming_the_setting(api, box_id):
     ids = []
     try:
