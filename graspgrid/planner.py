@@ -121,7 +121,10 @@ def estimate_job(
     setup_s = time.process_time() - c_start
     blocks = -(-total // BLOCK)
     order = np.random.default_rng(np.random.SeedSequence([int(seed), 0x91A2])).permutation(blocks)
-    xs, feas_n, held_n, parts = [], [], [], []
+    xs: list[int] = []
+    feas_n: list[int] = []
+    held_n: list[int] = []
+    parts: list[tuple] = []
     filter_s = sim_s = 0.0
     simulated = 0
     try:

@@ -38,6 +38,7 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -105,7 +106,7 @@ class GridSpec:
             raise SpecError(f"gripper_name: the uploaded gripper {self.gripper!r} needs its name (GridSpec.for_gripper fills it in)")
 
     @classmethod
-    def for_gripper(cls, gripper: str, grippers: GripperResolver = BUILTIN_GRIPPERS, **fields) -> GridSpec:
+    def for_gripper(cls, gripper: str, grippers: GripperResolver = BUILTIN_GRIPPERS, **fields: Any) -> GridSpec:
         """A spec of ``gripper`` (a reference ``grippers`` resolves), its hash and name filled in from it."""
         desc = grippers.resolve(gripper)
         name = "" if is_builtin(gripper) else desc.name

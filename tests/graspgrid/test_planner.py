@@ -65,7 +65,9 @@ def test_simulated_plan_brackets_the_real_runs_held_grasps(box, tmp_path):
     est = estimate_job(box, spec, budget_s=600, max_blocks=10)
     real = _real_run(box, spec, tmp_path)
     f, h = est["feasible"], est["held"]
-    print(f"\nheld: estimated {h['estimate']:.0f} [{h['lo95']:.0f}, {h['hi95']:.0f}], real {real['held']}; feasible real {real['feasible']}")
+    print(
+        f"\nheld: estimated {h['estimate']:.0f} [{h['lo95']:.0f}, {h['hi95']:.0f}], real {real['held']}; feasible real {real['feasible']}"
+    )
     assert f["lo95"] <= real["feasible"] <= f["hi95"] and h["lo95"] <= real["held"] <= h["hi95"]
     assert est["sample"]["simulated"] == est["sample"]["feasible"] > 0  # every sampled feasible pose was simulated
     assert est["cpu_seconds"]["simulation"] > 0 and est["rates"]["grasps_per_cpu_s"] > 0
@@ -82,7 +84,9 @@ def test_default_job_plan_is_within_20_percent_of_the_real_run(box, tmp_path):
     assert est["held"]["lo95"] <= real["held"] <= est["held"]["hi95"]
 
 
-@pytest.mark.parametrize("kw,field", [({"budget_s": 0}, "budget_s"), ({"budget_s": -1}, "budget_s"), ({"cores": (0,)}, "cores"), ({"cores": (10**9,)}, "cores")])
+@pytest.mark.parametrize(
+    "kw,field", [({"budget_s": 0}, "budget_s"), ({"budget_s": -1}, "budget_s"), ({"cores": (0,)}, "cores"), ({"cores": (10**9,)}, "cores")]
+)
 def test_bad_budget_or_cores_is_refused_naming_the_field(box, kw, field):
     spec = GridJobSpec.from_request(box.object_id, step=0.02, so3_level=1, simulation=None)
     with pytest.raises(SpecError, match=field):
