@@ -70,18 +70,20 @@ def run(args: argparse.Namespace) -> int:
     omega = omega_value(args.omega)
     eps = [parse_eps(e, omega) for e in args.eps] if args.eps else None  # None: from the reference's resolution
     robust = None if args.robust_eps is None else {"eps": parse_eps(args.robust_eps, omega), "gamma": args.gamma}
-    spec = EvaluationSpec(
-        sampler=args.sampler,
-        params=params,
-        n=args.n,
-        chunk_samples=args.chunk_samples,
-        seed=args.seed,
-        eps=eps,
-        robust=robust,
-        missed_k=args.missed,
-        simulate=False if args.no_simulate else None,
-        gripper=gripper_from_args(args)[0],  # a gripper file: its id (the reference's run stored it)
-        omega=omega,
+    spec = EvaluationSpec.from_request(
+        {
+            "sampler": args.sampler,
+            "params": params,
+            "n": args.n,
+            "chunk_samples": args.chunk_samples,
+            "seed": args.seed,
+            "eps": eps,
+            "robust": robust,
+            "missed_k": args.missed,
+            "simulate": False if args.no_simulate else None,
+            "gripper": gripper_from_args(args)[0],  # a gripper file: its id (the reference's run stored it)
+            "omega": omega,
+        }
     )
     path = ledger_path(args)
     if not path.is_file():

@@ -69,20 +69,7 @@ def evaluation_status(
 
 def evaluation_spec(req: EvaluationRequest) -> EvaluationSpec:
     """The request's EvaluationSpec; SpecError (HTTP 422, the reason named) for a value the spec rejects."""
-    return EvaluationSpec(
-        sampler=req.sampler,
-        params=req.params,
-        n=req.n,
-        chunk_samples=req.chunk_samples,
-        seed=req.seed,
-        eps=req.eps,
-        robust=req.robust.model_dump() if req.robust else None,
-        missed_k=req.missed_k,
-        checkpoints=req.checkpoints,
-        simulate=req.simulate,
-        gripper=req.gripper,
-        omega=req.omega,
-    )
+    return EvaluationSpec.from_request(req.model_dump(exclude={"reference_job_id"}))
 
 
 def _evaluation_or_404(ledger: Ledger, eid: str) -> JobRow:

@@ -269,6 +269,20 @@ class EvaluationSpec:
         return d
 
     @classmethod
+    def from_request(cls, request: Mapping) -> EvaluationSpec:
+        """The spec of an evaluation as a request names it (REST body, CLI flags, a benchmark): one mapping of
+        :class:`EvaluationSpec` fields, omitted or None ones at their defaults (``eps``, ``robust`` and
+        ``simulate`` keep None: derived from the reference). SpecError naming an unknown field or a bad value."""
+        if not isinstance(request, Mapping):
+            raise SpecError(f"an evaluation request is an object of fields, got {type(request).__name__}")
+        known = {f.name for f in fields(cls)} - {"gripper_hash", *DISPLAY_FIELDS}
+        unknown = sorted(set(request) - known)
+        if unknown:
+            raise SpecError(f"unknown evaluation fields: {unknown}")
+        keep_none = {"eps", "robust", "simulate"}
+        return cls(**{k: v for k, v in request.items() if v is not None or k in keep_none})
+
+    @classmethod
     def from_dict(cls, d: Mapping) -> EvaluationSpec:
         if not isinstance(d, Mapping):
             raise SpecError(f"evaluation spec must be an object of fields, got {type(d).__name__}")
