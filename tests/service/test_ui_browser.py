@@ -140,6 +140,10 @@ def test_dashboard_end_to_end(controller, page, tmp_path):
     expected = GridPlan.build(trimesh.creation.box(extents=(0.05, 0.05, 0.10)).bounds, GridSpec(step=0.02, so3_level=0, chunk_size=2048))
     assert f"{expected.total:,} poses in {expected.num_chunks:,} chunks" in page.inner_text("#plan-size"), page.inner_text("#submit-status")
     assert page.is_hidden("#confirm-row") and page.inner_text("#submit-button") == "Submit the job"
+    # The planner's estimate follows (POST /v1/plans?budget_s=5): feasible and held with their intervals.
+    page.wait_for_selector("#plan-estimate:has-text('Estimated'), #plan-estimate:has-text('No estimate')", timeout=60_000)
+    text = page.inner_text("#plan-estimate")
+    assert "feasible (95 %" in text and "held" in text and "CPU-s" in text, text
     page.click("#submit-form button[type=submit]")
     page.wait_for_selector("tr.new, #submit-status.alert", timeout=30_000)
     assert page.locator("tr.new").count() == 1, page.inner_text("#submit-status")

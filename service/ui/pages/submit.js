@@ -22,6 +22,8 @@ export function submitPage(root) {
   const sim = h("input", { id: "simulate", type: "checkbox", checked: true });
   const button = h("button", { type: "submit", id: "submit-button" }, "Upload and show the size");
   const size = h("div", { class: "status", id: "plan-size", "data-testid": "plan-size" });
+  // What the planner estimates from a 5 CPU-second sample (POST /v1/plans?budget_s=5), filled in when it arrives.
+  const estimate = h("div", { class: "status", id: "plan-estimate", "data-testid": "plan-estimate" });
   const confirm = h("input", { id: "confirm", type: "checkbox" });
   const confirmRow = h("div", { class: "full", id: "confirm-row", hidden: true },
     h("label", { for: "confirm" }, confirm, " ", h("span", { id: "confirm-text" }, "")));
@@ -35,11 +37,28 @@ export function submitPage(root) {
       g.source === "builtin" ? g.id : `${g.name} (${g.id})`)));
   });
 
+  const fmt = (x) => Math.round(x).toLocaleString("en");
+  const showEstimate = (body) => {
+    const seq = planSeq;
+    estimate.textContent = "Estimating what it finds (a 5 CPU-second sample, filtered and simulated)…";
+    api("/v1/plans?budget_s=5", { method: "POST", body }).then((p) => {
+      if (seq !== planSeq || !p.estimate) return; // the form changed meanwhile
+      const e = p.estimate, f = e.feasible, held = e.held;
+      const wall = e.wall_s["2"] ?? Object.values(e.wall_s)[0];
+      estimate.textContent = `Estimated: ${fmt(f.estimate)} feasible (95 %: ${fmt(f.lo95)}–${fmt(f.hi95)})` +
+        (held ? `, ${fmt(held.estimate)} held (${fmt(held.lo95)}–${fmt(held.hi95)})` : "") +
+        `; ${fmt(e.cpu_seconds.filter + (e.cpu_seconds.simulation ?? 0))} CPU-s, about ${fmt(wall)} s on 2 cores, ` +
+        `${(e.result_bytes / 1e6).toFixed(1)} MB of results.`;
+    }).catch((err) => {
+      if (seq === planSeq) estimate.textContent = `No estimate: ${err instanceof ApiError ? err.message : err}`;
+    });
+  };
   const jobBody = () => ({
     object_id: obj.object_id, chunk_size: Number(chunk.value),
     grid: { step: Number(step.value), so3_level: Number(level.value), gripper: gripper.value },
     simulation: sim.checked ? {} : null });
-  const forgetPlan = () => { plan = null; size.textContent = ""; confirmRow.hidden = true; confirm.checked = false;
+  let planSeq = 0; // which plan an estimate that arrives belongs to
+  const forgetPlan = () => { plan = null; planSeq += 1; size.textContent = ""; estimate.textContent = ""; confirmRow.hidden = true; confirm.checked = false;
     button.textContent = obj ? "Show the size" : "Upload and show the size"; };
   const forgetObject = () => { obj = null; forgetPlan(); };
   [file, format, scale, name].forEach((el) => el.addEventListener("change", forgetObject));
@@ -51,7 +70,7 @@ export function submitPage(root) {
     ...field("level", "SO(3) level", level), ...field("chunk", "Chunk size [poses]", chunk),
     ...field("gripper", "Gripper", gripper),
     h("label", { for: "simulate" }, "Simulation"), h("span", {}, sim, " ", h("span", { class: "hint" }, "simulate feasible grasps in MuJoCo")),
-    h("div", { class: "full" }, size), confirmRow,
+    h("div", { class: "full" }, size), h("div", { class: "full" }, estimate), confirmRow,
     h("div", { class: "full" }, button), h("div", { class: "full" }, status));
 
   form.addEventListener("submit", async (e) => {
@@ -85,6 +104,7 @@ export function submitPage(root) {
         }
         status.textContent = "Check the size, then submit.";
         button.textContent = "Submit the job";
+        showEstimate(jobBody());
         return;
       }
       if (plan.confirm_required && !confirm.checked) {
