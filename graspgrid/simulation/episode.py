@@ -159,6 +159,7 @@ class EpisodeRunner:
         control = self._controls[s]
         next_control = self._controls[s + 1][0, 0] if s + 1 < len(self.segments) else None
         sens = np.empty((1, b - a, m.nsensordata))
+        states_out = np.empty((1, b - a, self.nstate))
         me = threading.get_ident()
         try:
             while True:
@@ -179,6 +180,7 @@ class EpisodeRunner:
                     skip_checks=True,
                     nstep=b - a,
                     initial_warmstart=warm[i : i + 1],
+                    state=states_out,  # preallocated: the wrapper would allocate one per call
                     sensordata=sens,
                 )
                 rec[i, a:b] = sens[0]
