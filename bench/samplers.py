@@ -3,18 +3,22 @@
 Each configuration draws N feasible samples (a sample counts only if it passes the
 collision and empty filters) with one thread (OMP/BLAS pinned to 1), timed in process
 CPU seconds, so the figure is per core; building the filter per object is reported
-separately. The filter is `graspgrid sample`'s (graspgrid.filtering.make_filter with poses="scattered"): exact collision
-certificates for scattered poses, then graspgrid.filtering.fast's filter when importable (for scattered sampler
-poses it defers to the reference FCL filter, which gives the same outcomes), else the
-reference filter.
+separately. The filter is `graspgrid sample`'s (graspgrid.filtering.make_filter with poses="scattered"):
+graspgrid.filtering.scattered's per-pose exact certificates (inscribed balls, per-triangle hit / clear), the
+reference FCL filter only where they cannot decide (the same outcomes as the reference).
 
 Baseline: graspsampling-py (the paper's sampler library) is not installable here (not on
 PyPI), so its figures are quoted, not measured: on these objects uniform 1.2–2.5/s,
 approach(0,0) 40–141/s, antipodal(π/6) 26–117/s feasible samples per core. The quoted
 ranges do not say which object gave which end, so ``speedup_vs_best_baseline`` divides by
 the top of the range (conservative) and ``speedup_vs_worst_baseline`` by the bottom.
-Last line: one JSON object. Needs ../shared/data/ycb (or GRASPGRID_YCB_DIR); without it the
-JSON line says ``skipped``.
+``--gripper NAME [NAME ...]`` (default franka_panda) and ``--kind fast|exact [...]`` (the filter kind
+of make_filter; "exact" is the reference behind inscribed-ball certificates, the pre-issue-21 path)
+measure several grippers / filter kinds side by side: every configuration runs for each of them in
+turn (alternating, so all see the same machine load). ``--configs`` restricts the configurations.
+Last lines: one JSON object per (gripper, kind), in that order, each with
+``feasible_per_s_per_core[config][object]``. Needs ../shared/data/ycb (or GRASPGRID_YCB_DIR); without it
+the JSON line says ``skipped``.
 """
 
 from __future__ import annotations
@@ -37,17 +41,23 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1000, help="feasible samples per configuration (uniform/zhou: n/5)")
     ap.add_argument("--qmc", default="sobol", help="quasi-random variant also measured (none to skip)")
     ap.add_argument("--objects", nargs="+", default=list(OBJECTS), help="YCB object names")
+    ap.add_argument("--gripper", nargs="+", default=["franka_panda"], help="built-in gripper name(s), measured alternately")
+    ap.add_argument("--kind", nargs="+", default=["fast"], choices=["fast", "exact"], help="make_filter kind(s)")
+    ap.add_argument("--configs", nargs="+", default=None, help="sampler configurations (default: all)")
     args = ap.parse_args()
 
     from graspgrid.errors import UnreadableMeshError
     from graspgrid.filtering import make_filter
-    from graspgrid.grippers.builtins import franka_panda
+    from graspgrid.grippers.builtins import builtin_gripper
     from graspgrid.objects.catalog import resolve_object, ycb_mesh_path
     from graspgrid.samplers import CONFIGURATIONS, draw_feasible, make_sampler
 
-    g = franka_panda()
-    rows: dict[str, dict] = {}
-    build: dict[str, float] = {}
+    combos = [(gname, kind) for gname in args.gripper for kind in args.kind]
+    grippers = {gname: builtin_gripper(gname) for gname in args.gripper}
+    configs = {k: v for k, v in CONFIGURATIONS.items() if args.configs is None or k in args.configs}
+    rows: dict[tuple, dict[str, dict]] = {c: {} for c in combos}
+    build: dict[tuple, dict[str, float]] = {c: {} for c in combos}
+    names: dict[tuple, str] = {}
     try:
         for name in args.objects:
             ycb_mesh_path(name)
@@ -56,24 +66,36 @@ def main() -> None:
         return
     for name in args.objects:
         obj = resolve_object(f"ycb:{name}")
-        c0 = time.process_time()
-        filt = make_filter(obj, g, poses="scattered")
-        build[name] = time.process_time() - c0
-        for label, (sampler, params) in CONFIGURATIONS.items():
+        filters = {}
+        for c in combos:
+            c0 = time.process_time()
+            filters[c] = filt = make_filter(obj, grippers[c[0]], c[1], poses="scattered")
+            build[c][name] = round(time.process_time() - c0, 2)
+            names[c] = f"{type(filt).__name__}({type(filt.inner).__name__})"
+        for label, (sampler, params) in configs.items():
             variants = [("none", label)] + ([(args.qmc, f"{label}+{args.qmc}")] if args.qmc != "none" else [])
-            for kind, key in variants:
+            for qmc, key in variants:
                 n = max(20, args.n // 5) if sampler in ("uniform", "zhou") else args.n
-                s = make_sampler(sampler, obj, g, seed=0, params={**params, "qmc": kind})
-                r = draw_feasible(s, filt, n)
-                rate = n / r.cpu_seconds
-                rows.setdefault(key, {})[name] = round(rate, 1)
-                print(
-                    f"{name:14s} {key:26s} {rate:9.1f} feasible/s/core  ({n} of {r.attempts} attempts, "
-                    f"{r.cpu_seconds:.2f} cpu-s, {n / r.attempts:.4f} feasible share)",
-                    flush=True,
-                )
+                for c in combos:  # alternating: every gripper / kind sees the same machine load
+                    g = grippers[c[0]]
+                    s = make_sampler(sampler, obj, g, seed=0, params={**params, "qmc": qmc})
+                    r = draw_feasible(s, filters[c], n)
+                    rate = n / r.cpu_seconds
+                    rows[c].setdefault(key, {})[name] = round(rate, 1)
+                    print(
+                        f"{name:14s} {c[0]:18s} {c[1]:5s} {key:26s} {rate:9.1f} feasible/s/core  ({n} of {r.attempts} "
+                        f"attempts, {r.cpu_seconds:.2f} cpu-s, {n / r.attempts:.4f} feasible share)",
+                        flush=True,
+                    )
+    for c in combos:
+        _report(args, c, rows[c], build[c], names[c])
+
+
+def _report(args, combo: tuple[str, str], rows: dict[str, dict], build: dict[str, float], filter_name: str) -> None:
     speedup, speedup_lo = {}, {}
     for key, (lo, hi) in BASELINE.items():
+        if key not in rows:
+            continue
         ours = rows[key]
         speedup[key] = {o: round(v / hi, 1) for o, v in ours.items()}
         speedup_lo[key] = {o: round(v / lo, 1) for o, v in ours.items()}
@@ -81,11 +103,13 @@ def main() -> None:
         json.dumps(
             {
                 "bench": "samplers",
+                "gripper": combo[0],
+                "filter_kind": combo[1],
                 "unit": "feasible samples per second per core (process CPU time, 1 thread)",
                 "objects": list(args.objects),
                 "feasible_per_s_per_core": rows,
                 "filter_build_cpu_s": build,
-                "filter": f"{type(filt).__name__}({type(filt.inner).__name__})",
+                "filter": filter_name,
                 "baseline_graspsampling_py_per_s_per_core (quoted, not measured here)": BASELINE,
                 "speedup_vs_best_baseline": speedup,
                 "speedup_vs_worst_baseline": speedup_lo,
