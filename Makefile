@@ -19,16 +19,16 @@ run: $(STAMP)
 	$(VENV)/bin/graspgrid run
 
 # pytest exits 5 when it collected no tests: that is a failure here, not a pass.
-# `make test` runs the default selection (not slow, not chaos) on TEST_WORKERS pytest-xdist workers, a test
-# file per worker at a time (its module fixtures, a controller or a cluster, are built once). `make test-slow`
-# runs the slow tests on TEST_WORKERS workers test by test (tests sharing an expensive module fixture carry one
-# xdist_group and stay on one worker), then the chaos tests in one process (they count retries: no
-# neighbours). `make test-all` runs both targets.
+# `make test` runs the default selection (not slow, not chaos) on TEST_WORKERS pytest-xdist workers, test by test
+# (`--dist loadgroup`): the tests of a module with a module-scoped fixture (a controller, a finished job) form one
+# xdist_group and run on one worker, so the fixture is built once (tests/conftest.py groups them; the modules on the
+# Ray cluster go first). `make test-slow` runs the slow tests the same way, then the chaos tests in one process
+# (they count retries and kill workers: no neighbours). `make test-all` runs both targets.
 TEST_WORKERS ?= 2
 PYTEST_RC = rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile; $(PYTEST_RC)
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup; $(PYTEST_RC)
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -q -m "slow and not chaos" -n $(TEST_WORKERS) --dist loadgroup; $(PYTEST_RC)

@@ -48,8 +48,42 @@ def ycb_object(ycb_path):
     return get
 
 
+def _shared_fixture_group(item) -> str | None:
+    """The xdist group of a test that uses a fixture broader than a function and narrower than the session: its
+    module (module- or class-scoped fixtures), or the package a package-scoped fixture is defined for."""
+    info = getattr(item, "_fixtureinfo", None)
+    group = None
+    for defs in info.name2fixturedefs.values() if info is not None else ():
+        scope = defs[-1].scope if defs else "function"
+        if scope == "package":
+            return defs[-1].baseid or item.nodeid.split("::")[0]
+        if scope in ("module", "class"):
+            group = item.nodeid.split("::")[0]
+    return group
+
+
 def pytest_collection_modifyitems(config, items):
     # Tests using the YCB fixtures carry the `ycb` marker automatically.
     for item in items:
         if {"ycb_path", "ycb_object"} & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.ycb)
+    # `make test` and `make test-slow` run under `--dist loadgroup`: a test with an xdist_group goes to that group's
+    # worker, any other test to whichever worker is free. The tests of a module with a module- or class-scoped fixture
+    # (a controller, a finished job, a reference) form one group, and so do the modules of a package-scoped fixture's
+    # package (tests/security's controller), so the fixture is built once; the rest spread test by test, so that no
+    # one file is a long pole. An explicit xdist_group mark is kept as it is.
+    if not config.pluginmanager.hasplugin("xdist"):  # `-p no:xdist`: no groups to give (the marker is xdist's)
+        return
+    groups: dict[str, str] = {}  # module path -> group
+    for item in items:
+        group, path = _shared_fixture_group(item), item.nodeid.split("::")[0]
+        if group is not None and groups.get(path, path) == path:  # a package's group wins over the module's own
+            groups[path] = group
+    for item in items:
+        group = groups.get(item.nodeid.split("::")[0])
+        if group is not None and item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(group))
+    # The modules with tests on the Ray cluster (controllers, jobs: the long ones) first, each in its own order, so
+    # that the short tests fill in at the end.
+    on_cluster = {item.nodeid.split("::")[0] for item in items if item.get_closest_marker("cluster") is not None}
+    items.sort(key=lambda item: item.nodeid.split("::")[0] not in on_cluster)

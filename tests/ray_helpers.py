@@ -38,6 +38,11 @@ def get_cluster():
         # The machine is shared: keep Ray's memory monitor from killing test workers when
         # *other* processes use the memory (the chaos tests count every attempt).
         os.environ.setdefault("RAY_memory_monitor_refresh_ms", "0")
+        # Ray starts its workers at nice 15 (RAY_worker_niceness): beside any CPU-bound process at nice 0 (the other
+        # xdist worker's in-process tests, the slow suite, another run) they get a few per cent of a core, chunks take
+        # tens of times longer and the timing of the chaos tests' kills goes wrong. The test cluster's workers (and the
+        # embedded Ray of the CLI and controller processes the tests start) compete on equal terms.
+        os.environ.setdefault("RAY_worker_niceness", "0")
         from scheduler.raycluster import LOOPBACK, loopback_only
 
         loopback_only()

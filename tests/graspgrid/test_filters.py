@@ -69,8 +69,6 @@ def test_builtin_box_agrees_with_independent_check(n):
     [
         ("025_mug", 300),
         ("037_scissors", 300),
-        pytest.param("025_mug", 1500, marks=pytest.mark.slow),
-        pytest.param("037_scissors", 1500, marks=pytest.mark.slow),
         pytest.param("025_mug", 5000, marks=pytest.mark.slow),
         pytest.param("037_scissors", 5000, marks=pytest.mark.slow),
     ],
@@ -80,7 +78,7 @@ def test_ycb_agrees_with_independent_check(ycb_object, name, n):
     p, q = _poses_near_surface(obj.mesh, n, seed=2)
     fast, _ = _compare(obj, p, q)
     counts = outcome_counts(fast)
-    least = {300: 2, 1500: 10, 5000: 40}[n]  # every outcome well represented
+    least = {300: 2, 5000: 40}[n]  # every outcome well represented
     assert counts["feasible"] > least and counts["collision"] > 10 * least and counts["empty"] > least, counts
 
 

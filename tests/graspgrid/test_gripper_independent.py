@@ -6,6 +6,8 @@ test_gripper.py), so this is the filter against an independent check of the ACRO
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import trimesh
@@ -17,6 +19,11 @@ from graspgrid.grippers.builtins import builtin_gripper
 from graspgrid.objects.catalog import resolve_object
 
 from .independent_filter import IndependentCheck
+
+# The independent check is plain Python (~40 ms a pose, one core). `make test-slow` (in CI) checks this many poses per
+# case; the filter was checked on 20,000 per case when the convex parts landed, and GRASPGRID_AGREEMENT_POSES=20000
+# reruns that (~15 min a case).
+AGREEMENT_POSES = int(os.environ.get("GRASPGRID_AGREEMENT_POSES", "6000"))
 
 
 def _poses_near_surface(mesh: trimesh.Trimesh, gripper, n: int, seed: int, noise: float = 0.03):
@@ -52,13 +59,13 @@ def test_builtin_box_real_parts_agree_with_independent_check(gripper, n):
 
 
 @pytest.mark.slow
-def test_builtin_box_real_panda_agrees_on_20k_poses():
-    _, found = _agree(resolve_object("builtin:box"), "franka_panda", 20_000, seed=6)
-    assert min(found.values()) > 100, found
+def test_builtin_box_real_panda_agrees_on_many_poses():
+    _, found = _agree(resolve_object("builtin:box"), "franka_panda", AGREEMENT_POSES, seed=6)
+    assert min(found.values()) > AGREEMENT_POSES // 200, found
 
 
 @pytest.mark.slow
 @pytest.mark.ycb
 def test_ycb_mug_real_panda_agrees_with_independent_check(ycb_object):
-    _, found = _agree(ycb_object("025_mug"), "franka_panda", 20_000, seed=5)
-    assert min(found.values()) > 100, found
+    _, found = _agree(ycb_object("025_mug"), "franka_panda", AGREEMENT_POSES, seed=5)
+    assert min(found.values()) > AGREEMENT_POSES // 200, found

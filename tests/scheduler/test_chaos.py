@@ -6,6 +6,15 @@ and, among their children, the workers whose process title says they are executi
 a chunk task (``ray::run_chunk``). Ray's state API (``ray.util.state.list_workers``)
 needs the dashboard, which the minimal ``ray`` install here does not have; it would
 give the same PIDs. Only those PIDs are signalled.
+
+A kill is aimed at a *warm* worker (one seen finishing a chunk before) that has been inside
+its current chunk for a while, so that it lands after the attempt marker the chunk task
+writes first. The test used to aim at workers by process age (>= 4 s), which fails on a
+loaded machine (beside the slow suite, or any other run): a replacement worker is 4 s old
+while it is still starting, unpickling its first task and building its processor, so kills
+landed before the marker (6 kills, 0 attempts counted: ``attempts >= num_chunks + 3`` failed)
+and hit the first two chunks over and over (3 kills each against Ray's 4 retries: one kill
+more on one of them and the controller, not Ray, would have had to resubmit it).
 """
 
 from __future__ import annotations
@@ -31,7 +40,10 @@ pytestmark = [pytest.mark.chaos, pytest.mark.cluster]
 # builtin box: 62 chunks; the worker-kill test simulates them (~1-2 s a chunk), so a kill lands inside a chunk
 # and the job lasts long enough for several kills however fast the machine is
 CHAOS_GRID = dict(step=0.02, so3_level=1, chunk_size=2048)
-MIN_AGE_S = 4.0  # only kill warm workers: a fresh one is most likely still starting the retry of the chunk just killed
+MIN_BUSY_S = 0.5  # this long inside its current chunk: well past the attempt marker, the first thing a chunk task writes
+KILLS, MAX_KILLS = 6, 10  # kills wanted (more while fewer than 3 landed after a marker), and at most
+# Ray's retries per task, above MAX_KILLS: however the kills fall on chunks, Ray's own retries absorb them all
+MAX_RETRIES = MAX_KILLS + 1
 
 
 def _children(pid: int) -> list[int]:
@@ -44,28 +56,45 @@ def _children(pid: int) -> list[int]:
     return out
 
 
-def _age_s(pid: int) -> float:
-    start_ticks = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19])
-    uptime = float(Path("/proc/uptime").read_text().split()[0])
-    return uptime - start_ticks / os.sysconf("SC_CLK_TCK")
+class ChunkWorkers:
+    """The cluster's worker processes, by polling their process titles (``ray::run_chunk`` while they execute a chunk).
+
+    A worker is warm once it has been seen leaving ``ray::run_chunk`` (it finished a chunk: its imports are done and
+    its processor is built), so a chunk it starts writes its attempt marker within milliseconds.
+    """
+
+    def __init__(self, cluster):
+        self.cluster = cluster
+        self.busy_since: dict[int, float] = {}  # pid -> when it was first seen in its current chunk
+        self.finished: set[int] = set()  # pids seen finishing a chunk
+
+    def poll(self) -> None:
+        now, busy = time.monotonic(), set()
+        for raylet in cluster_raylet_pids(self.cluster):
+            for pid in _children(raylet):
+                try:
+                    title = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0]
+                except OSError:
+                    continue
+                if title.startswith(b"ray::run_chunk"):
+                    busy.add(pid)
+                    self.busy_since.setdefault(pid, now)
+        for pid in set(self.busy_since) - busy:
+            del self.busy_since[pid]
+            self.finished.add(pid)
+
+    def target(self, min_busy_s: float) -> int | None:
+        """The warm worker longest inside its current chunk, if that is at least ``min_busy_s``."""
+        now = time.monotonic()
+        ready = [(now - t, pid) for pid, t in self.busy_since.items() if pid in self.finished and now - t >= min_busy_s]
+        return max(ready)[1] if ready else None
 
 
-def busy_chunk_workers(cluster, min_age_s: float = 0.0) -> list[int]:
-    """PIDs of this cluster's worker processes executing a chunk task right now, oldest first."""
-    pids = []
-    for raylet in cluster_raylet_pids(cluster):
-        for pid in _children(raylet):
-            try:
-                title = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")[0]
-            except OSError:
-                continue
-            try:
-                age = _age_s(pid)
-            except (OSError, ValueError, IndexError):
-                continue
-            if title.startswith(b"ray::run_chunk") and age >= min_age_s:
-                pids.append((age, pid))
-    return [pid for _, pid in sorted(pids, reverse=True)]
+def extra_attempts(store: ResultsStore, job_id: str) -> int:
+    """Attempts beyond each chunk's first so far, from the attempt markers (what the ledger counts when chunks commit)."""
+    root = Path(store.job_dir(job_id)) / "attempts"
+    dirs = list(root.iterdir()) if root.is_dir() else []
+    return sum(max(0, sum(not f.name.startswith(".") for f in d.iterdir()) - 1) for d in dirs)
 
 
 @pytest.fixture(scope="module")
@@ -82,19 +111,24 @@ def test_killing_workers_mid_chunk_loses_and_duplicates_nothing(ray_cluster, tmp
 
     job, _ = submit_job(ledger, GridJobSpec(box.object_id, GridSpec(**CHAOS_GRID), SimulationSpec()))
     assert job.num_chunks >= 50
-    sched = Scheduler(ledger, store, max_in_flight=2, max_retries=4).start()
-    killed = []
+    sched = Scheduler(ledger, store, max_in_flight=2, max_retries=MAX_RETRIES).start()
+    workers, killed = ChunkWorkers(ray_cluster), []
+
+    def more_kills() -> bool:
+        wanted = len(killed) < KILLS or extra_attempts(store, job.job_id) < 3
+        return wanted and len(killed) < MAX_KILLS
+
     try:
         deadline = time.monotonic() + 240
-        while (len(killed) < 6 and time.monotonic() < deadline and ledger.get_job(job.job_id).state == "running") or ledger.get_job(
+        while (more_kills() and time.monotonic() < deadline and ledger.get_job(job.job_id).state == "running") or ledger.get_job(
             job.job_id
         ).state == "queued":
-            busy = busy_chunk_workers(ray_cluster, MIN_AGE_S)
-            if busy:
-                time.sleep(0.03)  # well inside the chunk
+            workers.poll()
+            pid = workers.target(MIN_BUSY_S)
+            if pid is not None:
                 try:
-                    os.kill(busy[0], signal.SIGKILL)
-                    killed.append(busy[0])
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
                 except ProcessLookupError:
                     pass
                 time.sleep(0.3)

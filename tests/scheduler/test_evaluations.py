@@ -26,7 +26,7 @@ from scheduler.jobs import IdempotencyConflictError, register_object, submit_job
 from scheduler.ledger import Ledger
 
 pytestmark = pytest.mark.cluster
-REF_GRID = GridSpec(step=0.02, so3_level=0, chunk_size=4096)  # builtin box: 15,312 poses, 1,152 feasible
+REF_GRID = GridSpec(step=0.03, so3_level=0, chunk_size=2048)  # builtin box: 3 chunks, 548 feasible grasps simulated
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,7 @@ import pytest
 from graspgrid.geometry.grid import GridPlan, GridSpec
 from graspgrid.objects.catalog import resolve_object
 from tests.ray_helpers import PROJECT_ROOT, expected_feasible, free_port, stop_pid, wait_http
+from tests.security.test_ray_loopback import SocketWatcher, check_loopback_only
 
 pytestmark = pytest.mark.cluster
 
@@ -23,24 +24,40 @@ def _env():
     return {k: v for k, v in os.environ.items() if not k.startswith(("GRASPGRID_", "RAY_ADDRESS"))}
 
 
+# builtin box: 3 chunks (both workers), 548 feasible grasps simulated, some held
+RUN_GRID = dict(step=0.03, so3_level=0, chunk_size=2048)
+
+
 def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
-    r = subprocess.run(
-        [sys.executable, "-m", "cli.main", "run", "--step", "0.02", "--level", "0", "--chunk-size", "2048"],
+    """``graspgrid run`` and then ``graspgrid evaluate`` on its job. While the run works, its whole process tree (the
+    embedded Ray's GCS, raylet, agents and workers) listens on loopback only: finding 3 of tests/security/test_ray_loopback.py,
+    checked on this run rather than on a second embedded Ray of its own."""
+    grid = ["--step", str(RUN_GRID["step"]), "--level", str(RUN_GRID["so3_level"]), "--chunk-size", str(RUN_GRID["chunk_size"])]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cli.main", "run", *grid],
         cwd=tmp_path,
         env={**_env(), "PYTHONPATH": str(PROJECT_ROOT)},
-        capture_output=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
-        timeout=300,
     )
-    assert r.returncode == 0, r.stderr[-3000:]
-    summary = json.loads(r.stdout.strip().splitlines()[-1])
-    plan = GridPlan.build(resolve_object("builtin:box").bounds, GridSpec(step=0.02, so3_level=0, chunk_size=2048))
+    watcher = SocketWatcher(proc.pid)
+    watcher.start()
+    try:
+        stdout, stderr = proc.communicate(timeout=300)
+    finally:
+        sockets = watcher.stop()
+        stop_pid(proc)
+    assert proc.returncode == 0, stderr[-3000:]
+    check_loopback_only(sockets, "graspgrid run (embedded Ray)")
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    plan = GridPlan.build(resolve_object("builtin:box").bounds, GridSpec(**RUN_GRID))
     assert summary["state"] == "succeeded" and summary["workers"] == 2 and summary["chunks"] == plan.num_chunks
-    assert "results:" in r.stderr and "manifest:" in r.stderr
+    assert "results:" in stderr and "manifest:" in stderr
     dataset = tmp_path / "results" / "jobs" / summary["job_id"] / "dataset"  # relative --out: under the cwd
     assert summary["results"] == str(dataset)
     t = ds.dataset(dataset, format="parquet", partitioning="hive").to_table()
-    want = expected_feasible(dict(step=0.02, so3_level=0, chunk_size=2048))
+    want = expected_feasible(RUN_GRID)
     assert t.num_rows == summary["rows"] == summary["counts"]["feasible"] == want
     assert json.loads((dataset.parent / "manifest.json").read_text())["rows"] == want
     # the main job simulates every feasible grasp: the simulation columns are filled

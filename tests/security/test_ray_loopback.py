@@ -3,7 +3,8 @@
 
 Each test lists the listening TCP sockets of a whole process tree (psutil: the process and every
 descendant, Ray's GCS, raylet, agents and workers included) while it works, and finds none on an
-address other than loopback. The listing is printed (``pytest -s`` shows it).
+address other than loopback. The listing is printed (``pytest -s`` shows it). The embedded Ray of ``graspgrid run``
+is checked the same way by tests/scheduler/test_run_modes.py, on the run that test makes (one embedded Ray, not two).
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ class SocketWatcher(threading.Thread):
         return sorted(self.seen)
 
 
-def _check(sockets: list, label: str) -> None:
+def check_loopback_only(sockets: list, label: str) -> None:
     print(f"\n{label}: {len(sockets)} listening sockets")
     for pid, name, ip, port in sockets:
         print(f"  {ip}:{port}  pid {pid} {name}")
@@ -105,27 +106,13 @@ def test_embedded_ray_of_serve_listens_on_loopback_only(tmp_path):
             while api.get(f"/v1/jobs/{job}").json()["state"] in ("queued", "running") and time.monotonic() < deadline:
                 time.sleep(0.3)
             assert api.get(f"/v1/jobs/{job}").json()["state"] == "succeeded"
-        _check(watcher.stop(), "graspgrid serve (embedded Ray, one simulated job)")
+        check_loopback_only(watcher.stop(), "graspgrid serve (embedded Ray, one simulated job)")
     finally:
         watcher.halt.set()
         stop_pid(proc)
 
 
-def test_embedded_ray_of_run_listens_on_loopback_only(tmp_path):
-    cmd = [str(VENV_BIN / "graspgrid"), "run", "--store", str(tmp_path / "out"), "--step", "0.04", "--level", "0", "--workers", "2"]
-    proc = subprocess.Popen(cmd, cwd=PROJECT_ROOT, env=_env(tmp_path), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    watcher = SocketWatcher(proc.pid)
-    watcher.start()
-    try:
-        out, _ = proc.communicate(timeout=300)
-    finally:
-        sockets = watcher.stop()
-        stop_pid(proc)
-    assert proc.returncode == 0, out.decode()[-3000:]
-    _check(sockets, "graspgrid run (embedded Ray)")
-
-
 def test_the_test_cluster_listens_on_loopback_only(ray_cluster):
     sockets = listening(os.getpid())
     assert sum("raylet" in n for _, n, _, _ in sockets) >= 2 * 2  # two nodes, each a node manager and an object manager
-    _check(sockets, "the tests' two-node cluster (this pytest process's tree)")
+    check_loopback_only(sockets, "the tests' two-node cluster (this pytest process's tree)")

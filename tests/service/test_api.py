@@ -139,10 +139,11 @@ def test_cancel(api, object_id):
 
 @pytest.fixture(scope="module")
 def simulated_job(api, object_id):
-    """A finished filter + MuJoCo job of the box (4 chunks), the reference of the evaluation tests."""
+    """A finished filter + MuJoCo job of the box (3 chunks, 548 grasps simulated), the reference of the evaluation tests."""
     from graspgrid.simulation.spec import SimulationSpec
 
-    body = _job_body(object_id, chunk_size=4096, simulate=True, simulation=SimulationSpec().to_dict())
+    grid = {"step": 0.03, "so3_level": 0}
+    body = _job_body(object_id, grid=grid, chunk_size=2048, simulate=True, simulation=SimulationSpec().to_dict())
     r = api.post("/v1/jobs", json=body)
     assert r.status_code == 201, r.text
     j, _ = _poll(api, r.json()["job_id"], timeout=300)

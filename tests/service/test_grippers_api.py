@@ -228,9 +228,10 @@ def test_uploaded_linkage_gripper_simulates_on_the_workers(api, object_id):
     assert r.status_code == 201, r.text
     gid = r.json()["id"]
     body = {"object_id": object_id, "chunk_size": 512}
-    mine = submit_and_finish(api, {**body, "grid": {**GRID, "gripper": gid}})
-    builtin = submit_and_finish(api, {**body, "grid": {**GRID, "gripper": "robotiq_2f85"}})
+    grid = {**GRID, "step": 0.06}  # 164 feasible 2F-85 grasps in 3 chunks: both workers, held and dropped ones
+    mine = submit_and_finish(api, {**body, "grid": {**grid, "gripper": gid}})
+    builtin = submit_and_finish(api, {**body, "grid": {**grid, "gripper": "robotiq_2f85"}})
     assert mine["state"] == builtin["state"] == "succeeded"
     for key in ("total", "feasible", "simulated", "succeeded"):
         assert mine["poses"][key] == builtin["poses"][key], key
-    assert mine["poses"]["simulated"] == mine["poses"]["feasible"] > 0
+    assert mine["poses"]["simulated"] == mine["poses"]["feasible"] > mine["poses"]["succeeded"] > 0
