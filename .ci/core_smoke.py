@@ -20,7 +20,7 @@ import time
 # What the core must neither need nor import: the service stack, the CLI's console, plotting.
 NOT_CORE = ("ray", "fastapi", "starlette", "uvicorn", "pydantic_settings", "rich", "multipart", "cachetools", "matplotlib")
 # Modules of graspgrid that need an extra, and the module they miss without it.
-NEEDS_EXTRA = {"graspgrid.grippers.figure": "matplotlib"}
+NEEDS_EXTRA = {"graspgrid.grippers.figure": "matplotlib", "graspgrid.client": "httpx"}
 STEP, LEVEL, CHUNK_SIZE, CHUNK, SIMULATE = 0.02, 0, 1024, 6, 16  # chunk 6 of the box's 14: 151 feasible poses
 
 

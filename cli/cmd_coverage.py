@@ -25,7 +25,6 @@ import argparse
 import time
 from pathlib import Path
 
-from graspgrid.errors import SpecError
 from graspgrid.scoring.evaluation import json_safe
 
 from .common import add_job_arg, add_ledger_arg, add_store_arg, print_json
@@ -117,23 +116,11 @@ def reference_eps(ref, omega: float) -> tuple[list[float], str]:
 
 
 def parse_eps(text: str, omega: float | None = None) -> float:
-    """ε [rad] from 'rad', '<x>mm' or '<x>deg' (the ρ of x mm of translation under ``omega``, default the paper's)."""
-    from graspgrid.scoring.metrics import OMEGA, mm_deg
+    """ε [rad] from 'rad', '<x>mm', '<x>deg' or '<x> mm-deg' (the ρ of x mm of translation under ``omega``, default the
+    paper's): :func:`graspgrid.scoring.metrics.parse_eps`, which the REST ``eps`` fields use too."""
+    from graspgrid.scoring.metrics import parse_eps as parse
 
-    w = OMEGA if omega is None else omega
-    t = str(text).strip().lower()
-    try:
-        if t.endswith("mm"):
-            v = mm_deg(float(t[:-2]), w)
-        elif t.endswith("deg"):
-            v = mm_deg(float(t[:-3]), w)
-        else:
-            v = float(t)
-    except ValueError:
-        raise SpecError(f"not an ε (rad, or <x>mm / <x>deg): {text!r}") from None
-    if not v >= 0 or v != v:
-        raise SpecError(f"ε must be >= 0, got {text!r}")
-    return v
+    return parse(text, omega)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -111,18 +111,20 @@ def _read_acronym(path: Path) -> ExportedGrasps:
 
 
 def _read_graspgen(path: Path) -> ExportedGrasps:
+    from graspgrid.io.grasp_formats import graspgen_json  # the one decoder of GraspGen's JSON (uploads use it too)
+
     try:
-        d = json.loads(path.read_text())
-        grasps = d["grasps"]
-        T = np.asarray(grasps["transforms"], np.float64).reshape(-1, 4, 4)
-        held = grasps.get("object_in_gripper")
-    except (OSError, ValueError, KeyError, TypeError) as e:
+        g = graspgen_json(path.read_bytes())
+    except OSError as e:
         raise SpecError(f"{path}: not a GraspGen grasp file ({type(e).__name__}: {e})") from None
+    except SpecError as e:
+        raise SpecError(f"{path}: not a GraspGen grasp file ({e})") from None
+    T, held = g["transforms"], g.get("object_in_gripper")
     labels = None if held is None else np.asarray(held, bool).astype(np.int8)
-    status = grasps.get("sim_status")
+    status = g.get("sim_status")
     if labels is not None and status is not None and len(status) == len(labels):
         labels[np.asarray(status, object) == ""] = -1  # not simulated
-    return ExportedGrasps(path, "graspgen", T, labels, d.get("graspgrid") or {})
+    return ExportedGrasps(path, "graspgen", T, labels, g["record"])
 
 
 def _read_npz(path: Path) -> ExportedGrasps:

@@ -60,6 +60,17 @@ class SpecError(DeterministicError):
     """A grid or simulation spec is out of its documented bounds."""
 
 
+class GraspSetError(SpecError):
+    """An uploaded grasp set is unusable. ``field`` names the file's field (``grasps/transforms``, ``scores``, a
+    column) and ``row`` the grasp's row number (None when the fault is not one row's); the message names both."""
+
+    def __init__(self, message: str, *, field: str, row: int | None = None):
+        prefix = f"{field}: " if row is None else f"{field}: row {row}: "
+        super().__init__(prefix + message)
+        self.field = field
+        self.row = row
+
+
 class ChunkRangeError(DeterministicError):
     """A chunk number or grasp id lies outside the grid."""
 

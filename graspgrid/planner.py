@@ -57,21 +57,26 @@ class Interval:
         return {"estimate": round(self.value, digits), "lo95": round(self.lo, digits), "hi95": round(self.hi, digits)}
 
 
-def ratio_total(x: np.ndarray, y: np.ndarray, population_blocks: int, population_x: int) -> Interval:
+def ratio_total(x: np.ndarray, y: np.ndarray, population_blocks: int, population_x: int, *, counts: bool = True) -> Interval:
     """Total of ``y`` over a population of ``population_blocks`` blocks holding ``population_x`` units, from the
-    sampled blocks' (x, y) (Cochran 1977, 6.9: ratio estimator of a cluster sample; 95 %, Student's t)."""
+    sampled blocks' (x, y) (Cochran 1977, 6.9: ratio estimator of a cluster sample; 95 %, Student's t).
+
+    ``counts``: ``y`` counts some of a block's ``x`` units (feasible poses), so the interval is clipped to
+    [0, population_x]; False for another per-block total (CPU-seconds, bytes), clipped at 0 only (and
+    infinite above with fewer than two blocks)."""
     from scipy.stats import t as student_t
 
     x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
     n = len(x)
     r = y.sum() / x.sum()
     total = population_x * r
+    top = float(population_x) if counts else math.inf
     if n >= population_blocks or n < 2:  # the whole grid (exact), or no spread to measure
-        return Interval(total, total, total) if n >= population_blocks else Interval(total, 0.0, float(population_x))
+        return Interval(total, total, total) if n >= population_blocks else Interval(total, 0.0, top)
     s2 = np.sum((y - r * x) ** 2) / (n - 1)
     var_r = (1 - n / population_blocks) * s2 / (n * x.mean() ** 2)
     half = student_t.ppf(0.975, n - 1) * math.sqrt(var_r) * population_x
-    return Interval(total, max(0.0, total - half), min(float(population_x), total + half))
+    return Interval(total, max(0.0, total - half), min(top, total + half))
 
 
 def check_plan_inputs(budget_s: float, cores: tuple[int, ...]) -> None:

@@ -6,7 +6,7 @@ One background thread. Each round it
    are free slots (at most ``max_in_flight`` tasks exist at any time, so memory is
    bounded by that, not by a job's chunk count);
 2. submits each as a :data:`workers.chunk_task.process_chunk` task (an evaluation job's
-   chunks as :mod:`workers.eval_task` tasks) with Ray
+   chunks as :mod:`workers.eval_task` tasks, a benchmark's as :mod:`workers.benchmark_task` tasks) with Ray
    ``max_retries`` (worker or node death, and :class:`~graspgrid.errors.RetryableError`
    through ``retry_exceptions``);
 3. ``ray.wait`` s for results and commits each returned manifest to the ledger.
@@ -38,6 +38,7 @@ from ray.exceptions import RayTaskError, TaskCancelledError
 from graspgrid.errors import DeterministicError, RetryableError, SpecError
 from graspgrid.io.results_store import ChunkManifest, ResultsStore
 from graspgrid.job_spec import GridJobSpec
+from graspgrid.scoring.benchmark_spec import BenchmarkJobSpec
 from graspgrid.scoring.evaluation_spec import EvaluationJobSpec
 
 from .ledger import Ledger
@@ -149,7 +150,20 @@ class Scheduler:
 
     def _submit(self, job_id: str, k: int, spec: dict) -> None:
         opts = dict(max_retries=self.max_retries, retry_exceptions=[RetryableError], **self.task_options)
-        if spec.get("kind") == "evaluation":
+        if spec.get("kind") == "benchmark":
+            from workers.benchmark_task import final_task as bench_final
+            from workers.benchmark_task import grasp_chunk_task
+
+            try:
+                bench = BenchmarkJobSpec.from_dict(spec)
+            except SpecError as e:  # a stored spec this version cannot read: no task can run it
+                self.ledger.fail_chunk(job_id, k, f"{type(e).__name__}: {e}", retry=False, max_submissions=self.max_submissions)
+                return
+            if k == bench.num_grasp_chunks:  # the gated last chunk: score what the ledger says is committed
+                ref = bench_final.options(**opts).remote(self.store.uri, job_id, bench, k, self.ledger.committed(job_id))
+            else:
+                ref = grasp_chunk_task.options(**opts).remote(self.store.uri, job_id, bench, k)
+        elif spec.get("kind") == "evaluation":
             from workers.eval_task import final_task, sample_chunk_task
 
             try:

@@ -17,7 +17,8 @@ done when, and only when, its row here says ``committed``. Schema:
 
 Chunk rows are created lazily as the dispatch cursor ``next_chunk`` advances, so the
 ledger (and the controller's memory) grows only with the chunks dispatched so far,
-and in-memory state is bounded by the number in flight. Job counters are updated in
+and in-memory state is bounded by the number in flight (a job created with an explicit
+list of chunk numbers, a sampled job, has its rows inserted up front instead). Job counters are updated in
 the same transaction as a chunk's commit, and only when the chunk was not already
 committed: a chunk that runs twice (at-least-once delivery) is counted once, and
 progress never goes backwards.
@@ -182,6 +183,19 @@ class Ledger:
         d["repaired"] = bool(d["repaired"])
         return d
 
+    def list_objects(self, *, limit: int = 50, offset: int = 0) -> tuple[list[dict], int]:
+        """A page of objects, newest first (as :meth:`get_object` returns them), and how many there are in all."""
+        with self._reading() as db:
+            rows = db.execute("SELECT * FROM objects ORDER BY created_at DESC, object_id LIMIT ? OFFSET ?", (limit, offset)).fetchall()
+            total = db.execute("SELECT count(*) FROM objects").fetchone()[0]
+        out = []
+        for r in rows:
+            d = dict(r)
+            d["bounds"] = json.loads(d["bounds"])
+            d["repaired"] = bool(d["repaired"])
+            out.append(d)
+        return out, int(total)
+
     # ------------------------------------------------------------------ jobs
 
     def create_job(
@@ -197,12 +211,18 @@ class Ledger:
         kind: str = "grid",
         gated: bool = False,
         max_active: int | None = None,
+        chunks: list[int] | None = None,
     ) -> tuple[JobRow, bool]:
         """Insert a queued job; with an idempotency key already used, return that job and False.
 
         ``max_active``: refuse (:class:`ActiveJobLimitError`) while that many jobs are queued or
         running; checked in the insert's transaction, so concurrent submissions cannot overshoot it.
+        ``chunks``: run only these chunk numbers (a sampled job, :func:`scheduler.jobs.submit_job`'s
+        ``chunk_subset``; ``num_chunks`` and ``total_poses`` are then the subset's). Their rows are inserted
+        ``pending`` and the dispatch cursor starts at ``num_chunks``, so it adds none of its own.
         """
+        if chunks is not None and (len(set(chunks)) != num_chunks or gated):
+            raise ValueError(f"chunks must be {num_chunks} distinct chunk numbers of an ungated job, got {len(set(chunks))}")
         with self._tx() as db:
             if idempotency_key is not None:
                 r = db.execute("SELECT job_id FROM jobs WHERE idempotency_key=?", (idempotency_key,)).fetchone()
@@ -234,6 +254,12 @@ class Ledger:
                     int(gated),
                 ),
             )
+            if chunks is not None:
+                db.execute("UPDATE jobs SET next_chunk=? WHERE job_id=?", (num_chunks, job_id))
+                db.executemany(
+                    "INSERT INTO chunks (job_id, chunk, state, updated_at) VALUES (?,?,'pending',?)",
+                    [(job_id, int(k), now) for k in chunks],
+                )
         return self.get_job(job_id), True
 
     def get_job(self, job_id: str) -> JobRow | None:

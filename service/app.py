@@ -6,8 +6,9 @@ bounded nesting). Routes (OpenAPI at ``/openapi.json``, needing the token unless
 ``GRASPGRID_PUBLIC_DOCS``; the API page at ``/docs``, vendored Swagger UI that fetches the
 schema with the dashboard's token): ``GET /healthz`` (liveness),
 ``GET /readyz`` (ledger, store, Ray and dispatch loop ready), and under ``/v1`` (bearer
-token required) objects, grippers, jobs and sampler evaluations (:mod:`service.routes_objects`,
-:mod:`service.routes_grippers`, :mod:`service.routes_jobs`, :mod:`service.routes_evaluations`).
+token required) objects, grippers, jobs, sampler evaluations, grasp sets and benchmarks (:mod:`service.routes_objects`,
+:mod:`service.routes_grippers`, :mod:`service.routes_jobs`, :mod:`service.routes_evaluations`,
+:mod:`service.routes_grasp_sets`, :mod:`service.routes_benchmarks`).
 Error mapping: a core :class:`~graspgrid.errors.DeterministicError` (bad mesh, spec out of
 bounds) is 422 with its message; an unknown object or job 404; a reference job not finished yet 409; a reused Idempotency-Key
 with another body 409; a :class:`~graspgrid.errors.RetryableError` 503; a body over the
@@ -30,12 +31,20 @@ from fastapi.responses import FileResponse, JSONResponse
 
 from graspgrid.errors import DeterministicError, RetryableError
 from scheduler.evaluations import ReferenceNotReadyError, UnknownJobError
-from scheduler.jobs import ConfirmationRequiredError, IdempotencyConflictError, JobTooLargeError, UnknownObjectError
+from scheduler.jobs import (
+    ConfirmationRequiredError,
+    CostConfirmationRequiredError,
+    IdempotencyConflictError,
+    JobTooLargeError,
+    UnknownObjectError,
+)
 from scheduler.ledger import ActiveJobLimitError
 
 from . import (
+    routes_benchmarks,
     routes_evaluations,
     routes_export,
+    routes_grasp_sets,
     routes_grippers,
     routes_jobs,
     routes_objects,
@@ -90,6 +99,8 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     app.include_router(routes_jobs.router)
     app.include_router(routes_plans.router)
     app.include_router(routes_evaluations.router)
+    app.include_router(routes_grasp_sets.router)
+    app.include_router(routes_benchmarks.router)
     app.include_router(routes_export.router)
     app.include_router(routes_selection.router)
     routes_ui.install(app)  # the dashboard at /ui and its viewer data routes
@@ -144,7 +155,10 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
 
     @app.exception_handler(ConfirmationRequiredError)
     async def _confirm(request: Request, exc: ConfirmationRequiredError):
-        return JSONResponse({"detail": f"{type(exc).__name__}: {exc}", "poses": exc.poses, "confirm_poses": exc.threshold}, status_code=422)
+        body = {"detail": f"{type(exc).__name__}: {exc}", "poses": exc.poses, "confirm_poses": exc.threshold}
+        if isinstance(exc, CostConfirmationRequiredError):
+            body.update(estimated_cpu_hours=round(exc.cpu_hours, 3), confirm_cpu_hours=exc.cpu_hours_threshold)
+        return JSONResponse(body, status_code=422)
 
     @app.exception_handler(JobTooLargeError)
     async def _too_large(request: Request, exc: JobTooLargeError):

@@ -17,6 +17,7 @@ from graspgrid.io.results_store import ResultsStore
 from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
 
+from .cost_memo import CostMemo
 from .cpu_slots import CpuSlots
 from .runtime import Controller
 from .settings import Settings
@@ -52,6 +53,10 @@ async def get_cpu_slots(c: Annotated[Controller, Depends(get_controller)]) -> Cp
     return c.cpu
 
 
+async def get_costs(c: Annotated[Controller, Depends(get_controller)]) -> CostMemo:
+    return c.costs
+
+
 async def require_token(
     settings: Annotated[Settings, Depends(get_settings)],
     creds: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
@@ -72,6 +77,7 @@ StoreDep = Annotated[ResultsStore, Depends(get_store)]
 GrippersDep = Annotated[GripperResolver, Depends(get_grippers)]
 SchedulerDep = Annotated[Scheduler, Depends(get_scheduler)]
 CpuSlotsDep = Annotated[CpuSlots, Depends(get_cpu_slots)]
+CostMemoDep = Annotated[CostMemo, Depends(get_costs)]
 Authorized = Depends(require_token)
 IdempotencyKey = Annotated[
     str | None,

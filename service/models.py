@@ -12,7 +12,7 @@ from graspgrid.geometry.so3 import so3_grid_size
 from graspgrid.grippers.description import DEFAULT_GRIPPER
 from graspgrid.samplers import PARAM_NAMES, sampler_params
 from graspgrid.samplers.params import MAX_TEXT
-from graspgrid.scoring.metrics import MAX_OMEGA, OMEGA_PAPER
+from graspgrid.scoring.metrics import MAX_OMEGA, OMEGA_PAPER, omega_value, parse_eps
 from graspgrid.simulation.spec import SimulationSpec
 
 OBJECT_ID = r"^[0-9a-f]{16}$"
@@ -34,6 +34,14 @@ class ObjectInfo(Strict):
     bounds: list[list[float]] = Field(description="axis-aligned bounds [[xmin,ymin,zmin],[xmax,ymax,zmax]] in metres")
     volume: float = Field(description="enclosed volume [m^3]")
     repaired: bool = Field(description="the surface had to be rebuilt into a closed solid")
+    created_at: float | None = Field(None, description="unix time [s] of the first upload of this geometry")
+
+
+class ObjectList(Strict):
+    objects: list[ObjectInfo] = Field(description="uploaded objects, newest first")
+    total: int = Field(description="objects in the ledger")
+    limit: int
+    offset: int
 
 
 # The largest SO(3) level a REST job may ask for. A plan holds 88 bytes per orientation in the controller
@@ -132,8 +140,12 @@ class PlanInfo(Strict):
     poses: int = Field(description="poses in the grid (exact)")
     chunks: int = Field(description="chunks the job would be split into")
     chunk_size: int
-    confirm_required: bool = Field(description='the job needs "confirm": true (poses > confirm_poses)')
+    confirm_required: bool = Field(
+        description='the job needs "confirm": true (poses > confirm_poses, or the estimate\'s CPU-hours > confirm_cpu_hours)'
+    )
     confirm_poses: int = Field(description="GRASPGRID_CONFIRM_POSES")
+    confirm_cpu_hours: float = Field(description="GRASPGRID_CONFIRM_CPU_HOURS (held to an estimate of this spec made within the hour)")
+    estimated_cpu_hours: float | None = Field(None, description="with ?budget_s > 0: filter + simulation CPU-hours of the whole job")
     max_job_poses: int = Field(description="GRASPGRID_MAX_JOB_POSES: larger grids are refused")
     estimate: PlanEstimate | None = Field(None, description="with ?budget_s > 0: what the job would find and cost")
 
@@ -248,10 +260,14 @@ class Health(Strict):
 SamplerName = Literal["uniform", "zhou", "approach", "antipodal"]
 ParamName = Literal[PARAM_NAMES]  # the paper's names, every sampler's together
 ParamText = Annotated[str, StringConstraints(max_length=MAX_TEXT)]  # 'pi/6' (graspgrid.samplers.params grammar) or a qmc kind
+# A radius in rad, or a text with a unit ('20mm', '20 mm-deg', '0.17 rad'): graspgrid.scoring.metrics.parse_eps, the CLI's
+# --eps parser, turns it into rad under the request's omega.
+EpsValue = Annotated[float, Field(ge=0, le=10)] | Annotated[str, StringConstraints(max_length=32)]
+EPS_UNITS_HELP = "a number [rad of ρ], or a text with a unit: '20mm', '20 mm-deg' or '20deg' (the ρ of 20 mm under omega), '0.17 rad'"
 
 
 class RobustRequest(Strict):
-    eps: float = Field(ge=0, le=10, description="robustness radius ε of robust_ε(g) [rad of ρ, under the request's omega]")
+    eps: EpsValue = Field(description=f"robustness radius ε of robust_ε(g): {EPS_UNITS_HELP}; stored in rad")
     gamma: float = Field(0.5, ge=0, le=1, description="robust set threshold γ: robust_ε(r) ≥ γ")
 
 
@@ -268,12 +284,12 @@ class EvaluationRequest(Strict):
     n: int = Field(ge=1, le=10_000_000, description="budget: feasible samples to draw")
     chunk_samples: int = Field(1000, ge=1, le=1_000_000, description="feasible samples per chunk (one Ray task)")
     seed: int = Field(0, ge=0, le=2**63 - 1, description="chunk k draws from random stream (seed, k)")
-    eps: list[float] | None = Field(
+    eps: list[EpsValue] | None = Field(
         None,
         min_length=1,
         max_length=16,
-        description="cov1 radii ε [rad of ρ, under omega]; default (null): 1x and 2x the reference's resolution "
-        "omega*step + (60°/2^L)/2, resolved at submission (the stored spec names them, with eps_source)",
+        description=f"cov1 radii ε, each {EPS_UNITS_HELP} (stored in rad); default (null): 1x and 2x the "
+        "reference's resolution omega*step + (60°/2^L)/2, resolved at submission (the stored spec names them, with eps_source)",
     )
     robust: RobustRequest | None = Field(None, description="also compute robust coverage against robust_{ε,γ}(R)")
     missed_k: int = Field(20, ge=0, le=10_000, description="how many farthest ('missed') reference grasps to list")
@@ -291,12 +307,25 @@ class EvaluationRequest(Strict):
         "rotation) or 'graspgrid-v1' (π/180 rad per mm = 17.4533 rad/m); part of the spec",
     )
 
-    @field_validator("eps")
-    @classmethod
-    def _eps_range(cls, v):
-        if v is not None and any(not (0 <= e <= 10) for e in v):
-            raise ValueError("every ε must be in [0, 10] rad")
-        return v
+    @model_validator(mode="after")
+    def _eps_in_rad(self) -> EvaluationRequest:
+        """Radii with units ('20mm') to rad under this request's omega, as the CLI reads --eps; the field named if one is bad."""
+        omega = omega_value(self.omega)
+
+        def rad(where: str, e) -> float:
+            try:
+                v = parse_eps(e, omega)
+            except SpecError as err:
+                raise ValueError(f"{where}: {err}") from None
+            if not v <= 10:
+                raise ValueError(f"{where}: every ε must be in [0, 10] rad, got {e!r} = {v:.6g} rad")
+            return v
+
+        if self.eps is not None:
+            self.eps = [rad(f"eps[{i}]", e) for i, e in enumerate(self.eps)]
+        if self.robust is not None:
+            self.robust.eps = rad("robust.eps", self.robust.eps)
+        return self
 
     @field_validator("params")
     @classmethod

@@ -77,8 +77,8 @@ async def export_job(
     """Download the job's grasps in one file (formats and fields: graspgrid.io.export); the file is built on request."""
     global _limiter
     job = ledger.get_job(job_id)
-    if job is None or job.kind == "evaluation":
-        raise HTTPException(404, f"unknown job {job_id!r}" if job is None else f"{job_id} is an evaluation, not a grid job")
+    if job is None or job.kind != "grid":  # an evaluation's or a benchmark's chunks are not a grid's
+        raise HTTPException(404, f"unknown job {job_id!r}" if job is None else f"{job_id} is not a grid job (kind {job.kind})")
     if job.state in ("queued", "running"):
         raise HTTPException(409, f"job {job_id} is {job.state}: export it when it has finished", headers={"Retry-After": "30"})
     options = ExportOptions(

@@ -13,11 +13,11 @@ from fastapi.concurrency import run_in_threadpool
 from graspgrid.grippers.resolver import GripperResolver
 from graspgrid.job_spec import GridJobSpec
 from scheduler.dispatch import manifest
-from scheduler.jobs import submit_job
+from scheduler.jobs import CostConfirmationRequiredError, submit_job
 from scheduler.ledger import TERMINAL, Ledger
 from scheduler.ledger_rows import ChunkSummary, JobRow
 
-from .deps import Authorized, CpuSlotsDep, GrippersDep, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
+from .deps import Authorized, CostMemoDep, CpuSlotsDep, GrippersDep, IdempotencyKey, LedgerDep, SchedulerDep, SettingsDep, StoreDep
 from .models import JobList, JobRequest, JobState, JobStatus, Manifest
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Authorized])
@@ -124,21 +124,27 @@ async def create_job(
     settings: SettingsDep,
     cpu: CpuSlotsDep,
     grippers: GrippersDep,
+    costs: CostMemoDep,
     idempotency_key: IdempotencyKey = None,
 ) -> JobStatus:
     """Plan a job (object, grid spec, chunk size, simulation) into chunks and queue it.
 
     Without `grid` the grid is `graspgrid run`'s coarse one (2 cm / L = 1). A grid of more than
     GRASPGRID_CONFIRM_POSES poses (default 5e7) needs `"confirm": true`; POST /v1/plans gives the size
-    without starting anything. Without a `simulation` field the feasible poses are simulated with the
+    without starting anything. So does one that `POST /v1/plans?budget_s=S` estimated (within the hour) at more
+    than GRASPGRID_CONFIRM_CPU_HOURS CPU-hours. Without a `simulation` field the feasible poses are simulated with the
     default SimulationSpec, as `graspgrid run` does; `"simulate": false` (or `"simulation": null`) filters
     only. Planning runs on a worker thread under the CPU slots (GRASPGRID_MAX_CPU_REQUESTS).
     """
 
     def plan_and_submit():  # on a worker thread: resolving an uploaded gripper reads the store, planning is CPU
+        spec = job_spec(req, grippers)
+        planned = None if req.confirm else costs.get(spec.request_hash())
+        if planned is not None and planned[1] > settings.confirm_cpu_hours:
+            raise CostConfirmationRequiredError(planned[0], settings.confirm_poses, planned[1], settings.confirm_cpu_hours)
         return submit_job(
             ledger,
-            job_spec(req, grippers),
+            spec,
             idempotency_key=idempotency_key,
             max_poses=settings.max_job_poses,
             max_active=settings.max_active_jobs,

@@ -1,4 +1,10 @@
-"""``/v1/objects``: upload a mesh (raw body), get an object's metadata."""
+"""``/v1/objects``: upload a mesh (raw body), list the uploaded objects (paged), get an object's metadata.
+
+An object's ``name`` is its first upload's (ids are content hashes of the geometry: the same solid
+uploaded again under another name keeps the first); the results store records it beside the
+geometry, so exports name the object too. Its geometry as JSON or a mesh file:
+``GET /v1/objects/{id}/mesh`` (:mod:`service.routes_ui`).
+"""
 
 from __future__ import annotations
 
@@ -11,7 +17,7 @@ from graspgrid.objects.mesh import load_object
 from scheduler.jobs import register_object
 
 from .deps import Authorized, CpuSlotsDep, LedgerDep, StoreDep
-from .models import OBJECT_ID, MeshFormat, ObjectInfo
+from .models import OBJECT_ID, MeshFormat, ObjectInfo, ObjectList
 
 router = APIRouter(prefix="/v1/objects", tags=["objects"], dependencies=[Authorized])
 
@@ -53,7 +59,7 @@ async def upload_object(
     if not body:
         raise EmptyMeshError("the request body is empty: send the mesh file's bytes")
     meta = await cpu.run(_load_and_register, ledger, store, body, format, scale, name or "object")
-    return ObjectInfo(**{k: meta[k] for k in ObjectInfo.model_fields})
+    return _info(meta)
 
 
 def _load_and_register(ledger, store, body: bytes, file_type: str, scale: float | None, name: str) -> dict:
@@ -62,12 +68,27 @@ def _load_and_register(ledger, store, body: bytes, file_type: str, scale: float 
     return register_object(ledger, store, obj)
 
 
+@router.get("", response_model=ObjectList)
+def list_objects(
+    ledger: LedgerDep,
+    limit: Annotated[int, Query(ge=1, le=500, description="objects per page")] = 50,
+    offset: Annotated[int, Query(ge=0, le=10**9, description="objects to skip (newest first)")] = 0,
+) -> ObjectList:
+    """The uploaded objects, newest first: id, name, bounds [m], volume [m^3]."""
+    rows, total = ledger.list_objects(limit=limit, offset=offset)
+    return ObjectList(objects=[_info(m) for m in rows], total=total, limit=limit, offset=offset)
+
+
+def _info(meta: dict) -> ObjectInfo:
+    return ObjectInfo(**{k: meta[k] for k in ObjectInfo.model_fields if k in meta})
+
+
 @router.get("/{object_id}", response_model=ObjectInfo, responses={404: {"description": "unknown object"}})
 def get_object(object_id: Annotated[str, Path(max_length=64)], ledger: LedgerDep) -> ObjectInfo:
     meta = ledger.get_object(object_id)
     if meta is None:
         raise HTTPException(404, f"unknown object {object_id!r}")
-    return ObjectInfo(**{k: meta[k] for k in ObjectInfo.model_fields})
+    return _info(meta)
 
 
 __all__ = ["OBJECT_ID", "router"]

@@ -2,7 +2,8 @@
 
 ``POST /v1/plans`` takes the body of ``POST /v1/jobs`` and answers what that job would be —
 its poses and chunks, exactly, and whether it needs ``"confirm": true`` — without queueing
-anything. With ``?budget_s=S`` (at most GRASPGRID_MAX_PLAN_BUDGET_S) it also samples the grid for
+anything. An estimate (``budget_s`` > 0) is remembered for the hour (:mod:`service.cost_memo`): submitting
+that spec then needs ``confirm`` when the estimate is over GRASPGRID_CONFIRM_CPU_HOURS. With ``?budget_s=S`` (at most GRASPGRID_MAX_PLAN_BUDGET_S) it also samples the grid for
 S CPU-seconds (:mod:`graspgrid.planner`): feasible and held poses with 95 % intervals, CPU-seconds
 per phase, result bytes and wall times. Limits are checked the same way as at submission (the arithmetic bound first, so an
 absurd grid is refused in microseconds) and the counting runs under the CPU slots.
@@ -18,7 +19,8 @@ from graspgrid.errors import SpecError
 from graspgrid.job_spec import GridJobSpec
 from scheduler.jobs import UnknownObjectError, grid_size
 
-from .deps import Authorized, CpuSlotsDep, GrippersDep, LedgerDep, SettingsDep, StoreDep
+from .cost_memo import estimated_cpu_hours
+from .deps import Authorized, CostMemoDep, CpuSlotsDep, GrippersDep, LedgerDep, SettingsDep, StoreDep
 from .models import JobRequest, PlanEstimate, PlanInfo
 from .routes_jobs import job_spec
 
@@ -41,6 +43,7 @@ async def plan_job(
     settings: SettingsDep,
     cpu: CpuSlotsDep,
     grippers: GrippersDep,
+    costs: CostMemoDep,
     budget_s: Annotated[float, Query(ge=0, le=600, description="CPU-seconds to sample the grid for estimates (0: exact size only)")] = 0.0,
 ) -> PlanInfo:
     """What `POST /v1/jobs` with this body would start: poses and chunks (exact), and whether it needs `confirm`."""
@@ -65,6 +68,10 @@ async def plan_job(
         return spec, poses, chunks, estimate
 
     spec, poses, chunks, estimate = await cpu.run(plan)
+    cpu_hours = None
+    if estimate is not None:
+        cpu_hours = estimated_cpu_hours(estimate)
+        costs.put(spec.request_hash(), poses, cpu_hours)  # the submission of this spec is held to it
     grid = spec.grid
     return PlanInfo(
         object_id=req.object_id,
@@ -72,8 +79,10 @@ async def plan_job(
         poses=poses,
         chunks=chunks,
         chunk_size=grid.chunk_size,
-        confirm_required=poses > settings.confirm_poses,
+        confirm_required=poses > settings.confirm_poses or (cpu_hours is not None and cpu_hours > settings.confirm_cpu_hours),
         confirm_poses=settings.confirm_poses,
+        confirm_cpu_hours=settings.confirm_cpu_hours,
+        estimated_cpu_hours=None if cpu_hours is None else round(cpu_hours, 4),
         max_job_poses=settings.max_job_poses,
         estimate=None if estimate is None else PlanEstimate(**{k: estimate[k] for k in PlanEstimate.model_fields if k in estimate}),
     )

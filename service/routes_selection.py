@@ -146,8 +146,8 @@ async def select_job_grasps(
 ) -> SelectionResult | FileResponse:
     """Choose k diverse robust grasps of a finished, simulated job (the paper's real-robot selection)."""
     job = ledger.get_job(job_id)
-    if job is None or job.kind == "evaluation":
-        raise HTTPException(404, f"unknown job {job_id!r}" if job is None else f"{job_id} is an evaluation, not a grid job")
+    if job is None or job.kind != "grid":  # an evaluation's or a benchmark's chunks are not a grid's
+        raise HTTPException(404, f"unknown job {job_id!r}" if job is None else f"{job_id} is not a grid job (kind {job.kind})")
     if job.state in ("queued", "running"):
         raise HTTPException(409, f"job {job_id} is {job.state}: select grasps when it has finished", headers={"Retry-After": "30"})
     committed = ledger.committed(job_id)

@@ -9,7 +9,10 @@ origins, not frameable) and ``X-Content-Type-Options: nosniff``.
 Viewer data (bearer token required, like every ``/v1`` route; payloads as
 :mod:`graspgrid.io.viewer` describes them):
 
-* ``GET /v1/objects/{id}/mesh`` — the object's processed geometry as JSON (vertices [m], faces).
+* ``GET /v1/objects/{id}/mesh`` — the object's processed geometry as JSON (vertices [m], faces); with
+  ``?format=stl|obj|glb|ply`` the same solid as a mesh file to download (metres; trimesh writes it).
+* ``GET /v1/simulation/default`` — the default simulation spec (what a job that names none runs), so
+  the job page can say whether a job's spec is the default and show only what differs.
 * ``GET /v1/jobs/{id}/grasps?limit=&successes_only=`` — the committed chunks' grasps: counts over
   all of them, positions [m] and quaternions (w, x, y, z) of a deterministic subsample of ``limit``.
 * ``GET /v1/evaluations/{id}/grasps?which=missed|samples`` — an evaluation's missed reference
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 from pathlib import Path
 from threading import Lock
 from typing import Annotated, Literal
@@ -52,6 +56,7 @@ SECURITY_HEADERS = {
     "Cache-Control": "no-cache",  # revalidate (ETag) so an upgraded controller serves its own UI
 }
 MAX_GRASPS = 20_000  # markers per response: ~1 MB of JSON
+MESH_FILES = {"stl": "model/stl", "obj": "model/obj", "glb": "model/gltf-binary", "ply": "application/octet-stream"}
 
 router = APIRouter(prefix="/v1", tags=["viewer"], dependencies=[Authorized])
 
@@ -112,12 +117,57 @@ JobId = Annotated[str, PathParam(max_length=64, description="job id (32 hex digi
 Limit = Annotated[int, Query(ge=0, le=MAX_GRASPS, description="most grasps to return (a deterministic subsample)")]
 
 
-@router.get("/objects/{object_id}/mesh", response_model=MeshGeometry, tags=["objects"], responses={404: {"description": "unknown object"}})
-async def object_mesh(object_id: ObjectId, ledger: LedgerDep, store: StoreDep) -> Response:
-    """The object's processed geometry (the solid the filters and the simulation use) as JSON, for viewers."""
-    if ledger.get_object(object_id) is None:
+def _mesh_file(store: ResultsStore, object_id: str, fmt: str) -> bytes:
+    """The stored solid as a ``fmt`` file: the PLY as stored, or trimesh's STL (binary) / OBJ / GLB of it."""
+    import trimesh
+
+    data = store.get_object(object_id)
+    if fmt == "ply":
+        return data
+    mesh: trimesh.Trimesh = trimesh.load(io.BytesIO(data), file_type="ply", process=False, force="mesh")  # type: ignore[assignment]
+    out = mesh.export(file_type=fmt)
+    return out.encode() if isinstance(out, str) else bytes(out)
+
+
+@router.get(
+    "/objects/{object_id}/mesh",
+    response_model=MeshGeometry,
+    tags=["objects"],
+    responses={
+        200: {"content": {t: {} for t in MESH_FILES.values()}, "description": "JSON geometry, or with ?format= the mesh file"},
+        404: {"description": "unknown object"},
+        422: {"description": "unknown format"},
+    },
+)
+async def object_mesh(
+    object_id: ObjectId,
+    ledger: LedgerDep,
+    store: StoreDep,
+    format: Annotated[
+        Literal["stl", "obj", "glb", "ply"] | None,
+        Query(description="download the solid as this mesh file (metres); omitted: JSON vertices and faces for viewers"),
+    ] = None,
+) -> Response:
+    """The object's processed geometry (the solid the filters and the simulation use): JSON for viewers, or a mesh file."""
+    meta = ledger.get_object(object_id)
+    if meta is None:
         raise HTTPException(404, f"unknown object {object_id!r}")
-    return _json(await run_in_threadpool(_mesh_payload, store, object_id))
+    if format is None:
+        return _json(await run_in_threadpool(_mesh_payload, store, object_id))
+    data = await run_in_threadpool(_mesh_file, store, object_id, format)
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", str(meta["name"]))[:64] or "object"
+    return Response(
+        data, media_type=MESH_FILES[format], headers={"Content-Disposition": f'attachment; filename="{stem}-{object_id}.{format}"'}
+    )
+
+
+@router.get("/simulation/default", tags=["jobs"])
+def default_simulation() -> dict:
+    """The default simulation spec (graspgrid.simulation.SimulationSpec fields, the default gripper's): what a job runs
+    when its request names no simulation spec."""
+    from graspgrid.simulation.spec import SimulationSpec
+
+    return SimulationSpec().to_dict()
 
 
 @router.get("/jobs/{job_id}/grasps", response_model=GraspSet, tags=["jobs"], responses={404: {"description": "unknown job"}})
@@ -130,7 +180,7 @@ async def job_grasps(
 ) -> Response:
     """Grasps of the job's committed chunks, labelled success / failure / unstable / unsimulated."""
     job = ledger.get_job(job_id)
-    if job is None or job.kind == "evaluation":
+    if job is None or job.kind != "grid":  # an evaluation's or a benchmark's grasps have routes of their own
         raise HTTPException(404, f"unknown job {job_id!r}")
 
     def build() -> dict:

@@ -13,6 +13,7 @@ from scheduler.dispatch import Scheduler
 from scheduler.ledger import Ledger
 from scheduler.raycluster import connect_ray
 
+from .cost_memo import CostMemo
 from .cpu_slots import CpuSlots
 from .settings import Settings
 
@@ -30,6 +31,7 @@ class Controller:
         self.grippers: GripperResolver | None = None
         self.scheduler: Scheduler | None = None
         self.cpu = CpuSlots(settings.max_cpu_requests, settings.cpu_wait_s)
+        self.costs = CostMemo()  # the planner's CPU-hour estimates per job spec (confirm threshold)
 
     def claim_ledger(self) -> Ledger:
         """Open the ledger as its one owner (raises :class:`~graspgrid.errors.LedgerLockedError`

@@ -43,12 +43,24 @@ class Settings(BaseSettings):
     # 2e10: five times the largest paper-resolution grid (5 mm / L = 3 on a YCB object, ~3.7e9 poses),
     # room for a 5 mm / L = 4 grid of a mid-sized object; a 5 mm / L = 5 grid (~3e10 on a 10 cm box)
     # is refused until the operator raises it.
+    max_grasp_set_bytes: int = Field(
+        32 * MiB, ge=1024, le=4096 * MiB, description="largest grasp set upload (POST /v1/grasp-sets) [bytes]; larger: 413"
+    )
+    max_grasp_set_grasps: int = Field(
+        250_000, ge=1, le=10_000_000, description="most grasps in one uploaded grasp set; more: 422 (checked before the rows are parsed)"
+    )
     max_job_poses: int = Field(20_000_000_000, ge=1, le=10**12, description="largest grid a job may have [poses]; larger: 422")
     confirm_poses: int = Field(
         50_000_000,
         ge=1,
         le=10**12,
         description='a job whose grid has more poses needs "confirm": true (POST /v1/plans tells the size first); without it: 422',
+    )
+    confirm_cpu_hours: float = Field(
+        100.0,
+        ge=0,
+        le=1e9,
+        description='a job the planner (POST /v1/plans?budget_s) estimated at more CPU-hours needs "confirm": true too; without it: 422',
     )
     max_plan_budget_s: float = Field(
         30.0, ge=0, le=600, description="largest POST /v1/plans?budget_s (CPU-seconds of sampling per plan, under the CPU slots)"

@@ -16,7 +16,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN_IN_CORE = ("cli", "scheduler", "service", "workers", "ray", "fastapi", "uvicorn", "starlette")
-TASK_MODULES = {"workers.chunk_task", "workers.eval_task"}  # the Ray tasks dispatch submits
+TASK_MODULES = {"workers.chunk_task", "workers.eval_task", "workers.benchmark_task"}  # the Ray tasks dispatch submits
 # The core's parts, bottom up: a part may import its own modules and those of lower rows, nothing of its row
 # or above (filtering and simulation are siblings: neither imports the other).
 CORE_LAYERS: tuple[tuple[str, ...], ...] = (
@@ -31,6 +31,7 @@ CORE_LAYERS: tuple[tuple[str, ...], ...] = (
     ("scoring",),  # metrics, robustness, references, evaluations, grasp selection
     ("job_spec", "pipeline"),  # a grid job's spec; chunk processing
     ("planner",),  # what a job will cost, from a sample of it
+    ("client",),  # the REST API's Python client: an adapter like cli/, on top (no core part may import it)
 )
 PACKAGES = ("graspgrid", "cli", "service", "scheduler", "workers")
 

@@ -65,8 +65,9 @@ def run_chunk(store_uri: str, job_id: str, spec: GridJobSpec, k: int) -> dict:
     proc = get_processor(store, GridJobSpec.from_dict(spec))
     if _scratch is None or not os.path.isdir(_scratch):
         _scratch = tempfile.mkdtemp(prefix="graspgrid-worker-")
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.thread_time()
     summary = proc.process(k, _scratch)
+    cpu = time.thread_time() - c1  # this thread's CPU: the filter and a one-thread simulator run on it
     local = Path(summary.path)
     try:
         data = local.read_bytes()
@@ -90,6 +91,11 @@ def run_chunk(store_uri: str, job_id: str, spec: GridJobSpec, k: int) -> dict:
         setup_seconds=round(t1 - t0, 6),
         compute_seconds=round(t2 - t1, 6),
         store_seconds=round(t3 - t2, 6),
+        # per phase (wall) and the compute's CPU-seconds: what bench/projection.py extrapolates a job's cost from
+        filter_seconds=round(summary.filter_seconds, 6),
+        sim_seconds=round(summary.sim_seconds, 6),
+        write_seconds=round(summary.write_seconds, 6),
+        compute_cpu_seconds=round(cpu, 6),
     ).to_dict()
 
 

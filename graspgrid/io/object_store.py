@@ -8,6 +8,7 @@ credentials from the usual AWS environment variables, or ``s3://KEY:SECRET@bucke
 Layout under the root (this module's part; the job layout is :mod:`graspgrid.io.results_store`'s)::
 
     objects/<object id>.ply      processed object geometry (binary PLY, float64 vertices, metres)
+    objects/<object id>.json     {"object_id", "name"}: the name of its first upload (exports' object_name)
     grippers/<gripper id>.json   uploaded grippers' normalized descriptions (graspgrid.grippers.stored)
 
 A store is a :class:`graspgrid.grippers.resolver.GripperSource`: a process resolves uploaded
@@ -23,6 +24,7 @@ scheduler's store injects faults there in tests).
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import uuid
@@ -39,6 +41,7 @@ from graspgrid.io.atomicfile import fsync_dir
 
 WRITE_POINTS = ("before_write", "mid_write", "before_rename", "after_rename")
 _ID_RE = re.compile(r"^[A-Za-z0-9]{1,64}$")
+MAX_NAME = 256  # characters of an object's name
 
 
 def check_id(label: str, v: str) -> str:
@@ -89,11 +92,41 @@ class ObjectStore:
 
     # ------------------------------------------------------------------ objects
 
-    def put_object(self, object_id: str, ply: bytes) -> str:
-        """Save an object's processed geometry (binary PLY); returns its path. Idempotent."""
+    def put_object(self, object_id: str, ply: bytes, *, name: str | None = None) -> str:
+        """Save an object's processed geometry (binary PLY) and, given, its ``name``; returns its path. Idempotent."""
         p = self.path("objects", check_id("object id", object_id) + ".ply")
         self._write_atomic(p, ply)
+        if name is not None:
+            self.put_object_name(object_id, name)
         return p
+
+    def put_object_name(self, object_id: str, name: str) -> str:
+        """Record ``name`` as the object's, unless it has one already (ids are content hashes: the same geometry
+        uploaded again under another name keeps its first name, as the ledger does); returns the name kept.
+        A name longer than :data:`MAX_NAME` characters is cut there."""
+        if not (isinstance(name, str) and name):
+            raise ChunkFileError(f"object name must be a non-empty text, got {name!r}")
+        name = name[:MAX_NAME]
+        known = self.object_name(object_id)
+        if known is not None:
+            return known
+        doc = {"object_id": object_id, "name": name}
+        self._write_atomic(self._name_path(object_id), json.dumps(doc, ensure_ascii=False).encode())
+        return name
+
+    def object_name(self, object_id: str) -> str | None:
+        """The name recorded with the object (its first upload's), or None (stored before names were kept)."""
+        try:
+            doc = json.loads(self._read(self._name_path(object_id)))
+        except FileNotFoundError:
+            return None
+        except ValueError as e:
+            raise ChunkFileError(f"object {object_id}'s name file is not JSON: {e}") from None
+        name = doc.get("name") if isinstance(doc, dict) else None
+        return name if isinstance(name, str) and name else None
+
+    def _name_path(self, object_id: str) -> str:
+        return self.path("objects", check_id("object id", object_id) + ".json")
 
     def has_object(self, object_id: str) -> bool:
         return self._info(self.path("objects", check_id("object id", object_id) + ".ply")).type == pafs.FileType.File
@@ -210,11 +243,13 @@ def load_stored_object(store: ObjectStore, object_id: str):
     """The object saved under ``object_id`` in the store, checked to reload as that id.
 
     A copy that reloads with another content hash is not that object (ChunkFileError):
-    workers refuse to compute on it.
+    workers refuse to compute on it. Its name is the one recorded at upload (exports write it as
+    ``object_name``), else the id.
     """
     from graspgrid.objects.mesh import load_object
 
-    obj = load_object(store.get_object(object_id), file_type="ply", name=object_id)
+    name = store.object_name(object_id) or object_id
+    obj = load_object(store.get_object(object_id), file_type="ply", name=name)
     if obj.object_id != object_id:
         raise ChunkFileError(f"stored object {object_id} reloads as {obj.object_id}: the store copy is not that object")
     return obj

@@ -130,6 +130,41 @@ def to_mm_deg(rho_value, omega: float = OMEGA):
     return np.asarray(rho_value, np.float64) / (float(omega) * 1e-3)
 
 
+# A radius as text: a number, then optionally a unit ("rad"; "mm", "deg" and "mm-deg" all mean mm-deg).
+_EPS_UNITS = {"": None, "rad": None, "mm": "mm-deg", "deg": "mm-deg", "mm-deg": "mm-deg", "mmdeg": "mm-deg"}
+
+
+def parse_eps(value, omega: float | None = None) -> float:
+    """ε [rad] of ρ from a number [rad] or a text: ``'0.17'``, ``'0.17 rad'``, ``'20mm'``, ``'20 mm-deg'``, ``'20deg'``.
+
+    The CLI's ``--eps`` and the REST ``eps`` fields both read radii with this, so the two agree.
+    ``mm``, ``deg`` and ``mm-deg`` are :func:`mm_deg` units: the ρ of a pure translation of that
+    many mm under ``omega`` [rad/m] (default the paper's, where it is also a pure rotation by that
+    many degrees). Raises SpecError for an unknown unit, a non-number, a negative or a non-finite value.
+    """
+    w = OMEGA if omega is None else float(omega)
+    if isinstance(value, bool):
+        raise SpecError(f"not an ε (a number [rad], or a text like '20mm' / '20 mm-deg' / '0.17 rad'): {value!r}")
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        v = float(value)
+    elif isinstance(value, str) and len(value) <= 64:
+        t = value.strip().lower()
+        number = t.rstrip("abcdefghijklmnopqrstuvwxyz- ")
+        unit = t[len(number) :].strip()
+        if unit not in _EPS_UNITS:
+            raise SpecError(f"unknown ε unit {unit!r} in {value!r}: write rad (or no unit), mm, deg or mm-deg")
+        try:
+            x = float(number)
+        except ValueError:
+            raise SpecError(f"not an ε (a number [rad], or a text like '20mm' / '20 mm-deg' / '0.17 rad'): {value!r}") from None
+        v = mm_deg(x, w) if _EPS_UNITS[unit] else x
+    else:
+        raise SpecError(f"not an ε (a number [rad], or a text like '20mm' / '20 mm-deg' / '0.17 rad'): {value!r}")
+    if not (math.isfinite(v) and v >= 0):
+        raise SpecError(f"ε must be a finite number >= 0, got {value!r}")
+    return v
+
+
 RHO_UNIT = rho_unit(OMEGA)
 
 

@@ -1,10 +1,11 @@
 // graspgrid dashboard: a hash-routed single-page app over the /v1 REST API.
-// Routes: #/login, #/jobs, #/jobs/<id>, #/evaluations/<id>, #/submit.
+// Routes: #/login, #/jobs, #/jobs/<id>, #/evaluations/<id>, #/submit, #/evaluate[?reference=<job id>].
 import { api, ApiError, h, setUnauthorizedHandler, token } from "./lib.js";
 import { jobsPage } from "./pages/jobs.js";
 import { jobPage } from "./pages/job.js";
 import { evaluationPage } from "./pages/evaluation.js";
 import { submitPage } from "./pages/submit.js";
+import { evaluatePage } from "./pages/evaluate.js";
 
 const main = document.getElementById("main");
 const logout = document.getElementById("logout");
@@ -25,11 +26,11 @@ logout.addEventListener("click", () => {
 
 function loginPage(root) {
   const input = h("input", { id: "token", type: "password", autocomplete: "off", required: true, minlength: 1,
-    "aria-describedby": "token-hint" });
+    "aria-describedby": "token-hint", class: "wide" });
   const msg = h("div", { id: "login-error", role: "alert" });
   if (flash) { msg.className = "alert"; msg.textContent = flash; flash = null; }
   const button = h("button", { type: "submit" }, "Sign in");
-  const form = h("form", { class: "stack card", id: "login-form" },
+  const form = h("form", { class: "stack card narrow", id: "login-form" },
     h("label", { for: "token" }, "Access token"), input,
     h("p", { id: "token-hint", class: "hint full" },
       "The controller's GRASPGRID_TOKEN. It is kept in this tab's session storage only, and sent as ",
@@ -74,6 +75,7 @@ function route() {
     jobs: () => (id ? jobPage(main, id) : jobsPage(main, new URLSearchParams(query))),
     evaluations: () => (id ? evaluationPage(main, id) : jobsPage(main, new URLSearchParams())),
     submit: () => submitPage(main),
+    evaluate: () => evaluatePage(main, new URLSearchParams(query)),
   };
   cleanup = (pages[page] || pages.jobs)() || (() => {});
   document.title = `graspgrid · ${page || "jobs"}`;

@@ -36,12 +36,22 @@ export async function api(path, { method = "GET", body, headers = {}, raw = fals
     let detail = r.statusText;
     try {
       const j = await r.json();
-      detail = typeof j.detail === "string" ? j.detail : JSON.stringify(j.detail);
+      detail = typeof j.detail === "string" ? j.detail : validationText(j.detail);
     } catch { /* not JSON */ }
     if (r.status === 401 && tokenOverride === undefined) onUnauthorized();
     throw new ApiError(r.status, detail);
   }
   return raw ? r : r.json();
+}
+
+// A 422's list of validation errors as "where: why; ..." (the field named, pydantic's "Value error, " prefix dropped).
+function validationText(detail) {
+  if (!Array.isArray(detail)) return JSON.stringify(detail);
+  return detail.map((e) => {
+    const where = (e.loc || []).filter((x) => x !== "body").join(".");
+    const msg = String(e.msg || "").replace(/^Value error, /, "");
+    return where ? `${where}: ${msg}` : msg;
+  }).join("; ");
 }
 
 // Downloads an authenticated route as a file (a plain link could not carry the token); the
@@ -116,4 +126,43 @@ export function poll(fn, ms = 1500) {
 
 export function errorBox(e) {
   return h("div", { class: "alert", role: "alert" }, e instanceof ApiError ? `Error ${e.message}` : String(e));
+}
+
+// Object names by id (names are immutable: an id is the content hash of the geometry). One page of
+// GET /v1/objects fills the cache; an id not on it is asked for alone (GET /v1/objects/{id}).
+const objectNameCache = new Map();
+let objectPage = null;
+export async function objectNames(ids) {
+  const want = [...new Set(ids)].filter((id) => id && !objectNameCache.has(id));
+  if (!want.length) return objectNameCache;
+  if (!objectPage) {
+    objectPage = api("/v1/objects?limit=500")
+      .then((r) => r.objects.forEach((o) => objectNameCache.set(o.object_id, o.name)))
+      .catch(() => {})
+      .finally(() => { objectPage = null; });
+  }
+  await objectPage;
+  await Promise.all(want.filter((id) => !objectNameCache.has(id)).slice(0, 20).map((id) =>
+    api(`/v1/objects/${id}`).then((o) => objectNameCache.set(id, o.name)).catch(() => objectNameCache.set(id, null))));
+  return objectNameCache;
+}
+
+// "box 3f2a9c1e": an object's name beside its (short or full) id.
+export function objectLabel(id, { full = false } = {}) {
+  const name = objectNameCache.get(id);
+  return h("span", { class: "named", dataset: { objectId: id } },
+    name ? [h("span", { class: "name", dataset: { testid: "object-name" } }, name), " "] : null,
+    h("span", { class: name ? "mono muted" : "mono" }, full ? id : fmt.short(id)));
+}
+
+// Sampler parameters as the user wrote them (the stored spec's param_labels: 'pi/6' shown as π/6), the rest
+// as numbers; e.g. "α = π/6, s_min = 0".
+const PARAM_SYMBOLS = { alpha: "α", beta: "β" };
+export function paramText(params = {}, labels = {}) {
+  const shown = Object.entries(params).filter(([k, v]) => !(k === "qmc" && v === "none"));
+  if (!shown.length) return "no parameters";
+  return shown.map(([k, v]) => {
+    const text = labels[k] !== undefined ? String(labels[k]) : (typeof v === "number" ? String(Number(v.toPrecision(6))) : String(v));
+    return `${PARAM_SYMBOLS[k] || k} = ${text.replace(/\bpi\b/g, "π").replace(/\s*\*\s*/g, "·")}`;
+  }).join(", ");
 }

@@ -29,7 +29,12 @@ def limited(ray_cluster, tmp_path_factory):
     c = ControllerProcess(
         tmp,
         ray_cluster.address,
-        extra_env={"GRASPGRID_MAX_CPU_REQUESTS": "1", "GRASPGRID_CPU_WAIT_S": "0", "GRASPGRID_MAX_ACTIVE_JOBS": "2"},
+        extra_env={
+            "GRASPGRID_MAX_CPU_REQUESTS": "1",
+            "GRASPGRID_CPU_WAIT_S": "0",
+            "GRASPGRID_MAX_ACTIVE_JOBS": "2",
+            "GRASPGRID_CONFIRM_CPU_HOURS": "1e-7",  # every estimated job is "large": held to its estimate below
+        },
     ).start()
     c.tmp = tmp
     yield c
@@ -115,6 +120,31 @@ def test_plan_with_a_budget_estimates_and_a_budget_over_the_setting_is_422(api, 
     assert est["feasible"]["lo95"] <= est["feasible"]["estimate"] <= est["feasible"]["hi95"] <= exact["poses"]
     r = api.post("/v1/plans", params={"budget_s": 31}, json=body)
     assert r.status_code == 422 and "budget_s" in r.json()["detail"] and "GRASPGRID_MAX_PLAN_BUDGET_S" in r.json()["detail"]
+
+
+def test_a_planned_job_over_the_cpu_hour_threshold_needs_confirm(api, box_id):
+    body = _filter_job(box_id, grid={"step": 0.05, "so3_level": 0}, chunk_size=4096)
+    r = api.post("/v1/plans", params={"budget_s": 1}, json=body)
+    assert r.status_code == 200, r.text
+    plan = r.json()
+    assert plan["confirm_required"] and plan["poses"] < plan["confirm_poses"]  # by its cost, not its size
+    assert plan["estimated_cpu_hours"] > plan["confirm_cpu_hours"] == 1e-7
+    refused = api.post("/v1/jobs", json=body)
+    assert refused.status_code == 422, refused.text
+    assert "GRASPGRID_CONFIRM_CPU_HOURS" in refused.json()["detail"] and refused.json()["estimated_cpu_hours"] > 0
+    ids = []
+    try:
+        ok = api.post("/v1/jobs", json={**body, "confirm": True})
+        assert ok.status_code == 201, ok.text
+        ids.append(ok.json()["job_id"])
+        api.post(f"/v1/jobs/{ids[0]}/cancel")
+        # a spec nobody planned is held to its pose count alone
+        unplanned = api.post("/v1/jobs", json={**body, "grid": {"step": 0.06, "so3_level": 0}})
+        assert unplanned.status_code == 201, unplanned.text
+        ids.append(unplanned.json()["job_id"])
+    finally:
+        for j in ids:
+            api.post(f"/v1/jobs/{j}/cancel")
 
 
 def test_active_job_limit_is_429_naming_the_setting(api, box_id):

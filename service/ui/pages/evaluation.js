@@ -1,12 +1,18 @@
 // One sampler evaluation: progress, final figures, its coverage curves (PNG) and missed grasps in 3D.
-import { api, bar, download, errorBox, fmt, h, poll, stateBadge } from "../lib.js";
+import { api, bar, download, errorBox, fmt, h, objectLabel, objectNames, paramText, poll, stateBadge } from "../lib.js";
 import { grasp3d } from "./view3d.js";
 
 function summary(e) {
   const s = e.samples;
-  const kv = [["State", stateBadge(e.state)], ["Sampler", `${e.sampler} ${JSON.stringify(e.params)}`],
+  const ev = e.spec.evaluation || {};
+  const eps = (ev.eps || []).map((x) => `${Number(x).toPrecision(4)} rad`).join(", ");
+  const kv = [["State", stateBadge(e.state)],
+    ["Sampler", h("span", { dataset: { testid: "sampler" } }, e.sampler, ": ",
+      h("span", { dataset: { testid: "params" } }, paramText(e.params, ev.param_labels)))],
+    ["Budget", `${fmt.int(s.budget)} feasible samples, seed ${ev.seed ?? 0}`],
+    ["cov1 radii ε", eps ? [eps, ev.eps_source ? h("span", { class: "hint" }, ` (${ev.eps_source})`) : null] : "–"],
     ["Reference job", h("a", { href: `#/jobs/${e.reference_job_id}`, class: "mono" }, e.reference_job_id)],
-    ["Object", h("span", { class: "mono" }, e.object_id)], ["CPU-seconds", fmt.secs(e.cpu_seconds)],
+    ["Object", objectLabel(e.object_id, { full: true })], ["CPU-seconds", fmt.secs(e.cpu_seconds)],
     ["Candidates drawn", fmt.int(s.candidates)], ["Simulated", fmt.int(s.simulated)], ["Succeeded", fmt.int(s.succeeded)],
     ["Created", fmt.time(e.created_at)], ["Finished", fmt.time(e.finished_at)]];
   return h("div", { class: "grid2" },
@@ -49,6 +55,7 @@ export function evaluationPage(root, id) {
     let e;
     try { e = await api(`/v1/evaluations/${id}`); } catch (err) { problem.replaceChildren(errorBox(err)); return; }
     problem.replaceChildren();
+    await objectNames([e.object_id]);
     top.replaceChildren(summary(e));
     if (e.state !== "succeeded") { done = !["queued", "running"].includes(e.state); return; }
     done = true;

@@ -1,11 +1,12 @@
-// Jobs and evaluations, live: progress of chunks and poses, throughput, ETA, states and errors.
-import { api, bar, errorBox, fmt, h, poll, stateBadge } from "../lib.js";
+// Jobs and evaluations, live: progress of chunks and poses, throughput, ETA, states and errors. Objects are
+// shown by their upload's name beside the id; sampler parameters as the user wrote them (π/6).
+import { api, bar, errorBox, fmt, h, objectLabel, objectNames, paramText, poll, stateBadge } from "../lib.js";
 
 function jobRow(j, highlight) {
   const p = j.poses;
   return h("tr", { class: j.job_id === highlight ? "new" : undefined, dataset: { jobId: j.job_id } },
     h("td", {}, h("a", { href: `#/jobs/${j.job_id}`, class: "mono" }, fmt.short(j.job_id))),
-    h("td", { class: "mono" }, fmt.short(j.object_id)),
+    h("td", {}, objectLabel(j.object_id)),
     h("td", {}, stateBadge(j.state)),
     h("td", {}, bar(j.chunks.done, j.chunks.total, `chunks of job ${fmt.short(j.job_id)}`, "job-progress")),
     h("td", {}, bar(p.enumerated, p.total, `poses enumerated, job ${fmt.short(j.job_id)}`)),
@@ -23,7 +24,9 @@ function evaluationRow(e) {
   const cov = e.result ? Object.entries(e.result.cov1).map(([k, v]) => `${Number(k).toFixed(3)}: ${v === null ? "–" : v.toFixed(3)}`).join(", ") : "";
   return h("tr", { dataset: { evaluationId: e.evaluation_id } },
     h("td", {}, h("a", { href: `#/evaluations/${e.evaluation_id}`, class: "mono" }, fmt.short(e.evaluation_id))),
-    h("td", {}, e.sampler),
+    h("td", {}, h("span", { dataset: { testid: "sampler" } }, e.sampler), h("br"),
+      h("span", { class: "muted", dataset: { testid: "params" } }, paramText(e.params, (e.spec.evaluation || {}).param_labels))),
+    h("td", {}, objectLabel(e.object_id)),
     h("td", {}, h("a", { href: `#/jobs/${e.reference_job_id}`, class: "mono" }, fmt.short(e.reference_job_id))),
     h("td", {}, stateBadge(e.state)),
     h("td", {}, bar(e.chunks.done, e.chunks.total, `chunks of evaluation ${fmt.short(e.evaluation_id)}`, "evaluation-progress")),
@@ -36,7 +39,7 @@ function evaluationRow(e) {
 
 const JOB_HEAD = ["Job", "Object", "State", "Chunks", "Poses enumerated", "Feasible", "Simulated", "Succeeded",
   "Throughput (poses)", "ETA", "Error"];
-const EVAL_HEAD = ["Evaluation", "Sampler", "Reference", "State", "Chunks", "Samples drawn", "Simulated", "Succeeded",
+const EVAL_HEAD = ["Evaluation", "Sampler", "Object", "Reference", "State", "Chunks", "Samples drawn", "Simulated", "Succeeded",
   "cov1 (ε rad: value)", "Error"];
 
 function table(caption, head, rows, empty) {
@@ -55,6 +58,7 @@ export function jobsPage(root, query) {
   return poll(async () => {
     try {
       const [j, e] = await Promise.all([api("/v1/jobs?limit=100"), api("/v1/evaluations?limit=100")]);
+      await objectNames([...j.jobs, ...e.evaluations].map((x) => x.object_id));
       jobs.replaceChildren(table("Grid jobs, newest first; updated every 1.5 s", JOB_HEAD,
         j.jobs.map((x) => jobRow(x, highlight)), "No jobs yet: submit one."));
       evals.replaceChildren(table("Sampler evaluations against a finished grid job", EVAL_HEAD,

@@ -1,6 +1,7 @@
-// Submit: upload a mesh (POST /v1/objects), show the job's size (POST /v1/plans: poses, chunks, whether it
-// needs confirming), then submit the grid job (POST /v1/jobs). Nothing starts before the size was shown.
-import { api, ApiError, h } from "../lib.js";
+// Submit: upload a mesh (POST /v1/objects) or pick an uploaded object (GET /v1/objects, its name beside the
+// id), show the job's size (POST /v1/plans: poses, chunks, whether it needs confirming), then submit the grid
+// job (POST /v1/jobs). Nothing starts before the size was shown. Grippers come from GET /v1/grippers.
+import { api, ApiError, fmt as fmtLib, h } from "../lib.js";
 
 const FORMATS = ["stl", "obj", "ply", "glb", "off"];
 
@@ -9,6 +10,7 @@ function field(id, label, input, hint) {
 }
 
 export function submitPage(root) {
+  const source = h("select", { id: "object-source" }, h("option", { value: "" }, "Upload a new mesh"));
   const file = h("input", { id: "mesh", type: "file", required: true, accept: FORMATS.map((f) => "." + f).join(",") });
   const format = h("select", { id: "format" }, h("option", { value: "" }, "from the file name"),
     FORMATS.map((f) => h("option", { value: f }, f.toUpperCase())));
@@ -28,8 +30,15 @@ export function submitPage(root) {
   const confirmRow = h("div", { class: "full", id: "confirm-row", hidden: true },
     h("label", { for: "confirm" }, confirm, " ", h("span", { id: "confirm-text" }, "")));
   const status = h("div", { class: "status", role: "status", id: "submit-status" });
-  let obj = null; // the uploaded object of the current file and mesh options
+  let obj = null; // the uploaded object of the current file and mesh options, or the object picked
   let plan = null; // the size of the job the form describes now
+  const known = new Map(); // object id -> ObjectInfo of the objects offered
+
+  // Objects uploaded before (newest first): one can be gridded again without uploading it.
+  api("/v1/objects?limit=500").then((list) => {
+    for (const o of list.objects) known.set(o.object_id, o);
+    source.append(...list.objects.map((o) => h("option", { value: o.object_id }, `${o.name} (${fmtLib.short(o.object_id)})`)));
+  }).catch(() => {}); // the upload path still works
 
   // The grippers the controller knows (built-ins, then uploads), the default selected; a submit waits for them.
   const grippersReady = api("/v1/grippers?limit=500").then((list) => {
@@ -62,11 +71,21 @@ export function submitPage(root) {
     button.textContent = obj ? "Show the size" : "Upload and show the size"; };
   const forgetObject = () => { obj = null; forgetPlan(); };
   [file, format, scale, name].forEach((el) => el.addEventListener("change", forgetObject));
+  const meshRows = []; // the upload fields, hidden when an uploaded object is picked
+  source.addEventListener("change", () => {
+    const picked = Boolean(source.value);
+    meshRows.forEach((el) => { el.hidden = picked; });
+    file.required = !picked;
+    obj = picked ? known.get(source.value) : null;
+    forgetPlan();
+  });
+  const uploadField = (id, label, input, hint) => { const f = field(id, label, input, hint); meshRows.push(...f); return f; };
   [step, level, chunk, gripper, sim].forEach((el) => el.addEventListener("change", forgetPlan));
   const form = h("form", { class: "stack card", id: "submit-form" },
-    ...field("mesh", "Mesh file", file, "OBJ, STL, PLY, GLB or OFF; metres unless scaled"),
-    ...field("format", "Format", format), ...field("scale", "Scale", scale, "multiply coordinates by this to get metres"),
-    ...field("name", "Name", name), ...field("step", "Grid step [m]", step, "lattice spacing, 0.001–0.1"),
+    ...field("object-source", "Object", source, "a new mesh, or one uploaded before"),
+    ...uploadField("mesh", "Mesh file", file, "OBJ, STL, PLY, GLB or OFF; metres unless scaled"),
+    ...uploadField("format", "Format", format), ...uploadField("scale", "Scale", scale, "multiply coordinates by this to get metres"),
+    ...uploadField("name", "Name", name), ...field("step", "Grid step [m]", step, "lattice spacing, 0.001–0.1"),
     ...field("level", "SO(3) level", level), ...field("chunk", "Chunk size [poses]", chunk),
     ...field("gripper", "Gripper", gripper),
     h("label", { for: "simulate" }, "Simulation"), h("span", {}, sim, " ", h("span", { class: "hint" }, "simulate feasible grasps in MuJoCo")),
@@ -76,10 +95,10 @@ export function submitPage(root) {
   form.addEventListener("submit", async (e) => {
     e.preventDefault();
     const f = file.files[0];
-    if (!f) return;
-    const ext = f.name.split(".").pop().toLowerCase();
+    if (!f && !obj) return;
+    const ext = f ? f.name.split(".").pop().toLowerCase() : "";
     const fmtName = format.value || ext;
-    if (!FORMATS.includes(fmtName)) { status.className = "alert"; status.textContent = `Unknown mesh format “${ext}”: pick one.`; return; }
+    if (!obj && !FORMATS.includes(fmtName)) { status.className = "alert"; status.textContent = `Unknown mesh format “${ext}”: pick one.`; return; }
     button.disabled = true;
     status.className = "status";
     try {
@@ -94,7 +113,7 @@ export function submitPage(root) {
           headers: { "Content-Type": "application/octet-stream" } });
       }
       if (!plan) {
-        status.textContent = `Object ${obj.object_id} stored; counting the grid…`;
+        status.textContent = `Object ${obj.name} (${obj.object_id}) ready; counting the grid…`;
         plan = await api("/v1/plans", { method: "POST", body: jobBody() });
         size.textContent = `This job: ${plan.poses.toLocaleString("en")} poses in ${plan.chunks.toLocaleString("en")} chunks.`;
         if (plan.confirm_required) {
