@@ -9,7 +9,8 @@ by a benchmark job (:mod:`scheduler.benchmarks`, :mod:`workers.benchmark_task`) 
 Ray or ``--ray-address``: every grasp filtered with the reference's gripper, the feasible ones simulated with
 its simulation spec, then precision, feasible share, cov1 per ε, cov2, cov3, robust coverage and (with
 scores) top-k curves, in ``<store>/jobs/<benchmark id>/evaluation/score.json``. A set scored before is not
-run again (the same job, found by its idempotency key). ``--report DIR`` also writes ``report.md``,
+run again (the same job, found by its idempotency key) unless that benchmark failed or was cancelled: then
+it is run again as a new job. ``--report DIR`` also writes ``report.md``,
 ``report.json`` and ``coverage.png`` with every set and every ``--evaluation JOB`` (a finished sampler
 evaluation of the same reference) side by side. Bad input (a file, a row, a job) exits 2 naming it.
 """
@@ -100,6 +101,32 @@ def _evaluation_curves(ledger, store, eid: str, reference: str) -> dict:
     return json.loads(store.read_eval_file(eid, "curves.json"))
 
 
+def score_key(reference: str, grasp_set: str, request: dict) -> str:
+    """The idempotency key of scoring stored set ``grasp_set`` against ``reference`` with ``request``'s options."""
+    return f"score:{reference}:{grasp_set}:{json.dumps(request, sort_keys=True)}"
+
+
+def _submit_or_rerun(ledger, store, reference: str, grasp_set: str, request: dict, key: str, console, max_reruns: int = 1000):
+    """The benchmark job of ``key``: reused while queued, running or succeeded; a failed or cancelled one is run again.
+
+    The ledger keeps an idempotency key on its first job for good, so a rerun takes the next key of the series
+    ``key``, ``key#rerun1``, ``key#rerun2`` …: scoring again reuses the newest of them unless it failed too.
+    """
+    from scheduler.benchmarks import submit_benchmark
+
+    last = None
+    for n in range(max_reruns + 1):
+        job, created = submit_benchmark(ledger, store, reference, grasp_set, request, idempotency_key=key if n == 0 else f"{key}#rerun{n}")
+        if created and last is not None:
+            console.print(
+                f"grasp set {grasp_set}: its benchmark {last.job_id} {last.state} ({last.error}); scoring it again as {job.job_id}"
+            )
+        if created or job.state not in ("failed", "cancelled"):
+            return job
+        last = job
+    raise SpecError(f"grasp set {grasp_set}: its last {max_reruns + 1} benchmarks against {reference} all failed; last: {job.error}")
+
+
 def _wait_all(ledger, store, job_ids: list[str], console, args) -> float:
     """Run the dispatch loop until every job is finished and published; wall seconds."""
     import ray
@@ -135,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
     from graspgrid.io.results_store import ResultsStore
     from graspgrid.scoring.grasp_set_plot import write_report
     from graspgrid.scoring.metrics import omega_value
-    from scheduler.benchmarks import finished_reference, submit_benchmark
+    from scheduler.benchmarks import finished_reference
     from scheduler.ledger import Ledger
 
     omega = omega_value(args.omega)
@@ -159,8 +186,8 @@ def run(args: argparse.Namespace) -> int:
         jobs = []
         for gs in sets:
             meta, _ = put_grasp_set(store, gs, gripper=grid.gripper, gripper_hash=grid.gripper_hash)
-            key = f"score:{args.job}:{meta['id']}:{json.dumps(request, sort_keys=True)}"
-            job, _ = submit_benchmark(ledger, store, args.job, meta["id"], request, idempotency_key=key)
+            key = score_key(args.job, meta["id"], request)
+            job = _submit_or_rerun(ledger, store, args.job, meta["id"], request, key, console)
             jobs.append((gs, meta, job))
         wall = _wait_all(ledger, store, [j.job_id for _, _, j in jobs], console, args) if jobs else 0.0
         results, failed = [], []

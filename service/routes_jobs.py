@@ -23,6 +23,8 @@ from .models import JobList, JobRequest, JobState, JobStatus, Manifest
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], dependencies=[Authorized])
 JobId = Annotated[str, Path(max_length=64, description="job id (32 hex digits)")]
 NOT_FOUND = {404: {"description": "unknown job"}}
+# where the result of an evaluation's / benchmark's final chunk is served (it is not a Parquet chunk)
+_FINAL_RESULT = {"evaluation": "/v1/evaluations/{id}/curves", "benchmark": "/v1/benchmarks/{id}/score"}
 
 
 def job_status(ledger: Ledger, job: JobRow, summary: ChunkSummary | None = None) -> JobStatus:
@@ -252,11 +254,22 @@ async def download_chunk(
     store: StoreDep,
     chunk: Annotated[int, Path(ge=0, le=1 << 40, description="chunk number")],
 ) -> Response:
-    """Download one committed chunk's Parquet file by its number."""
-    _job_or_404(ledger, job_id)
+    """Download one committed chunk's Parquet file by its number.
+
+    An evaluation's or benchmark's last chunk scores the others and stores a result file
+    (``evaluation/curves.json`` / ``evaluation/score.json``), not a Parquet chunk: 404 naming the route that serves it.
+    """
+    job = _job_or_404(ledger, job_id)
     row = ledger.chunk(job_id, chunk)
     if row is None or row.state != "committed":
         raise HTTPException(404, f"chunk {chunk} of job {job_id} is not committed")
+    if (row.manifest or {}).get("kind") == "final" or not (row.relpath or "").endswith(".parquet"):
+        where = _FINAL_RESULT.get(job.kind, "")
+        raise HTTPException(
+            404,
+            f"chunk {chunk} of {job.kind} job {job_id} is its final scoring chunk: it has no Parquet file"
+            + (f"; its result is GET {where.format(id=job_id)}" if where else ""),
+        )
     data = await run_in_threadpool(store.read_chunk_bytes, job_id, row.relpath)
     return Response(
         data,

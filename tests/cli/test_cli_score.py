@@ -102,6 +102,51 @@ def test_score_two_formats_and_an_evaluation_side_by_side(cluster, reference, tm
     assert code == 0 and json.loads(out.strip().splitlines()[-1])["grasp_sets"][0]["benchmark_id"] == by["own"]["benchmark_id"]
 
 
+def test_a_failed_benchmark_is_scored_again_not_returned(cluster, reference, tmp_path, capsys):
+    """An earlier benchmark of the same set and options that failed (here: its only grasp chunk failed for good, as
+    the dispatcher records it after the retries) is not returned again: score runs a new job under the next key."""
+    from cli.cmd_score import score_key
+    from graspgrid.io.grasp_formats import read_grasp_set
+    from graspgrid.io.grasp_set_store import put_grasp_set
+    from graspgrid.scoring.metrics import omega_value
+    from scheduler.benchmarks import submit_benchmark
+
+    root, ref_id, R = reference
+    panda = builtin_gripper("franka_panda")
+    f = tmp_path / "first8.npz"
+    f.write_bytes(write_grasp_set(GraspSet(poses_to_matrices(R.positions[:8], R.quats[:8]), None, "npz", "first8"), "npz", gripper=panda))
+    store, ledger = ResultsStore(root), Ledger(str(root / LEDGER_NAME))
+    try:
+        meta, _ = put_grasp_set(
+            store, read_grasp_set(f.read_bytes(), gripper=panda, name="first8"), gripper="franka_panda", gripper_hash=panda.content_hash()
+        )
+        request = {"chunk_samples": 1000, "eps": None, "robust": None, "omega": omega_value("paper")}  # `score`'s defaults
+        key = score_key(ref_id, meta["id"], request)
+        failed, created = submit_benchmark(ledger, store, ref_id, meta["id"], request, idempotency_key=key)
+        assert created
+        claimed = [(j, k) for j, k, _spec in ledger.claim(16) if j == failed.job_id]
+        assert claimed == [(failed.job_id, 0)]  # the scoring chunk waits for it (gated)
+        ledger.fail_chunk(failed.job_id, 0, "worker died", retry=False, max_submissions=1)
+        assert ledger.get_job(failed.job_id).state == "failed"
+    finally:
+        ledger.close()
+
+    common = ["--store", root, "--ray-address", cluster.address]
+    code, out, err = _cli(capsys, "score", "--reference", ref_id, "--grasps", f, *common)
+    assert code == 0, err
+    rerun = json.loads(out.strip().splitlines()[-1])["grasp_sets"][0]
+    assert rerun["benchmark_id"] != failed.job_id and rerun["precision"] == 1.0 and rerun["grasps"] == 8
+    said = " ".join(err.split())  # rich wraps the message at the console's width
+    assert f"its benchmark {failed.job_id} failed" in said and "scoring it again" in said, err
+    ledger = Ledger(str(root / LEDGER_NAME))
+    try:
+        assert [j.job_id for j in ledger.list_jobs_by_key(f"{key}#rerun1")] == [rerun["benchmark_id"]]  # the rerun's key
+    finally:
+        ledger.close()
+    code, out, _ = _cli(capsys, "score", "--reference", ref_id, "--grasps", f, *common, "-q")  # succeeded now: reused
+    assert code == 0 and json.loads(out.strip().splitlines()[-1])["grasp_sets"][0]["benchmark_id"] == rerun["benchmark_id"]
+
+
 def test_bad_input_exits_2_naming_it(reference, tmp_path, capsys):
     root, ref_id, _R = reference
     code, _, err = _cli(capsys, "score", "--reference", ref_id, "--grasps", tmp_path / "missing.npz", "--store", root, "-q")

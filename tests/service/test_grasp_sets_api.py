@@ -123,6 +123,24 @@ def test_upload_and_score_the_references_successes_and_random_poses(api, referen
     assert {b["grasp_set"] for b in mine} == {own["id"], rand["id"]}
 
 
+def test_a_benchmarks_final_chunk_is_not_a_parquet_chunk(api, reference):
+    """GET /v1/jobs/{benchmark}/chunks/{last}: the scoring chunk stores score.json, not Parquet: 404 naming /score."""
+    job, successes = reference
+    cols = ["position_x", "position_y", "position_z", "quat_w", "quat_x", "quat_y", "quat_z"]
+    sink = io.BytesIO()
+    pq.write_table(successes.select(cols).slice(0, 5), sink)
+    r = api.post("/v1/grasp-sets", params={"format": "parquet", "name": "five"}, content=sink.getvalue())
+    assert r.status_code in (200, 201), r.text
+    status, score = _benchmark(api, job["job_id"], r.json()["id"], chunk_samples=4)
+    bid, total = status["benchmark_id"], api.get(f"/v1/jobs/{status['benchmark_id']}").json()["chunks"]["total"]
+    assert total == 3  # two chunks of <= 4 grasps, then the scoring chunk
+    first = api.get(f"/v1/jobs/{bid}/chunks/0")
+    assert first.status_code == 200 and pq.read_table(io.BytesIO(first.content)).num_rows == 4
+    last = api.get(f"/v1/jobs/{bid}/chunks/{total - 1}")
+    assert last.status_code == 404 and f"/v1/benchmarks/{bid}/score" in last.json()["detail"], last.text
+    assert api.get(f"/v1/benchmarks/{bid}/score").json()["grasps"] == score["grasps"] == 5
+
+
 def test_bad_uploads_and_benchmarks(api, reference):
     job, _ = reference
     before = api.get("/v1/grasp-sets").json()["total"]

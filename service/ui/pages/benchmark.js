@@ -1,7 +1,7 @@
 // The benchmark page of one reference job: upload a grasp set and score it (POST /v1/grasp-sets, POST /v1/benchmarks),
 // and every scored set and sampler evaluation of that reference side by side (table + each set's coverage PNG).
 // benchmarkPage(root, params) follows the pages' contract (returns its cleanup); params: URLSearchParams with `reference`.
-import { api, bar, errorBox, fmt, h, poll, stateBadge } from "../lib.js";
+import { api, bar, errorBox, fmt, h, objectLabel, objectNames, poll, stateBadge } from "../lib.js";
 import { grasp3d } from "./view3d.js";
 
 const FORMATS = ["", "acronym_h5", "graspgen", "npz", "parquet", "npy", "graspnet", "contact_graspnet"];
@@ -82,13 +82,26 @@ function uploadForm(reference, status) {
   return form;
 }
 
+// No (valid) ?reference=: the succeeded grid jobs to benchmark against, newest first (the nav's entry to this page).
+function referencePicker(root, given) {
+  const box = h("section", { class: "card", "aria-label": "references", dataset: { testid: "reference-picker" } }, "Loading the finished jobs…");
+  if (given) root.append(h("p", { class: "alert" }, `${given} is not a job id (32 hex digits).`));
+  root.append(h("p", {}, "Choose the reference: a succeeded grid job. Grasp sets and built-in samplers are scored against its successes."), box);
+  api("/v1/jobs?state=succeeded&limit=100").then(async ({ jobs }) => {
+    await objectNames(jobs.map((j) => j.object_id));
+    box.replaceChildren(jobs.length
+      ? h("ul", {}, jobs.map((j) => h("li", {}, h("a", { href: `benchmark.html?reference=${j.job_id}` }, h("span", { class: "mono" }, j.job_id)),
+        " · ", objectLabel(j.object_id), ` · step ${j.spec.grid.step} m, SO(3) level ${j.spec.grid.so3_level}, `,
+        `${fmt.int(j.poses.succeeded)} successes`)))
+      : h("p", { class: "muted" }, "No succeeded grid job yet: submit one first."));
+  }).catch((err) => box.replaceChildren(errorBox(err)));
+  return () => {};
+}
+
 export function benchmarkPage(root, params) {
   const reference = params.get("reference") || "";
   root.append(h("h1", {}, "Benchmark ", h("span", { class: "mono" }, reference || "(no reference)")));
-  if (!/^[0-9a-f]{32}$/.test(reference)) {
-    root.append(h("p", { class: "alert" }, "Open this page with ?reference=<the id of a succeeded grid job>."));
-    return () => {};
-  }
+  if (!/^[0-9a-f]{32}$/.test(reference)) return referencePicker(root, reference);
   const problem = h("div");
   const tableBox = h("section", { "aria-label": "scored sets", class: "card" });
   const plots = h("section", { "aria-label": "coverage plots" });

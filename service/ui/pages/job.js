@@ -120,7 +120,8 @@ async function downloads(el, j) {
 export function jobPage(root, id) {
   const head = h("h1", {}, "Job ", h("span", { class: "mono" }, id));
   const evaluate = h("p", { hidden: true }, h("a", { href: `#/evaluate?reference=${id}`, id: "evaluate-link" },
-    "Evaluate a sampler against this job"));
+    "Evaluate a sampler against this job"), " · ",
+  h("a", { href: `benchmark.html?reference=${id}`, id: "benchmark-link" }, "Benchmark grasp sets against this job"));
   const problem = h("div");
   const over = h("section", { "aria-label": "overview" });
   const out = h("section", { "aria-label": "outcomes" });
