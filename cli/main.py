@@ -16,6 +16,7 @@ from . import (
     cmd_evaluate,
     cmd_export,
     cmd_filter,
+    cmd_grasps,
     cmd_grid,
     cmd_gripper,
     cmd_plan,
@@ -44,6 +45,7 @@ COMMANDS = [
     cmd_view,
     cmd_select,
     cmd_gripper,
+    cmd_grasps,
 ]
 
 

@@ -6,7 +6,8 @@ One background thread. Each round it
    are free slots (at most ``max_in_flight`` tasks exist at any time, so memory is
    bounded by that, not by a job's chunk count);
 2. submits each as a :data:`workers.chunk_task.process_chunk` task (an evaluation job's
-   chunks as :mod:`workers.eval_task` tasks, a benchmark's as :mod:`workers.benchmark_task` tasks) with Ray
+   chunks as :mod:`workers.eval_task` tasks, a benchmark's as :mod:`workers.benchmark_task` tasks, a grasp
+   job's as :mod:`workers.grasp_job_task` tasks) with Ray
    ``max_retries`` (worker or node death, and :class:`~graspgrid.errors.RetryableError`
    through ``retry_exceptions``);
 3. ``ray.wait`` s for results and commits each returned manifest to the ledger.
@@ -163,6 +164,16 @@ class Scheduler:
                 ref = bench_final.options(**opts).remote(self.store.uri, job_id, bench, k, self.ledger.committed(job_id))
             else:
                 ref = grasp_chunk_task.options(**opts).remote(self.store.uri, job_id, bench, k)
+        elif spec.get("kind") == "grasps":  # a sequential job: the ledger claims batch k once batches < k are committed
+            from graspgrid.scoring.grasp_job import GraspJobSpec
+            from workers.grasp_job_task import batch_task
+
+            try:
+                grasps = GraspJobSpec.from_dict(spec)
+            except SpecError as e:  # a stored spec this version cannot read: no task can run it
+                self.ledger.fail_chunk(job_id, k, f"{type(e).__name__}: {e}", retry=False, max_submissions=self.max_submissions)
+                return
+            ref = batch_task.options(**opts).remote(self.store.uri, job_id, grasps.to_dict(), k, self.ledger.committed(job_id))
         elif spec.get("kind") == "evaluation":
             from workers.eval_task import final_task, sample_chunk_task
 

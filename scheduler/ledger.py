@@ -25,7 +25,10 @@ progress never goes backwards.
 
 A *gated* job (an evaluation: sample chunks, then one final chunk that scores them) has
 its last chunk claimed only once every other chunk is committed; if one of them fails,
-the job fails without running the last chunk.
+the job fails without running the last chunk. A *sequential* job (``gated`` = :data:`SEQUENTIAL`,
+a grasp job: batch k needs the labels of batches < k) has chunk k claimed only once chunks
+0 … k−1 are committed; a committed chunk whose manifest says ``"final": true`` ends it there
+(``num_chunks`` becomes k + 1: the job succeeds with what it found), and a failed chunk fails it.
 
 One controller process owns a ledger at a time: a dispatcher opens it with
 ``Ledger(path, owner=True)``, which takes an exclusive ``flock`` on ``<path>.lock`` (holding
@@ -54,6 +57,7 @@ from .ledger_lock import LedgerLock
 from .ledger_rows import AttemptStats, ChunkErrorRow, ChunkRow, ChunkSummary, JobRow
 
 ACTIVE = ("queued", "running")
+SEQUENTIAL = 2  # jobs.gated value of a sequential job (1: gated, 0: neither)
 TERMINAL = ("succeeded", "failed", "cancelled")
 
 _SCHEMA = """
@@ -212,6 +216,7 @@ class Ledger:
         gated: bool = False,
         max_active: int | None = None,
         chunks: list[int] | None = None,
+        sequential: bool = False,
     ) -> tuple[JobRow, bool]:
         """Insert a queued job; with an idempotency key already used, return that job and False.
 
@@ -220,8 +225,9 @@ class Ledger:
         ``chunks``: run only these chunk numbers (a sampled job, :func:`scheduler.jobs.submit_job`'s
         ``chunk_subset``; ``num_chunks`` and ``total_poses`` are then the subset's). Their rows are inserted
         ``pending`` and the dispatch cursor starts at ``num_chunks``, so it adds none of its own.
+        ``sequential``: chunk k is dispatched only after chunks < k are committed (module docstring).
         """
-        if chunks is not None and (len(set(chunks)) != num_chunks or gated):
+        if chunks is not None and (len(set(chunks)) != num_chunks or gated or sequential):
             raise ValueError(f"chunks must be {num_chunks} distinct chunk numbers of an ungated job, got {len(set(chunks))}")
         with self._tx() as db:
             if idempotency_key is not None:
@@ -251,7 +257,7 @@ class Ledger:
                     now,
                     None if num_chunks else now,
                     kind,
-                    int(gated),
+                    SEQUENTIAL if sequential else int(gated),
                 ),
             )
             if chunks is not None:
@@ -377,7 +383,9 @@ class Ledger:
                     )
                 start = j["next_chunk"]
                 last = j["num_chunks"]
-                if j["gated"] and j["chunks_done"] < j["num_chunks"] - 1:
+                if j["gated"] == SEQUENTIAL:  # one chunk at a time, after the previous one is committed
+                    last = min(last, start + 1) if start == j["chunks_done"] else start
+                elif j["gated"] and j["chunks_done"] < j["num_chunks"] - 1:
                     last -= 1  # the final chunk waits until every other chunk is committed
                 stop = max(start, min(last, start + want - len(ks)))
                 db.executemany(
@@ -428,6 +436,8 @@ class Ledger:
                     job_id,
                 ),
             )
+            if m.get("final"):  # a sequential job's last batch: the job ends with this chunk
+                db.execute("UPDATE jobs SET num_chunks=MIN(num_chunks, ?) WHERE job_id=? AND gated=?", (int(k) + 1, job_id, SEQUENTIAL))
             self._maybe_finish(db, job_id)
         return True
 
@@ -451,12 +461,12 @@ class Ledger:
         j = db.execute("SELECT num_chunks, chunks_done, chunks_failed, state, gated FROM jobs WHERE job_id=?", (job_id,)).fetchone()
         settled = j["chunks_done"] + j["chunks_failed"]
         # a gated job's final chunk never runs once another chunk has failed
-        blocked = j["gated"] and j["chunks_failed"] > 0 and settled >= j["num_chunks"] - 1
+        blocked = j["gated"] and j["chunks_failed"] > 0 and (settled >= j["num_chunks"] - 1 or j["gated"] == SEQUENTIAL)
         if j["state"] in ACTIVE and (settled >= j["num_chunks"] or blocked):
             state = "succeeded" if j["chunks_failed"] == 0 else "failed"
             err = None if state == "succeeded" else f"{j['chunks_failed']} of {j['num_chunks']} chunks failed"
             if blocked and settled < j["num_chunks"]:
-                err += " (the final chunk did not run)"
+                err += " (the later batches did not run)" if j["gated"] == SEQUENTIAL else " (the final chunk did not run)"
             db.execute("UPDATE jobs SET state=?, finished_at=?, error=? WHERE job_id=?", (state, time.time(), err, job_id))
 
     # ------------------------------------------------------------------ results

@@ -44,6 +44,7 @@ from . import (
     routes_benchmarks,
     routes_evaluations,
     routes_export,
+    routes_grasp_jobs,
     routes_grasp_sets,
     routes_grippers,
     routes_jobs,
@@ -103,6 +104,7 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     app.include_router(routes_benchmarks.router)
     app.include_router(routes_export.router)
     app.include_router(routes_selection.router)
+    app.include_router(routes_grasp_jobs.router)
     routes_ui.install(app)  # the dashboard at /ui and its viewer data routes
 
     if not settings.public_docs:  # the schema needs the token too

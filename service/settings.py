@@ -74,6 +74,13 @@ class Settings(BaseSettings):
     )
     cpu_wait_s: float = Field(30.0, ge=0, le=3600, description="longest wait for a free CPU slot [s]; longer: 429")
     max_evaluation_samples: int = Field(10_000_000, ge=1, le=10_000_000, description="largest sample budget n an evaluation may ask for")
+    max_grasp_n: int = Field(100_000, ge=1, le=100_000, description="most held grasps n a grasp job (POST /v1/grasp-jobs) may ask for")
+    max_grasp_budget_s: float = Field(
+        3600.0, gt=0, le=7 * 24 * 3600, description="largest budget_s of a grasp job [CPU-seconds of the workers]; larger: 422"
+    )
+    grasp_search: int = Field(
+        5_000, ge=1, le=10_000_000, description="candidates per explorer of a grasp job's first feasible-grasp search; none found: 422"
+    )
     public_docs: bool = Field(False, description="serve /docs and /openapi.json without the token")
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=0, le=65535)

@@ -16,7 +16,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN_IN_CORE = ("cli", "scheduler", "service", "workers", "ray", "fastapi", "uvicorn", "starlette")
-TASK_MODULES = {"workers.chunk_task", "workers.eval_task", "workers.benchmark_task"}  # the Ray tasks dispatch submits
+# the Ray tasks dispatch submits
+TASK_MODULES = {"workers.chunk_task", "workers.eval_task", "workers.benchmark_task", "workers.grasp_job_task"}
 # The core's parts, bottom up: a part may import its own modules and those of lower rows, nothing of its row
 # or above (filtering and simulation are siblings: neither imports the other).
 CORE_LAYERS: tuple[tuple[str, ...], ...] = (

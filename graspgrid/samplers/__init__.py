@@ -1,8 +1,11 @@
 """Grasp samplers of the paper's evaluation (Eppner et al. 2019, Sec. 3), scored against the dense grid.
 
 One module per family: :mod:`.uniform`, :mod:`.zhou`, :mod:`.approach`, :mod:`.antipodal`;
-shared machinery in :mod:`.base`. Use :func:`make_sampler` (name + paper-named
-parameters, angles in radians) and :func:`graspgrid.samplers.base.draw_feasible`.
+shared machinery in :mod:`.base`. :mod:`.adaptive` is the simulation-guided sampler (issue 23): it
+needs labels back (``propose`` / ``observe``, driven by ``adaptive.run_adaptive``), so it is not in
+:data:`SAMPLERS` (the evaluation jobs' samplers draw without feedback) and is imported from its module
+(it builds its explorers with :func:`make_sampler`, so this package does not import it). Use :func:`make_sampler`
+(name + paper-named parameters, angles in radians) and :func:`graspgrid.samplers.base.draw_feasible`.
 
 Output: hand poses of the ACRONYM hand frame (origin at the hand base, approach +z,
 fingers along ±x; TCP at z = gripper.tcp_z) in the object frame; positions [m],

@@ -1,11 +1,12 @@
 // graspgrid dashboard: a hash-routed single-page app over the /v1 REST API.
-// Routes: #/login, #/jobs, #/jobs/<id>, #/evaluations/<id>, #/submit, #/evaluate[?reference=<job id>].
+// Routes: #/login, #/jobs, #/jobs/<id>, #/evaluations/<id>, #/submit, #/evaluate[?reference=<job id>], #/grasps[/<id>].
 import { api, ApiError, h, setUnauthorizedHandler, token } from "./lib.js";
 import { jobsPage } from "./pages/jobs.js";
 import { jobPage } from "./pages/job.js";
 import { evaluationPage } from "./pages/evaluation.js";
 import { submitPage } from "./pages/submit.js";
 import { evaluatePage } from "./pages/evaluate.js";
+import { graspJobPage, graspsFormPage } from "./pages/grasps.js";
 
 const main = document.getElementById("main");
 const logout = document.getElementById("logout");
@@ -76,6 +77,7 @@ function route() {
     evaluations: () => (id ? evaluationPage(main, id) : jobsPage(main, new URLSearchParams())),
     submit: () => submitPage(main),
     evaluate: () => evaluatePage(main, new URLSearchParams(query)),
+    grasps: () => (id ? graspJobPage(main, id) : graspsFormPage(main)),
   };
   cleanup = (pages[page] || pages.jobs)() || (() => {});
   document.title = `graspgrid · ${page || "jobs"}`;
