@@ -69,7 +69,7 @@ class CostConfirmationRequiredError(ConfirmationRequiredError):
     def __init__(self, poses: int, threshold: int, cpu_hours: float, cpu_hours_threshold: float):
         SpecError.__init__(
             self,
-            f"the planner estimated this job at {cpu_hours:,.1f} CPU-hours, more than {cpu_hours_threshold:,g} "
+            f"the planner estimated this job at {cpu_hours:,.3g} CPU-hours, more than {cpu_hours_threshold:,g} "
             '(GRASPGRID_CONFIRM_CPU_HOURS): resubmit with "confirm": true to start it, or use a coarser step or a lower so3_level',
         )
         self.poses, self.threshold = poses, threshold

@@ -159,7 +159,7 @@ def create_app(settings: Settings | None = None, controller: Controller | None =
     async def _confirm(request: Request, exc: ConfirmationRequiredError):
         body = {"detail": f"{type(exc).__name__}: {exc}", "poses": exc.poses, "confirm_poses": exc.threshold}
         if isinstance(exc, CostConfirmationRequiredError):
-            body.update(estimated_cpu_hours=round(exc.cpu_hours, 3), confirm_cpu_hours=exc.cpu_hours_threshold)
+            body.update(estimated_cpu_hours=float(f"{exc.cpu_hours:.4g}"), confirm_cpu_hours=exc.cpu_hours_threshold)
         return JSONResponse(body, status_code=422)
 
     @app.exception_handler(JobTooLargeError)

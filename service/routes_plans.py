@@ -82,7 +82,7 @@ async def plan_job(
         confirm_required=poses > settings.confirm_poses or (cpu_hours is not None and cpu_hours > settings.confirm_cpu_hours),
         confirm_poses=settings.confirm_poses,
         confirm_cpu_hours=settings.confirm_cpu_hours,
-        estimated_cpu_hours=None if cpu_hours is None else round(cpu_hours, 4),
+        estimated_cpu_hours=None if cpu_hours is None else float(f"{cpu_hours:.4g}"),  # 4 significant digits
         max_job_poses=settings.max_job_poses,
         estimate=None if estimate is None else PlanEstimate(**{k: estimate[k] for k in PlanEstimate.model_fields if k in estimate}),
     )
