@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.dataset as ds
+import pytest
 
 GRASPGRID = [sys.executable, "-m", "cli.main"]
 
@@ -52,6 +53,7 @@ def test_filter_chunks_and_counts(tmp_path):
     assert ds.dataset(tmp_path, partitioning="hive").count_rows() == summary["counts"]["feasible"]
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_filter_errors_are_clear(tmp_path):
     r = _run("filter", "--object", str(tmp_path / "missing.obj"), "--chunk", "0", "--out", str(tmp_path))
     assert r.returncode == 2 and "no such file" in r.stderr

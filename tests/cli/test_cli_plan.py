@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 GRASPGRID = [sys.executable, "-m", "cli.main"]
 GRID = ["--step", "0.04", "--level", "1", "--chunk-size", "4096"]
 
@@ -14,6 +16,7 @@ def _run(*args):
     return subprocess.run([*GRASPGRID, *args], capture_output=True, text=True)
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_plan_prints_the_exact_size_and_estimates():
     r = _run("plan", *GRID, "--budget-s", "2", "--cores", "1,4", "-q")
     assert r.returncode == 0, r.stderr

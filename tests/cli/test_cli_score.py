@@ -59,6 +59,7 @@ def _cli(capsys, *args):
     return code, cap.out, cap.err
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_score_two_formats_and_an_evaluation_side_by_side(cluster, reference, tmp_path, capsys):
     root, ref_id, R = reference
     panda = builtin_gripper("franka_panda")

@@ -60,6 +60,7 @@ def test_filter_only_plan_of_the_default_grid_matches_the_real_run(box, tmp_path
     assert est["cpu_seconds"]["filter"] > 0 and est["result_bytes"] > 0 and set(est["wall_s"]) == {"1", "2", "16", "256"}
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_simulated_plan_brackets_the_real_runs_held_grasps(box, tmp_path):
     spec = GridJobSpec.from_request(box.object_id, step=0.04, so3_level=1, chunk_size=4096, simulation={})
     est = estimate_job(box, spec, budget_s=600, max_blocks=10)

@@ -44,6 +44,7 @@ def reference(ray_cluster, tmp_path_factory):
     sched.stop()
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_evaluation_job_equals_the_in_process_evaluation(reference):
     ledger, store, sched, ref = reference["ledger"], reference["store"], reference["sched"], reference["job"]
     spec = EvaluationSpec(

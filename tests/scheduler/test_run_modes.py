@@ -28,6 +28,7 @@ def _env():
 RUN_GRID = dict(step=0.03, so3_level=0, chunk_size=2048)
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_graspgrid_run_goes_through_the_scheduler(tmp_path):
     """``graspgrid run`` and then ``graspgrid evaluate`` on its job. While the run works, its whole process tree (the
     embedded Ray's GCS, raylet, agents and workers) listens on loopback only: finding 3 of tests/security/test_ray_loopback.py,

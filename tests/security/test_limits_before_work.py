@@ -60,6 +60,7 @@ def test_bounds_bracket_the_exact_count():
         assert lower <= GridPlan.build(bounds, spec).total <= upper
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_planning_waits_for_a_cpu_slot(ray_cluster, tmp_path):
     """With one CPU slot, no wait, and a big mesh upload holding it, a job submission is 429 naming the setting."""
     import threading

@@ -20,6 +20,7 @@ from .conftest import Connection
 pytestmark = pytest.mark.cluster
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_cancelling_a_finished_job_is_a_409_no_op(api, box_id):
     job = submit_and_finish(api, {"object_id": box_id, "grid": {"step": 0.04, "so3_level": 0}, "chunk_size": 256, "simulate": False})
     r = api.post(f"/v1/jobs/{job['job_id']}/cancel")

@@ -86,6 +86,7 @@ def _env(tmp) -> dict:
     return env
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_embedded_ray_of_serve_listens_on_loopback_only(tmp_path):
     import httpx
 

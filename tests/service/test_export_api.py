@@ -15,7 +15,7 @@ import trimesh
 from graspgrid.simulation.spec import SimulationSpec
 from tests.ray_helpers import ControllerProcess, submit_and_finish
 
-pytestmark = pytest.mark.cluster
+pytestmark = [pytest.mark.cluster, pytest.mark.slow]  # slow: in `make test-slow` (CI runs it), to keep `make test` near 5 min
 GRID = {"step": 0.03, "so3_level": 0}  # builtin box: a few hundred feasible poses
 
 

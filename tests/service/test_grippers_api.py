@@ -181,6 +181,7 @@ def _dataset_rows_and_meta(controller, job_id):
     return rows, read_chunk(files[0])[1]
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_job_with_uploaded_gripper_matches_the_builtin(api, controller, object_id, uploaded):
     """Filtering and simulation with the uploaded copy of franka_panda_boxes give the built-in's counts exactly."""
     body = {"object_id": object_id, "chunk_size": 512}
@@ -218,6 +219,7 @@ def test_job_with_uploaded_gripper_matches_the_builtin(api, controller, object_i
     assert e["spec"]["evaluation"]["gripper_hash"] == uploaded["id"] and e["samples"]["drawn"] == 20
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_uploaded_linkage_gripper_simulates_on_the_workers(api, object_id):
     """A linkage hand uploaded with its MJCF (the 2F-85 under another name) simulates exactly as the built-in."""
     from graspgrid import grippers

@@ -25,7 +25,7 @@ from graspgrid.samplers import sampler_params
 from tests.graspgrid.test_params import expressions, forbidden
 from tests.ray_helpers import TOKEN, VENV_BIN, ControllerProcess
 
-pytestmark = pytest.mark.cluster
+pytestmark = [pytest.mark.cluster, pytest.mark.slow]  # slow: in `make test-slow` (CI runs it), to keep `make test` near 5 min
 
 
 @pytest.fixture(scope="module")

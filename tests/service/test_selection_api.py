@@ -19,7 +19,7 @@ from graspgrid.scoring.selection import plane_collisions, stable_pose
 from graspgrid.simulation.spec import SimulationSpec
 from tests.ray_helpers import ControllerProcess, submit_and_finish
 
-pytestmark = pytest.mark.cluster
+pytestmark = [pytest.mark.cluster, pytest.mark.slow]  # slow: in `make test-slow` (CI runs it), to keep `make test` near 5 min
 GRID = {"step": 0.02, "so3_level": 0}  # builtin-size box: ~180 successful grasps
 BOX = trimesh.creation.box(extents=(0.05, 0.05, 0.10))
 BODY = {"robust_eps": 0.3, "gamma": 0.05, "n": 100, "k": 5}

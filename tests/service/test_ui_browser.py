@@ -110,6 +110,7 @@ def test_shell_is_public_strict_and_holds_no_data(controller):
     assert httpx.get(controller.url + "/v1/objects/0123456789abcdef/mesh", timeout=10).status_code == 401
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_dashboard_end_to_end(controller, page, tmp_path):
     shots = screenshot_dir(tmp_path)
     ui = controller.url + "/ui/"

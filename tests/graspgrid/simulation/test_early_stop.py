@@ -138,6 +138,7 @@ def _check_episode_rule(r, spec):
     return stopped
 
 
+@pytest.mark.slow  # in `make test-slow` (CI runs it): keeps `make test` near 5 min on 2 cores
 def test_early_stop_is_identical_to_full_length_on_the_box(box, sim_cache, box_grasps):
     full, spec = _check_early_stop_equivalence(box, box_grasps, sim_cache)
     stopped = _check_episode_rule(full, spec)
