@@ -305,6 +305,7 @@ def test_dashboard_end_to_end(controller, page, tmp_path):
     assert page.problems == [], page.problems
 
 
+@pytest.mark.slow  # after test_dashboard_end_to_end (slow), on the job it made
 def test_graspgrid_view_of_the_same_job(controller, tmp_path, capsys):
     """``graspgrid view --job`` on the controller's store draws the grasps the dashboard drew (same subsample)."""
     from cli.main import main
