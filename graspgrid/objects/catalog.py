@@ -21,7 +21,8 @@ import trimesh
 from graspgrid.errors import UnreadableMeshError
 from graspgrid.objects.mesh import DEFAULT_DENSITY, GraspObject, load_object
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
+# graspgrid/objects/catalog.py -> the project root is three levels up (the module moved into objects/).
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
 SHARED_YCB = PROJECT_ROOT.parent / "shared" / "data" / "ycb"
 CACHE_YCB = Path.home() / ".cache" / "graspgrid" / "ycb"
 

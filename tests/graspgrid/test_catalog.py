@@ -94,3 +94,11 @@ def test_unknown_ycb_reference(monkeypatch, tmp_path):
     monkeypatch.setenv("GRASPGRID_YCB_DIR", str(tmp_path))
     with pytest.raises(UnreadableMeshError, match="fetch-ycb"):
         ycb_mesh_path("no_such_object_here")
+
+
+def test_shared_ycb_dir_is_beside_the_project_root():
+    # the project root holds pyproject.toml; the shared data folder sits beside it (../shared/data/ycb)
+    from graspgrid.objects import catalog
+
+    assert (catalog.PROJECT_ROOT / "pyproject.toml").is_file()
+    assert catalog.SHARED_YCB == catalog.PROJECT_ROOT.parent / "shared" / "data" / "ycb"
