@@ -13,6 +13,7 @@ import importlib
 import importlib.util
 import os
 import pkgutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -93,9 +94,20 @@ def grid_filter_simulate(out: str) -> dict:
     }
 
 
+def check_console_script() -> str:
+    """The `graspgrid` script is installed with the core (cli/ is in the wheel) but needs the [service] extra:
+    it must say so in one line and exit 2, not end in a ModuleNotFoundError traceback."""
+    script = os.path.join(os.path.dirname(sys.executable), "graspgrid")
+    proc = subprocess.run([script, "--help"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, f"graspgrid --help without the extra: exit {proc.returncode}: {proc.stderr[-2000:]}"
+    assert "[service]" in proc.stderr and "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    return proc.stderr.strip()
+
+
 def main() -> int:
     t0 = time.perf_counter()
     check_not_core()
+    script_says = check_console_script()
     modules = check_imports()
     check_not_core()
     with tempfile.TemporaryDirectory(prefix="graspgrid-core-smoke-") as d:
@@ -103,6 +115,7 @@ def main() -> int:
         result = grid_filter_simulate(os.path.join(d, "out"))
     check_not_core()
     print(f"core smoke: {modules} graspgrid modules imported; none of {', '.join(NOT_CORE)} installed or imported")
+    print(f"core smoke: the graspgrid script without the extra: {script_says}")
     for k, v in result.items():
         print(f"  {k}: {v}")
     print(f"core smoke: ok in {time.perf_counter() - t0:.1f} s")

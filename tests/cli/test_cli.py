@@ -92,3 +92,30 @@ def test_filter_runs_on_a_ycb_mesh(ycb_path, tmp_path):
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout.strip().splitlines()[-1])
     assert d["object"] == "025_mug" and d["poses"] == 20000
+
+
+def _entry(code: str) -> subprocess.CompletedProcess:
+    """Run the console script's entry point, ``cli.main``, in a fresh interpreter after ``code``."""
+    return subprocess.run(
+        [sys.executable, "-c", f"import sys; {code}; import cli; sys.exit(cli.main(sys.argv[1:]))", "grid-size", "--object", "builtin:box"],
+        capture_output=True,
+        text=True,
+    )
+
+
+def test_console_script_entry_runs_the_command():
+    r = _entry("pass")
+    assert r.returncode == 0, r.stderr
+    assert "poses" in r.stdout
+
+
+def test_console_script_without_the_service_extra_names_it():
+    r = _entry("sys.modules['rich'] = None")  # as if rich were not installed: the import fails
+    assert r.returncode == 2
+    assert "[service]" in r.stderr and "'rich'" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_console_script_reraises_other_missing_modules():
+    r = _entry("sys.modules['graspgrid.planner'] = None")  # a bug, not a missing extra: the traceback stays
+    assert r.returncode == 1 and "ModuleNotFoundError" in r.stderr
