@@ -145,6 +145,58 @@ def compare(proj: dict, planned: dict) -> dict:
     return {k: round(float(a) / float(b), 3) for k, (a, b) in pairs.items() if a is not None and b}
 
 
+def pose_sample(obj, spec, plan, n_poses: int, max_simulated: int, seed: int) -> dict:
+    """A third, independent estimate: a simple random sample of ``n_poses`` grid ids (uniform, without
+    replacement), filtered, and a random ``max_simulated`` of its feasible poses simulated with the job's spec.
+
+    Unlike chunks (131,072 consecutive ids: a few orientations each) and the planner's 1,024-id blocks (one
+    orientation each), these poses are independent draws, so the shares have plain binomial (Wilson) 95 %
+    intervals whatever the clustering of feasibility and holding by orientation. The held total's interval is
+    the product of the feasible and held-share intervals' ends (conservative). CPU-s per simulated grasp: mean
+    over the simulated grasps (one thread; process time)."""
+    from scipy.stats import binomtest
+
+    from graspgrid.filtering import Outcome, make_filter
+    from graspgrid.geometry.transforms import poses_to_matrices
+    from graspgrid.simulation.rollout import GraspSimulator
+
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5A5]))
+    ids = np.sort(rng.choice(plan.total, size=min(n_poses, plan.total), replace=False)).astype(np.int64)
+    _, pos, q = plan.poses(ids)
+    flt = make_filter(obj, spec.grid.gripper_description())
+    c0 = time.process_time()
+    feas = np.flatnonzero(np.asarray(flt.classify(pos, q)) == Outcome.FEASIBLE)
+    filter_cpu = time.process_time() - c0
+    pick = rng.permutation(feas)[:max_simulated]  # a random subsample of the feasible poses
+    with GraspSimulator(obj, spec.simulation, nthread=1) as sim:
+        c0 = time.process_time()
+        res = sim.simulate(poses_to_matrices(pos[pick], q[pick]))
+        sim_cpu = time.process_time() - c0
+    n, k, m, h = len(ids), len(feas), len(pick), int(res.succeeded)
+    f_ci = binomtest(k, n).proportion_ci(method="wilson")
+    h_ci = binomtest(h, m).proportion_ci(method="wilson") if m else None
+    total = plan.total
+    out = {
+        "poses": n,
+        "feasible": k,
+        "simulated": m,
+        "held": h,
+        "feasible_share": {"estimate": round(k / n, 5), "lo95": round(f_ci.low, 5), "hi95": round(f_ci.high, 5)},
+        "feasible_total": {"estimate": round(total * k / n), "lo95": round(total * f_ci.low), "hi95": round(total * f_ci.high)},
+        "filter_poses_per_cpu_s": round(n / filter_cpu, 1) if filter_cpu else None,
+    }
+    if m:
+        out["held_share_of_feasible"] = {"estimate": round(h / m, 4), "lo95": round(h_ci.low, 4), "hi95": round(h_ci.high, 4)}
+        out["held_total"] = {
+            "estimate": round(total * k / n * h / m),
+            "lo95": round(total * f_ci.low * h_ci.low),
+            "hi95": round(total * f_ci.high * h_ci.high),
+        }
+        out["grasps_per_cpu_s"] = round(m / sim_cpu, 1)
+        out["cpu_hours_simulation"] = round(total * k / n * sim_cpu / m / 3600, 2)
+    return out
+
+
 def submit(ledger, spec, subset: list[int] | None, grippers):
     """Enqueue ``spec`` (only the chunks ``subset``; all with None); the job row."""
     from scheduler.jobs import submit_job
@@ -199,6 +251,7 @@ def project_object(name: str, args, sched, ledger, store) -> dict:
     from graspgrid.job_spec import GridJobSpec
     from graspgrid.objects.catalog import resolve_object
     from graspgrid.planner import estimate_job
+    from graspgrid.simulation.decomposition import decompose
     from graspgrid.simulation.spec import SimulationSpec
     from scheduler.jobs import register_object
 
@@ -209,6 +262,12 @@ def project_object(name: str, args, sched, ledger, store) -> dict:
     n, total = plan.num_chunks, plan.total
     subset = sample_chunks(n, args.fraction, args.seed, minimum=args.min_chunks)
     register_object(ledger, store, obj)
+    # The convex decomposition first, once, into the cache the workers and the planner read: on a cold cache the
+    # planner would otherwise spend its CPU budget decomposing (the mug: ~75 CPU-s) and sample only MIN_BLOCKS,
+    # and every worker would decompose too. A cluster decomposes an object once as well.
+    c0 = time.process_time()
+    decomp = decompose(obj.mesh, spec.simulation.decomposition)
+    decomposition = {"cpu_s": round(time.process_time() - c0, 1), "cached": decomp.cached, "seconds": round(decomp.seconds, 1)}
     t0 = time.perf_counter()
     job = submit(ledger, spec, subset, BUILTIN_GRIPPERS)  # the workers run it while this process plans
     sched.wake()
@@ -222,6 +281,7 @@ def project_object(name: str, args, sched, ledger, store) -> dict:
     planned = estimate_job(obj, spec, budget_s=args.planner_budget_s, seed=args.seed, cores=CORES, plan=plan)
     plan_wall = time.perf_counter() - t1
     chunks, job = finish(sched, ledger, job, args.timeout_s)
+    srs = pose_sample(obj, spec, plan, args.pose_sample, args.pose_sample_sims, args.seed) if args.pose_sample else None
     wall = time.perf_counter() - t0
     proj = project(chunks, n, total)
     dec = float(planned["cpu_seconds"].get("decomposition_per_worker", 0.0))
@@ -250,6 +310,7 @@ def project_object(name: str, args, sched, ledger, store) -> dict:
         "feasible": proj["feasible"].to_dict(0),
         "held": proj["held"].to_dict(0),
         "cpu_hours": {**hours, "decomposition_per_worker": round(dec / 3600, 4)},
+        "decomposition": decomposition,
         "result_bytes": proj["result_bytes"].to_dict(0),
         "rates": {
             "poses_per_cpu_s": round(total / proj["cpu_seconds"]["filter"].value, 1),
@@ -268,6 +329,14 @@ def project_object(name: str, args, sched, ledger, store) -> dict:
         "planner_ratio": ratios,
         "within_25pct": bool(ratios) and all(0.75 <= r <= 1.25 for r in ratios.values()),
     }
+    if srs is not None:
+        out["pose_sample"] = srs
+        pairs = {"feasible": srs["feasible_total"]["estimate"], "held": srs.get("held_total", {}).get("estimate")}
+        pairs["cpu_simulation"] = srs.get("cpu_hours_simulation")
+        mine = {"feasible": proj["feasible"].value, "held": proj["held"].value, "cpu_simulation": hours["simulation"]["estimate"]}
+        out["pose_sample_over_projection"] = {k: round(v / mine[k], 3) for k, v in pairs.items() if v is not None and mine[k]}
+        theirs = {"feasible": planned["feasible"]["estimate"], "held": planned.get("held", {}).get("estimate")}
+        out["planner_over_pose_sample"] = {k: round(theirs[k] / pairs[k], 3) for k in theirs if theirs[k] is not None and pairs[k]}
     print(
         f"{name}: feasible {proj['feasible'].value:,.0f} [{proj['feasible'].lo:,.0f}, {proj['feasible'].hi:,.0f}], "
         f"held {proj['held'].value:,.0f}, CPU {cpu_total / 3600:.1f} h "
@@ -299,10 +368,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout-s", type=float, default=7200.0, help="give up on an object's sampled job after this (default 2 h)")
     p.add_argument("--quick", action="store_true", help="smoke test: 3 chunks per object, 5 CPU-s planner, no dispatch-rate run")
     p.add_argument("--chunks-per-s", type=float, default=None, help="the controller's chunk rate, measured before (skips its run)")
+    p.add_argument("--pose-sample", type=int, default=300_000, help="ids of the independent simple random sample (0: none)")
+    p.add_argument("--pose-sample-sims", type=int, default=3000, help="of its feasible poses, simulate at most this many")
     p.add_argument("--store", type=Path, default=None, help="results store and ledger directory (default: a temporary one)")
     args = p.parse_args(argv)
     if args.quick:
         args.fraction, args.min_chunks, args.planner_budget_s = 1e-9, 3, 5.0
+        args.pose_sample, args.pose_sample_sims = min(args.pose_sample, 20_000), min(args.pose_sample_sims, 200)
     # Ray starts its workers at nice 15: beside the other users of a shared machine they would get a few per cent
     # of a core. CPU-seconds are measured per thread either way; this keeps the run's wall time reasonable.
     os.environ.setdefault("RAY_worker_niceness", "0")

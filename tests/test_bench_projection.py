@@ -104,3 +104,19 @@ def test_held_and_simulation_cpu_from_simulated_chunks(job, tmp_path):
     held = np.array([c["sim_succeeded"] for c in chunks])
     assert p["held"].value == pytest.approx(plan.total * held.sum() / x.sum())
     assert p["cpu_seconds"]["simulation"].value > 0 and p["held"].hi <= plan.total
+
+
+@pytest.mark.slow  # ~12 CPU-s for the module: the box's filter, simulator and planner builds, 33 chunk files
+def test_the_pose_sample_of_the_whole_grid_is_exact_and_seeded(job):
+    box, spec, plan, _, chunks = job
+    truth = sum(c["counts"]["feasible"] for c in chunks)
+    sim_spec = GridJobSpec(box.object_id, spec.grid, SimulationSpec())
+    a = projection.pose_sample(box, sim_spec, plan, plan.total, 30, seed=0)  # every id: the feasible count is exact
+    assert a["poses"] == plan.total and a["feasible"] == truth > 30
+    assert a["feasible_total"]["lo95"] <= truth <= a["feasible_total"]["hi95"]
+    assert a["simulated"] == 30 and 0 <= a["held"] <= 30
+    lo, hi = a["held_share_of_feasible"]["lo95"], a["held_share_of_feasible"]["hi95"]
+    assert 0 <= lo <= a["held"] / 30 <= hi <= 1 and a["grasps_per_cpu_s"] > 0
+    b = projection.pose_sample(box, sim_spec, plan, plan.total // 3, 30, seed=1)  # a third of the ids, another seed
+    assert b["poses"] == plan.total // 3 and b["feasible_total"]["lo95"] <= truth <= b["feasible_total"]["hi95"]
+    assert projection.pose_sample(box, sim_spec, plan, plan.total // 3, 30, seed=1)["held"] == b["held"]  # seeded
