@@ -101,4 +101,4 @@ def test_shared_ycb_dir_is_beside_the_project_root():
     from graspgrid.objects import catalog
 
     assert (catalog.PROJECT_ROOT / "pyproject.toml").is_file()
-    assert catalog.SHARED_YCB == catalog.PROJECT_ROOT.parent / "shared" / "data" / "ycb"
+    assert catalog.PROJECT_ROOT.parent / "shared" / "data" / "ycb" == catalog.SHARED_YCB
