@@ -95,9 +95,16 @@ def test_filter_runs_on_a_ycb_mesh(ycb_path, tmp_path):
 
 
 def _entry(code: str) -> subprocess.CompletedProcess:
-    """Run the console script's entry point, ``cli.main``, in a fresh interpreter after ``code``."""
+    """Run the console script's entry point, ``cli.entry.main``, in a fresh interpreter after ``code``."""
     return subprocess.run(
-        [sys.executable, "-c", f"import sys; {code}; import cli; sys.exit(cli.main(sys.argv[1:]))", "grid-size", "--object", "builtin:box"],
+        [
+            sys.executable,
+            "-c",
+            f"import sys; {code}; import cli.entry; sys.exit(cli.entry.main(sys.argv[1:]))",
+            "grid-size",
+            "--object",
+            "builtin:box",
+        ],
         capture_output=True,
         text=True,
     )
