@@ -151,19 +151,25 @@ def pose_sample(obj, spec, plan, n_poses: int, max_simulated: int, seed: int) ->
 
     Unlike chunks (131,072 consecutive ids: a few orientations each) and the planner's 1,024-id blocks (one
     orientation each), these poses are independent draws, so the shares have plain binomial (Wilson) 95 %
-    intervals whatever the clustering of feasibility and holding by orientation. The held total's interval is
-    the product of the feasible and held-share intervals' ends (conservative). CPU-s per simulated grasp: mean
-    over the simulated grasps (one thread; process time)."""
+    intervals whatever the clustering of feasibility and holding by orientation (a grid sampled whole has an
+    exact feasible count). The held total's interval is the product of the feasible and held-share intervals'
+    ends (conservative). CPU-s per simulated grasp: mean over the simulated grasps (one thread; process time)."""
     from scipy.stats import binomtest
 
     from graspgrid.filtering import Outcome, make_filter
     from graspgrid.geometry.transforms import poses_to_matrices
     from graspgrid.simulation.rollout import GraspSimulator
 
+    def share(k: int, n: int, whole: bool = False) -> Interval:
+        if whole:
+            return Interval(k / n, k / n, k / n)
+        ci = binomtest(k, n).proportion_ci(method="wilson")
+        return Interval(k / n, float(ci.low), float(ci.high))
+
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x5A5]))
     ids = np.sort(rng.choice(plan.total, size=min(n_poses, plan.total), replace=False)).astype(np.int64)
     _, pos, q = plan.poses(ids)
-    flt = make_filter(obj, spec.grid.gripper_description())
+    flt = make_filter(obj, spec.grid.gripper_description(), poses="scattered")  # independent poses: no grid machinery
     c0 = time.process_time()
     feas = np.flatnonzero(np.asarray(flt.classify(pos, q)) == Outcome.FEASIBLE)
     filter_cpu = time.process_time() - c0
@@ -173,27 +179,23 @@ def pose_sample(obj, spec, plan, n_poses: int, max_simulated: int, seed: int) ->
         res = sim.simulate(poses_to_matrices(pos[pick], q[pick]))
         sim_cpu = time.process_time() - c0
     n, k, m, h = len(ids), len(feas), len(pick), int(res.succeeded)
-    f_ci = binomtest(k, n).proportion_ci(method="wilson")
-    h_ci = binomtest(h, m).proportion_ci(method="wilson") if m else None
     total = plan.total
+    f = share(k, n, whole=n == total)
     out = {
         "poses": n,
         "feasible": k,
         "simulated": m,
         "held": h,
-        "feasible_share": {"estimate": round(k / n, 5), "lo95": round(f_ci.low, 5), "hi95": round(f_ci.high, 5)},
-        "feasible_total": {"estimate": round(total * k / n), "lo95": round(total * f_ci.low), "hi95": round(total * f_ci.high)},
+        "feasible_share": f.to_dict(5),
+        "feasible_total": Interval(total * f.value, total * f.lo, total * f.hi).to_dict(0),
         "filter_poses_per_cpu_s": round(n / filter_cpu, 1) if filter_cpu else None,
     }
     if m:
-        out["held_share_of_feasible"] = {"estimate": round(h / m, 4), "lo95": round(h_ci.low, 4), "hi95": round(h_ci.high, 4)}
-        out["held_total"] = {
-            "estimate": round(total * k / n * h / m),
-            "lo95": round(total * f_ci.low * h_ci.low),
-            "hi95": round(total * f_ci.high * h_ci.high),
-        }
+        s = share(h, m)
+        out["held_share_of_feasible"] = s.to_dict(4)
+        out["held_total"] = Interval(total * f.value * s.value, total * f.lo * s.lo, total * f.hi * s.hi).to_dict(0)
         out["grasps_per_cpu_s"] = round(m / sim_cpu, 1)
-        out["cpu_hours_simulation"] = round(total * k / n * sim_cpu / m / 3600, 2)
+        out["cpu_hours_simulation"] = round(total * f.value * sim_cpu / m / 3600, 2)
     return out
 
 
@@ -372,6 +374,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pose-sample-sims", type=int, default=3000, help="of its feasible poses, simulate at most this many")
     p.add_argument("--store", type=Path, default=None, help="results store and ledger directory (default: a temporary one)")
     args = p.parse_args(argv)
+    if args.pose_sample < 0 or args.pose_sample_sims < 0:
+        p.error("--pose-sample and --pose-sample-sims must be >= 0")
     if args.quick:
         args.fraction, args.min_chunks, args.planner_budget_s = 1e-9, 3, 5.0
         args.pose_sample, args.pose_sample_sims = min(args.pose_sample, 20_000), min(args.pose_sample_sims, 200)

@@ -113,10 +113,17 @@ def test_the_pose_sample_of_the_whole_grid_is_exact_and_seeded(job):
     sim_spec = GridJobSpec(box.object_id, spec.grid, SimulationSpec())
     a = projection.pose_sample(box, sim_spec, plan, plan.total, 30, seed=0)  # every id: the feasible count is exact
     assert a["poses"] == plan.total and a["feasible"] == truth > 30
-    assert a["feasible_total"]["lo95"] <= truth <= a["feasible_total"]["hi95"]
+    assert a["feasible_total"]["lo95"] == a["feasible_total"]["hi95"] == truth  # the whole grid: no sampling error
     assert a["simulated"] == 30 and 0 <= a["held"] <= 30
     lo, hi = a["held_share_of_feasible"]["lo95"], a["held_share_of_feasible"]["hi95"]
     assert 0 <= lo <= a["held"] / 30 <= hi <= 1 and a["grasps_per_cpu_s"] > 0
     b = projection.pose_sample(box, sim_spec, plan, plan.total // 3, 30, seed=1)  # a third of the ids, another seed
     assert b["poses"] == plan.total // 3 and b["feasible_total"]["lo95"] <= truth <= b["feasible_total"]["hi95"]
+    assert b["feasible_total"]["lo95"] < b["feasible_total"]["hi95"]  # a part of it: a real interval
     assert projection.pose_sample(box, sim_spec, plan, plan.total // 3, 30, seed=1)["held"] == b["held"]  # seeded
+
+
+def test_negative_pose_sample_sizes_are_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as e:
+        projection.main(["--pose-sample", "-1"])
+    assert e.value.code == 2 and "--pose-sample" in capsys.readouterr().err
